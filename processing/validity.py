@@ -1,0 +1,89 @@
+"""Validity checks on a channel's samples. Each check sets a bit; a flagged
+sample is still published and recorded, but never used by the controller."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from processing._num import FloatArray
+
+OK = 0
+OUT_OF_RANGE = 1 << 0  #: engineering value outside valid_min..valid_max
+ELECTRICAL = 1 << 1  #: raw signal outside the electrical window: open or shorted sensor
+STUCK = 1 << 2  #: raw value frozen for stuck_samples samples
+RATE = 1 << 3  #: changed faster than max_rate_per_s
+MISSING = 1 << 4  #: no sample where one was due (a gap before this one)
+NOT_AVAILABLE = 1 << 5  #: the source said "not available" (J1939 0xFF..)
+SOURCE_ERROR = 1 << 6  #: the source said "error" (J1939 0xFE..)
+NOT_FINITE = 1 << 7  #: NaN or infinite
+
+FLAG_NAMES: dict[int, str] = {
+    OUT_OF_RANGE: "out_of_range",
+    ELECTRICAL: "electrical",
+    STUCK: "stuck",
+    RATE: "rate",
+    MISSING: "missing",
+    NOT_AVAILABLE: "not_available",
+    SOURCE_ERROR: "source_error",
+    NOT_FINITE: "not_finite",
+}
+
+
+def flag_names(bits: int) -> list[str]:
+    """Names of the bits set in a flag word."""
+    return [name for bit, name in FLAG_NAMES.items() if bits & bit]
+
+
+@dataclass
+class ChannelCheck:
+    """Stateful limit checks for one channel, carried across blocks."""
+
+    valid_min: float
+    valid_max: float
+    raw_min: float = -math.inf
+    raw_max: float = math.inf
+    max_rate_per_s: float = math.inf
+    stuck_samples: int = 0
+    last_value: float = math.nan
+    last_raw: float = math.nan
+    same_count: int = 0
+
+    def check(self, raw: FloatArray, value: FloatArray, dt_s: float) -> npt.NDArray[np.uint32]:
+        """Flag words for a block of samples (raw and engineering values)."""
+        raw = np.asarray(raw, dtype=np.float64)
+        value = np.asarray(value, dtype=np.float64)
+        flags = np.zeros(value.shape, dtype=np.uint32)
+        finite = np.isfinite(value)
+        flags[~finite] |= NOT_FINITE
+        with np.errstate(invalid="ignore"):
+            flags[finite & ((value < self.valid_min) | (value > self.valid_max))] |= OUT_OF_RANGE
+            flags[(raw < self.raw_min) | (raw > self.raw_max)] |= ELECTRICAL
+        if math.isfinite(self.max_rate_per_s) and value.size:
+            prev = np.concatenate(([self.last_value], value[:-1]))
+            with np.errstate(invalid="ignore"):
+                fast = np.abs(value - prev) > self.max_rate_per_s * dt_s
+            flags[fast] |= RATE
+        if self.stuck_samples > 0 and raw.size:
+            flags |= self._stuck(raw)
+        if value.size:
+            self.last_value = float(value[-1])
+        return flags
+
+    def _stuck(self, raw: FloatArray) -> npt.NDArray[np.uint32]:
+        # run lengths of identical raw values, continuing the previous block's run
+        prev = np.concatenate(([self.last_raw], raw[:-1]))
+        same = raw == prev
+        run = np.empty(raw.size, dtype=np.int64)
+        count = self.same_count
+        for i in range(raw.size):  # blocks are short (tens of samples)
+            count = count + 1 if same[i] else 0
+            run[i] = count
+        self.same_count = count
+        self.last_raw = float(raw[-1])
+        out = np.zeros(raw.size, dtype=np.uint32)
+        out[run >= self.stuck_samples] = STUCK
+        return out
