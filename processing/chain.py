@@ -258,3 +258,18 @@ def _evaluate(ch: Any, p: ModelParams, m: Any) -> Any:
         v * p.width_m * 0.36,
         ch.fuel_l_h,
     )
+
+
+def depth_inputs(
+    alpha_deg: FloatArray, fah_mm: FloatArray, rah_mm: FloatArray, aid_mm: FloatArray, p: ModelParams
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """(IID, predicted IID, depth wheel corrected for pitch), mm: the part of
+    :func:`evaluate` the control law needs, for arrays (tests hold them equal)."""
+    d_fah = p.fah_static - fah_mm
+    d_rah = p.rah_static - rah_mm
+    sin_p = (d_rah - d_fah) / p.wheelbase
+    with np.errstate(invalid="ignore"):
+        cos_p = np.sqrt(1.0 - sin_p * sin_p)
+    iid = polyval(p.iid, alpha_deg)
+    iid_pred = iid + (p.tine_a * sin_p - p.tine_b * (1.0 - cos_p)) + 0.5 * (d_fah + d_rah)
+    return iid, iid_pred, aid_mm + p.lever * sin_p

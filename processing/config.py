@@ -209,8 +209,11 @@ class ControlConfig:
     rate_hz: float = num(10, 10000, "Hz", default=1000.0)
     smoothing_window_ms: float = num(1, 5000, "ms", default=100.0)
     smoothing_step_ms: float = num(1, 1000, "ms", default=10.0)
-    correction_gain_per_s: float = num(0, 100, "1/s", default=2.0)
+    correction_fraction: float = num(0.05, 1.0, "", default=0.7)
+    settle_s: float = num(0.0, 10.0, "s", default=0.6)
+    linkage_speed_mm_s: float = num(1.0, 1000.0, "mm/s", default=31.0)
     feedforward: bool = True
+    feedforward_window_ms: float = num(1, 10000, "ms", default=1000.0)
     derived_rate_hz: float = num(1, 1000, "Hz", default=50.0)
 
 

@@ -7,6 +7,13 @@ a voltage correction through the raising or lowering calibration, by its
 sign; the command is clamped to the valve's range. It acts only while enabled
 and lowered, and on a flagged input it holds the last good command.
 
+The hydraulics answer after 0.39-0.48 s and move the implement about 31 mm/s,
+so a correction is made once (``correction_fraction`` of the error towards
+the middle of the band) and the law then waits ``settle_s`` plus the travel
+time before it judges the depth again. Correcting on every 10 ms value instead
+integrates the error faster than the linkage can answer and makes the loop
+oscillate.
+
 Beyond the published law (DESIGN.md allows it) the pitch- and sinkage-
 predicted depth change can be cancelled by feed-forward.
 """
@@ -50,20 +57,24 @@ class ControlLaw:
     v_min: float
     v_max: float
     fit: LinkageFit
-    gain_per_s: float
+    correction_fraction: float
+    settle_s: float
+    linkage_speed_mm_s: float
     feedforward: bool
 
     @classmethod
     def from_config(cls, config: Config) -> ControlLaw:
-        v = config.valve
+        v, c = config.valve, config.control
         return cls(
             v.lower_v,
             v.raise_v,
             v.v_min,
             v.v_max,
             config.fit,
-            config.control.correction_gain_per_s,
-            config.control.feedforward,
+            c.correction_fraction,
+            c.settle_s,
+            c.linkage_speed_mm_s,
+            c.feedforward,
         )
 
     def clamp(self, v: float) -> float:
@@ -90,6 +101,7 @@ class ControlState:
     correction_deg: float = 0.0
     command_v: float = math.nan
     holding: bool = False
+    wait_s: float = 0.0
 
 
 @dataclass(slots=True)
@@ -130,15 +142,17 @@ def control_step(law: ControlLaw, state: ControlState, inp: ControlInputs) -> tu
     if bad:
         held = state.command_v if math.isfinite(state.command_v) else law.clamp(v_set + state.correction_v)
         out = ControlOutput(held, acting, True, False, lo, hi)
-        return out, ControlState(state.correction_v, state.correction_deg, held, True)
+        return out, ControlState(state.correction_v, state.correction_deg, held, True, state.wait_s)
     corr_v, corr_deg = state.correction_v, state.correction_deg
+    wait = max(state.wait_s - inp.dt_s, 0.0) if inp.new_value else state.wait_s
     correcting = False
-    if acting and inp.new_value and not (lo <= inp.depth_mm <= hi):
+    if acting and inp.new_value and wait <= 0.0 and not (lo <= inp.depth_mm <= hi):
         slope = iid_slope_mm_deg(law.fit)
         err = inp.depth_mm - 0.5 * (lo + hi)
-        d_alpha = -err / slope * min(law.gain_per_s * inp.dt_s, 1.0)
+        d_alpha = -err / slope * law.correction_fraction
         corr_v += law.delta_v(alpha_set + corr_deg, d_alpha)
         corr_deg += d_alpha
+        wait = law.settle_s + abs(err) * law.correction_fraction / law.linkage_speed_mm_s
         # anti-windup: the accumulated correction may not push past the valve range
         if v_set + corr_v > law.v_max or v_set + corr_v < law.v_min:
             corr_v = law.clamp(v_set + corr_v) - v_set
@@ -149,4 +163,4 @@ def control_step(law: ControlLaw, state: ControlState, inp: ControlInputs) -> tu
         v += law.delta_v(alpha_set + corr_deg, ff_deg)
     v = law.clamp(v)
     out = ControlOutput(v, acting, False, correcting, lo, hi)
-    return out, ControlState(corr_v, corr_deg, v, False)
+    return out, ControlState(corr_v, corr_deg, v, False, wait)

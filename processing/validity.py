@@ -56,6 +56,8 @@ class ChannelCheck:
         """Flag words for a block of samples (raw and engineering values)."""
         raw = np.asarray(raw, dtype=np.float64)
         value = np.asarray(value, dtype=np.float64)
+        if value.size and self._all_good(raw, value, dt_s):
+            return np.zeros(value.shape, dtype=np.uint32)
         flags = np.zeros(value.shape, dtype=np.uint32)
         finite = np.isfinite(value)
         flags[~finite] |= NOT_FINITE
@@ -73,17 +75,46 @@ class ChannelCheck:
             self.last_value = float(value[-1])
         return flags
 
+    def _all_good(self, raw: FloatArray, value: FloatArray, dt_s: float) -> bool:
+        """The common case, in a few reductions: nothing to flag. Updates the carried state."""
+        vmin, vmax = float(value.min()), float(value.max())
+        if not (self.valid_min <= vmin and vmax <= self.valid_max):  # also false for NaN
+            return False
+        if not (self.raw_min <= float(raw.min()) and float(raw.max()) <= self.raw_max):
+            return False
+        if math.isfinite(self.max_rate_per_s):
+            lim = self.max_rate_per_s * dt_s
+            if value.size > 1 and float(np.abs(np.diff(value)).max()) > lim:
+                return False
+            if self.last_value == self.last_value and abs(float(value[0]) - self.last_value) > lim:
+                return False
+        if self.stuck_samples > 0:
+            # run[i] = samples in a row equal to the one before, as in _stuck
+            carry = self.same_count + 1 if raw[0] == self.last_raw else 0
+            changes = np.flatnonzero(raw[1:] != raw[:-1])
+            if changes.size:
+                first_run = carry + int(changes[0])
+                run = raw.size - 2 - int(changes[-1])
+                inner = int(np.diff(changes).max()) - 1 if changes.size > 1 else 0
+            else:
+                first_run = run = carry + raw.size - 1
+                inner = 0
+            if max(run, first_run, inner) >= self.stuck_samples:
+                return False
+            self.same_count = run
+            self.last_raw = float(raw[-1])
+        self.last_value = float(value[-1])
+        return True
+
     def _stuck(self, raw: FloatArray) -> npt.NDArray[np.uint32]:
         # run lengths of identical raw values, continuing the previous block's run
+        n = raw.size
         prev = np.concatenate(([self.last_raw], raw[:-1]))
-        same = raw == prev
-        run = np.empty(raw.size, dtype=np.int64)
-        count = self.same_count
-        for i in range(raw.size):  # blocks are short (tens of samples)
-            count = count + 1 if same[i] else 0
-            run[i] = count
-        self.same_count = count
+        idx = np.arange(n)
+        last_break = np.maximum.accumulate(np.where(raw != prev, idx, -1))
+        run = np.where(last_break < 0, self.same_count + idx + 1, idx - last_break)
+        self.same_count = int(run[-1])
         self.last_raw = float(raw[-1])
-        out = np.zeros(raw.size, dtype=np.uint32)
+        out = np.zeros(n, dtype=np.uint32)
         out[run >= self.stuck_samples] = STUCK
         return out

@@ -131,6 +131,17 @@ def fill_channel(
     return ch
 
 
+def channel_values(ch: pb.Channel) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.uint32]]:
+    """(value, dense flag words) of a Channel, without the raw readings."""
+    value = np.array(ch.value, dtype=np.float64)
+    flags = np.zeros(value.size, dtype=np.uint32)
+    if len(ch.flag_index):
+        idx = np.array(ch.flag_index, dtype=np.int64)
+        ok = idx < value.size
+        flags[idx[ok]] = np.array(ch.flag_bits, dtype=np.uint32)[: idx.size][ok]
+    return value, flags
+
+
 def channel_arrays(ch: pb.Channel) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.uint32]]:
     """(raw reading, value, dense flag words) of a Channel as arrays."""
     n = len(ch.value)
@@ -153,6 +164,7 @@ __all__ = [
     "SCHEMA_VERSION",
     "DecodeError",
     "channel_arrays",
+    "channel_values",
     "decode",
     "decode_named",
     "encode",

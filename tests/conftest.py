@@ -23,3 +23,18 @@ def shared_dir() -> Path:
     if not SHARED.is_dir():
         pytest.skip(f"{SHARED} is absent: the shared reference folder sits beside the repository in CI")
     return SHARED
+
+
+def free_port() -> int:
+    """A TCP port on loopback nobody listens on now."""
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@pytest.fixture()
+def endpoint() -> str:
+    """A loopback Zenoh endpoint of this test's own."""
+    return f"tcp/127.0.0.1:{free_port()}"

@@ -37,10 +37,26 @@ def test_too_deep_raises_through_the_raising_calibration(law: ControlLaw) -> Non
     out, st1 = control_step(law, st0, ControlInputs(450.0, 400.0, "depth", True, True, False, dt_s=0.01))
     assert out.correcting
     a = alpha_for_depth_deg(400.0)
-    d_alpha = -(450.0 - 400.0) / 17.49792047 * (2.0 * 0.01)
+    d_alpha = -(450.0 - 400.0) / 17.49792047 * 0.7  # 70 % of the error at once
     assert st1.correction_v == pytest.approx(0.15 * d_alpha)  # raising slope
+    assert st1.correction_deg == pytest.approx(d_alpha)
     out2, st2 = control_step(law, ControlState(), ControlInputs(340.0, 400.0, "depth", True, True, False))
     assert st2.correction_v > 0 and out2.command_v > 5.0 + 0.16 * a  # lowering
+
+
+def test_waits_for_the_linkage_before_correcting_again(law: ControlLaw) -> None:
+    _, s = control_step(law, ControlState(), ControlInputs(450.0, 400.0, "depth", True, True, False, dt_s=0.01))
+    wait = 0.6 + 50 * 0.7 / 31.0  # dead time and travel
+    assert s.wait_s == pytest.approx(wait)
+    steps = 0
+    while True:
+        out, s2 = control_step(law, s, ControlInputs(450.0, 400.0, "depth", True, True, False, dt_s=0.01))
+        steps += 1
+        if out.correcting:
+            break
+        assert s2.correction_v == s.correction_v
+        s = s2
+    assert steps == pytest.approx(wait / 0.01, abs=1)
 
 
 def test_inside_the_band_no_correction(law: ControlLaw) -> None:

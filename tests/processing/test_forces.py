@@ -119,3 +119,13 @@ def test_chain_in_chunks_equals_one_pass(preset) -> None:  # type: ignore[no-unt
     part = evaluate(Channels(*[getattr(ch, f.name)[-17:] for f in dataclasses.fields(ch)]), p)
     assert np.allclose(big.dzf_kn[-17:], part.dzf_kn)
     assert np.allclose(big.slip_rear[-17:], part.slip_rear, equal_nan=True)
+
+
+def test_depth_inputs_equal_the_full_chain(preset) -> None:  # type: ignore[no-untyped-def]
+    from processing.chain import depth_inputs
+
+    ch = _channels(np.random.default_rng(9), 64)
+    p = ModelParams.from_config(preset)
+    d = evaluate(ch, p)
+    iid, pred, aid = depth_inputs(ch.alpha_deg, ch.fah_mm, ch.rah_mm, ch.aid_mm, p)
+    assert np.allclose(iid, d.iid_mm) and np.allclose(pred, d.iid_pred_mm) and np.allclose(aid, d.aid_corr_mm)

@@ -1,0 +1,261 @@
+"""The live loop's nodes on Zenoh: a publisher per sensor chain, the
+controller, and the simulated linkage valve. Each takes a session, so they can
+share one process or run as their own processes on their own sessions."""
+
+from __future__ import annotations
+
+import logging
+import queue
+import threading
+import time
+from collections import Counter
+from collections.abc import Callable
+from typing import Any
+
+import zenoh
+
+import schemas
+from logger import bus
+from logger.messages import block_to_msg, command_to_msg, derived_to_msg, event_to_msg, msg_to_block
+from logger.sources import Source
+from processing.blocks import ChainBlock, ChainCalibrator
+from processing.config import Config
+from processing.controller import CommandOut, ControllerCore, EventOut, Outputs
+from processing.simrig import RawBlock
+from schemas import pb
+
+log = logging.getLogger("tlog")
+
+
+class ChainPublisher:
+    """Calibrates one chain's raw blocks, checks them and publishes them."""
+
+    def __init__(self, session: zenoh.Session, config: Config, tractor: str, chain: str, source: str) -> None:
+        self.chain = chain
+        self.tractor = tractor
+        self.key = bus.chain_key(tractor, chain)
+        self.cal = ChainCalibrator(config, chain, tractor, source) if chain != "gnss" else None
+        self.source = source
+        self.pub = bus.sensor_publisher(session, self.key)
+        self.seq = 0
+        self.messages = 0
+        self.samples = 0
+        self.flagged = 0
+        self.on_block: Callable[[ChainBlock], None] | None = None
+
+    def publish(self, raw: RawBlock) -> ChainBlock:
+        if self.cal is not None:
+            block = self.cal.calibrate(raw.t0_ns, raw.counts, raw.supply_v, raw.excitation_v)
+        else:
+            block = ChainBlock("gnss", self.seq, raw.t0_ns, raw.period_ns, 1, self.source, self.tractor, gnss=raw.gnss)
+            self.seq += 1
+        self.pub.put(schemas.encode(block_to_msg(block)))
+        self.messages += 1
+        self.samples += block.n
+        self.flagged += sum(int((c.flags != 0).sum()) for c in block.channels.values())
+        if self.on_block is not None:
+            self.on_block(block)
+        return block
+
+    def close(self) -> None:
+        if self.pub is not None:
+            self.pub.undeclare()
+            self.pub = None  # type: ignore[assignment]
+
+
+class SensorNode:
+    """A source and one publisher per chain, in a thread of its own."""
+
+    def __init__(self, session: zenoh.Session, source: Source, config: Config, tractor: str) -> None:
+        self.source = source
+        self.publishers = {
+            c: ChainPublisher(session, config, tractor, c, getattr(source, "name", "") or "source")
+            for c in config.chains
+        }
+        self.stop = threading.Event()
+        self.error: BaseException | None = None
+        self.finished = threading.Event()
+        self.unknown_chain = Counter[str]()
+        self._thread = threading.Thread(target=self._run, name="tlog-sensors", daemon=True)
+
+    def start(self) -> SensorNode:
+        self._thread.start()
+        return self
+
+    def _run(self) -> None:
+        try:
+            while not self.stop.is_set():
+                try:
+                    blocks = self.source.read(timeout_s=0.2)
+                except EOFError:
+                    break
+                for raw in blocks:
+                    p = self.publishers.get(raw.chain)
+                    if p is None:
+                        self.unknown_chain[raw.chain] += 1
+                        continue
+                    p.publish(raw)
+        except BaseException as exc:  # reported by the owner, never lost
+            self.error = exc
+            log.exception("sensor node stopped")
+        finally:
+            self.finished.set()
+
+    def join(self, timeout: float | None = None) -> None:
+        self._thread.join(timeout)
+
+    def close(self) -> None:
+        if self.stop.is_set() and not self._thread.is_alive():
+            return
+        self.stop.set()
+        if getattr(self.source, "stop", None) is not None:
+            self.source.stop.set()  # type: ignore[attr-defined]
+        self._thread.join(5)
+        for p in self.publishers.values():
+            p.close()
+
+
+class ControllerNode:
+    """Subscribes to the chains, runs the controller core, publishes the valve
+    command, derived state and events. A malformed payload is counted, reported
+    as an event and changes nothing."""
+
+    def __init__(self, session: zenoh.Session, config: Config, tractor: str, queue_size: int = 10_000) -> None:
+        self.core = ControllerCore(config, tractor)
+        self.core.on_command = self._send_command
+        self.tractor = tractor
+        self.valve_pub = bus.control_publisher(session, bus.valve_key(tractor))
+        self.derived_pub = bus.data_publisher(session, bus.derived_key(tractor))
+        self.event_pub = bus.data_publisher(session, bus.event_key(tractor, "controller"))
+        self.rejected = Counter[str]()
+        self.overflow = 0
+        self.seq = Counter[str]()
+        self.events: list[EventOut] = []
+        self.last_derived: pb.DerivedState | None = None
+        self._q: queue.Queue[tuple[str, bytes] | None] = queue.Queue(maxsize=queue_size)
+        self._lock = threading.Lock()
+        self._closed = False
+        self._subs = [
+            session.declare_subscriber(bus.chain_key(tractor, c), self._callback(c)) for c in schemas.CHAIN_TYPES
+        ]
+        self._subs.append(session.declare_subscriber(bus.request_key(tractor), self._on_request))
+        self.inline = True  # process in the Zenoh callback (lowest latency); queue otherwise
+
+    def _callback(self, chain: str) -> Callable[[zenoh.Sample], None]:
+        def cb(sample: zenoh.Sample) -> None:
+            payload = sample.payload.to_bytes()
+            if self.inline:
+                self.handle(chain, payload, str(sample.key_expr))
+            else:
+                try:
+                    self._q.put_nowait((chain, payload))
+                except queue.Full:
+                    self.overflow += 1
+
+        return cb
+
+    def handle(self, chain: str, payload: bytes, key: str = "") -> Outputs:
+        """Decode and feed one chain payload; publish what it produced."""
+        if self._closed:
+            return Outputs()
+        try:
+            block = msg_to_block(chain, schemas.decode(schemas.CHAIN_TYPES[chain], payload), with_raw=False)
+        except schemas.DecodeError as exc:
+            return self._reject(key or bus.chain_key(self.tractor, chain), str(exc))
+        with self._lock:
+            out = self.core.feed(block)
+            self._publish(out)
+        return out
+
+    def _reject(self, key: str, why: str) -> Outputs:
+        with self._lock:
+            self.rejected[key] += 1
+            ev = EventOut(
+                self.core.last_command.t_ns if self.core.last_command else 0, "rejected_input", channel=key, text=why
+            )
+            out = Outputs(events=[ev])
+            self._publish(out)
+        log.warning("rejected payload on %s: %s", key, why)
+        return out
+
+    def _on_request(self, sample: zenoh.Sample) -> None:
+        key = str(sample.key_expr)
+        try:
+            req = schemas.decode(pb.ControlRequest, sample.payload.to_bytes())
+        except schemas.DecodeError as exc:
+            self._reject(key, str(exc))
+            return
+        with self._lock:
+            t = self.core.last_command.t_ns if self.core.last_command else 0
+            evs = self.core.request(
+                t,
+                req.work_mode if req.HasField("work_mode") else None,
+                req.set_depth_mm if req.HasField("set_depth_mm") else None,
+                req.enabled if req.HasField("enabled") else None,
+                req.origin,
+            )
+            self._publish(Outputs(events=evs))
+
+    def _send_command(self, c: CommandOut) -> None:
+        """Publish a valve command the moment the law makes it."""
+        if self._closed:
+            return
+        self.valve_pub.put(schemas.encode(command_to_msg(c, self.tractor, self.seq["valve"])))
+        self.seq["valve"] += 1
+
+    def _publish(self, out: Outputs) -> None:
+        if self._closed:
+            return
+        for d in out.derived:
+            m = derived_to_msg(d, self.tractor, self.seq["derived"])
+            self.derived_pub.put(schemas.encode(m))
+            self.seq["derived"] += 1
+            self.last_derived = m
+        for e in out.events:
+            self.event_pub.put(schemas.encode(event_to_msg(e, self.tractor, self.seq["event"])))
+            self.seq["event"] += 1
+            self.events.append(e)
+
+    def close(self) -> None:
+        if self._closed:
+            return
+        for s in self._subs:
+            s.undeclare()
+        with self._lock:
+            self._closed = True
+            for p in (self.valve_pub, self.derived_pub, self.event_pub):
+                p.undeclare()
+        self._subs = []
+
+
+class ValveNode:
+    """The simulated linkage valve: applies tlog's commands to the simulator."""
+
+    def __init__(self, session: zenoh.Session, tractor: str, apply: Callable[[float, bool], None]) -> None:
+        self.apply = apply
+        self.received = 0
+        self.rejected = 0
+        self.last: pb.ValveCommand | None = None
+        self.latency_probe: Callable[[pb.ValveCommand, int], None] | None = None
+        self._sub = session.declare_subscriber(bus.valve_key(tractor), self._on)
+
+    def _on(self, sample: zenoh.Sample) -> None:
+        t = time.perf_counter_ns()
+        try:
+            cmd = schemas.decode(pb.ValveCommand, sample.payload.to_bytes())
+        except schemas.DecodeError:
+            self.rejected += 1
+            return
+        self.received += 1
+        self.last = cmd
+        if self.latency_probe is not None:
+            self.latency_probe(cmd, t)
+        self.apply(cmd.command_v, cmd.active)
+
+    def close(self) -> None:
+        self._sub.undeclare()
+
+
+def put_request(session: zenoh.Session, tractor: str, **fields: Any) -> None:
+    """Ask the controller to change work mode, set depth or on/off."""
+    session.put(bus.request_key(tractor), schemas.encode(pb.ControlRequest(**fields)))

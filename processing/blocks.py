@@ -1,0 +1,193 @@
+"""Blocks of samples as the publishers make them and the controller takes them,
+and the per-chain calibrator that turns raw readings into them.
+
+A block holds, per channel, the raw codes (ADC codes or a running pulse
+counter), the scale to the raw reading (volts or pulses), the calibrated value
+and a validity flag word per sample. The calibrator is stateful across blocks
+(pulse rates over a window, stuck and rate checks) and pure: no clock, no I/O.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from processing._num import FloatArray
+from processing.config import CHANNELS, ChainConfig, Config
+from processing.validity import MISSING, ChannelCheck
+
+PULSE_KINDS = frozenset({"encoder", "fuel_meter"})
+IntArray = npt.NDArray[np.int64]
+FlagArray = npt.NDArray[np.uint32]
+
+
+@dataclass
+class ChannelData:
+    """One channel over a block."""
+
+    name: str
+    unit: str
+    raw_unit: str
+    raw_scale: float
+    raw_offset: float
+    counts: IntArray
+    value: FloatArray
+    flags: FlagArray
+
+    @property
+    def raw(self) -> FloatArray:
+        """The raw reading (volts or pulses)."""
+        return self.counts * self.raw_scale + self.raw_offset  # type: ignore[return-value]
+
+
+@dataclass
+class GnssData:
+    """One GNSS fix."""
+
+    time_utc_ns: int = 0
+    lat_deg: float = math.nan
+    lon_deg: float = math.nan
+    alt_m: float = math.nan
+    fix_quality: int = 0
+    satellites: int = 0
+    hdop: float = math.nan
+    speed_m_s: float = math.nan
+    track_deg: float = math.nan
+    flags: int = 0
+    nmea: list[str] = field(default_factory=list)
+
+
+@dataclass
+class ChainBlock:
+    """A block of samples of one chain: sample i at t0_ns + i * period_ns."""
+
+    chain: str
+    seq: int
+    t0_ns: int
+    period_ns: int
+    n: int
+    source: str = ""
+    tractor: str = ""
+    channels: dict[str, ChannelData] = field(default_factory=dict)
+    supply_v: float = math.nan
+    excitation_v: float = math.nan
+    gnss: GnssData | None = None
+
+    @property
+    def t_end_ns(self) -> int:
+        """Time of the last sample."""
+        return self.t0_ns + (self.n - 1) * self.period_ns
+
+    def times_ns(self) -> IntArray:
+        return self.t0_ns + np.arange(self.n, dtype=np.int64) * self.period_ns
+
+
+def volts_to_codes(volts: FloatArray, cc: ChainConfig) -> IntArray:
+    """Volts -> ADC codes of a chain's converter (clamped to its range)."""
+    full = 2**cc.adc_bits - 1
+    return np.clip(np.rint((volts - cc.adc_min_v) / cc.lsb_v), 0, full).astype(np.int64)
+
+
+def chain_channels(config: Config, chain: str) -> list[str]:
+    """The configured channels of a chain, in tlog's order."""
+    return [c for c, ch in CHANNELS.items() if ch == chain and config.has(c)]
+
+
+class ChainCalibrator:
+    """Raw codes -> calibrated, validity-checked blocks for one chain."""
+
+    def __init__(self, config: Config, chain: str, tractor: str = "", source: str = "") -> None:
+        self.config = config
+        self.chain = chain
+        self.tractor = tractor
+        self.source = source
+        self.cc = config.chains[chain]
+        self.channels = chain_channels(config, chain)
+        self.seq = 0
+        self._checks: dict[str, ChannelCheck] = {}
+        self._hist: dict[str, IntArray] = {}
+        self._window = max(1, round(self.cc.window_ms * self.cc.rate_hz / 1000.0))
+        self._next_t0: int | None = None
+        for ch in self.channels:
+            sc = config.sensors[ch]
+            lo, hi = sc.calibration.raw_window()
+            self._checks[ch] = ChannelCheck(sc.valid_min, sc.valid_max, lo, hi, sc.max_rate_per_s, sc.stuck_samples)
+
+    def is_pulse(self, ch: str) -> bool:
+        return self.config.cal(ch).kind in PULSE_KINDS
+
+    def scale(self, ch: str) -> tuple[float, float]:
+        """(raw_scale, raw_offset) of a channel's codes."""
+        if self.is_pulse(ch):
+            return 1.0, 0.0
+        return self.cc.lsb_v, self.cc.adc_min_v
+
+    def calibrate(
+        self,
+        t0_ns: int,
+        counts: dict[str, Any],
+        supply_v: float = math.nan,
+        excitation_v: float = math.nan,
+    ) -> ChainBlock:
+        """One block from raw codes per channel (all of equal length)."""
+        dt_s = self.cc.period_ns / 1e9
+        n = len(next(iter(counts.values()))) if counts else 0
+        block = ChainBlock(
+            self.chain,
+            self.seq,
+            int(t0_ns),
+            self.cc.period_ns,
+            n,
+            self.source,
+            self.tractor,
+            supply_v=supply_v,
+            excitation_v=excitation_v,
+        )
+        self.seq += 1
+        gap = self._next_t0 is not None and t0_ns > self._next_t0 + self.cc.period_ns // 2
+        self._next_t0 = int(t0_ns) + n * self.cc.period_ns
+        for ch in self.channels:
+            if ch not in counts:
+                continue
+            cal = self.config.cal(ch)
+            c = np.asarray(counts[ch], dtype=np.int64)
+            rs, ro = self.scale(ch)
+            if self.is_pulse(ch):
+                value = self._rate(ch, c, dt_s, gap)
+                raw = c.astype(np.float64)
+            else:
+                raw = c * rs + ro  # type: ignore[assignment]
+                if cal.kind == "kmb" and math.isfinite(supply_v):
+                    value = cal.to_eng(raw, supply_v=supply_v)  # type: ignore[call-arg]
+                elif cal.kind == "bridge" and math.isfinite(excitation_v):
+                    value = cal.to_eng(raw, excitation_v=excitation_v)  # type: ignore[call-arg]
+                else:
+                    value = cal.to_eng(raw)
+            flags = self._checks[ch].check(raw if not self.is_pulse(ch) else value, value, dt_s)
+            if gap and n:
+                flags[0] |= MISSING
+            block.channels[ch] = ChannelData(
+                ch, cal.unit, cal.raw_unit, rs, ro, c, np.asarray(value, np.float64), flags
+            )
+        return block
+
+    def _rate(self, ch: str, c: IntArray, dt_s: float, gap: bool) -> FloatArray:
+        """Pulse rate over the window from a running counter."""
+        prev = self._hist.get(ch)
+        if prev is None or gap:
+            prev = np.full(1, c[0] if c.size else 0, dtype=np.int64)
+        hist = np.concatenate((prev, c))
+        w = self._window
+        idx = np.arange(prev.size, hist.size)
+        back = np.maximum(idx - w, 0)
+        span = (idx - back).astype(np.float64)
+        delta = (hist[idx] - hist[back]).astype(np.float64)
+        self._hist[ch] = hist[-w:]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            per_sample = np.where(span > 0, delta / span, 0.0)
+        cal = self.config.cal(ch)
+        return np.asarray(cal.to_eng(per_sample, dt_s=dt_s), dtype=np.float64)  # type: ignore[call-arg]

@@ -1,0 +1,96 @@
+"""The controller core in the closed loop with the simulator (no bus)."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from processing.closedloop import fast_config, run
+from processing.controller import ControllerCore
+from processing.kinematics import alpha_for_depth_deg
+from processing.simulator import Fault, FieldSpec, HitchSpec, SimSpec
+
+
+def _tlog_spec(preset, **kw):  # type: ignore[no-untyped-def]
+    return SimSpec(hitch=HitchSpec("tlog", alpha_for_depth_deg(400.0, preset.fit)), **kw)
+
+
+def test_keeps_depth_inside_the_band(preset) -> None:  # type: ignore[no-untyped-def]
+    spec = _tlog_spec(preset, seed=3, field=FieldSpec(passes=1, length_m=200))
+    depth, active = [], []
+    for step in run(fast_config(preset), spec, True, derived=False):
+        tr = step.truth
+        m = (tr.pass_index >= 0) & (tr.along_m >= 15) & tr.lowered_cmd
+        depth.append(tr.depth_mm[m])
+        active.append(tr.valve_active[m])
+    d = np.concatenate(depth)
+    assert np.concatenate(active).mean() > 0.99  # tlog drove the valve in work
+    assert abs(d.mean() - 400.0) < 8.0
+    assert np.mean(np.abs(d - 400.0) <= 20.0) >= 0.93
+
+
+def _fault_run(preset, kind: str, start: float = 40.0, dur: float = 4.0):  # type: ignore[no-untyped-def]
+    spec = _tlog_spec(preset, seed=4, field=FieldSpec(passes=1, length_m=120), faults=(Fault(kind, start, dur),))  # type: ignore[arg-type]
+    cmds, events = [], []
+    for step in run(fast_config(preset), spec, True, derived=False):
+        cmds += step.outputs.commands
+        events += step.outputs.events
+        if step.truth.t_ns[-1] > (start + dur + 6) * 1e9:
+            break
+    return cmds, events
+
+
+@pytest.mark.parametrize(
+    ("kind", "channel"),
+    [("pin_open", "LLP"), ("pot_stuck", "ELP"), ("depth_wheel_lift", "AID_PLAUSIBILITY")],
+)
+def test_linkage_fault_holds_and_recovers(preset, kind: str, channel: str) -> None:  # type: ignore[no-untyped-def]
+    start, dur = 40.0, 4.0
+    cmds, events = _fault_run(preset, kind, start, dur)
+    raised = [e for e in events if e.kind == "fault_raised" and e.channel == channel]
+    cleared = [e for e in events if e.kind == "fault_cleared" and e.channel == channel]
+    assert raised and cleared, [(e.kind, e.channel) for e in events]
+    t_raise, t_clear = raised[0].t_ns / 1e9, cleared[-1].t_ns / 1e9
+    assert start - 0.1 <= t_raise <= start + 1.0
+    assert start + dur - 0.1 <= t_clear <= start + dur + 2.0
+    # the controller works on blocks (250 ms here): allow one block at each edge
+    during = [c for c in cmds if t_raise + 0.3 < c.t_ns / 1e9 < start + dur]
+    assert during and all(c.holding for c in during)
+    assert len({round(c.command_v, 9) for c in during}) == 1  # the last good command, held
+    after = [c for c in cmds if c.t_ns / 1e9 > t_clear + 0.3]
+    assert after and not any(c.holding for c in after)
+    before = [c for c in cmds if 20 < c.t_ns / 1e9 < start - 0.3]
+    assert before and not any(c.holding for c in before)
+
+
+@pytest.mark.parametrize(("kind", "channel"), [("encoder_dropout", "ENCODERS"), ("gnss_loss", "GNSS")])
+def test_display_fault_is_raised_but_depth_control_goes_on(preset, kind: str, channel: str) -> None:  # type: ignore[no-untyped-def]
+    cmds, events = _fault_run(preset, kind)
+    assert any(e.kind == "fault_raised" and e.channel == channel for e in events)
+    assert any(e.kind == "fault_cleared" and e.channel == channel for e in events)
+    assert not any(c.holding for c in cmds if c.t_ns > 20e9)
+
+
+def test_settings_change_live(preset) -> None:  # type: ignore[no-untyped-def]
+    core = ControllerCore(preset)
+    ev = core.request(5, work_mode="fuel", origin="display")
+    assert [e.kind for e in ev] == ["mode_changed"] and core.work_mode == "fuel"
+    ev = core.request(6, set_depth_mm=300.0, enabled=False)
+    assert [e.kind for e in ev] == ["settings_changed"] and core.set_depth_mm == 300.0 and not core.enabled
+    ev = core.request(7, work_mode="turbo", set_depth_mm=-3.0)
+    assert ev[0].kind == "rejected_input" and "turbo" in ev[0].text
+    assert core.work_mode == "fuel" and core.set_depth_mm == 300.0
+
+
+def test_no_depth_wheel_uses_predicted_depth(preset) -> None:  # type: ignore[no-untyped-def]
+    cfg = replace(preset, sensors={k: v for k, v in preset.sensors.items() if k != "AID"})
+    spec = _tlog_spec(cfg, seed=3, field=FieldSpec(passes=1, length_m=80))
+    d = []
+    for step in run(fast_config(cfg), spec, True, derived=False):
+        tr = step.truth
+        m = (tr.pass_index >= 0) & (tr.along_m >= 15) & tr.lowered_cmd
+        d.append(tr.depth_mm[m])
+    depth = np.concatenate(d)
+    assert abs(depth.mean() - 400.0) < 25.0  # the prediction misses only the surface's own shape

@@ -1,0 +1,136 @@
+"""The simulated tractor: layout, determinism, injected faults, and its
+calibration to the study's field data (Appendix C)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from processing import validity as v
+from processing.blocks import ChainCalibrator
+from processing.closedloop import calibrators, to_block
+from processing.compare import calibrate_dial
+from processing.simrig import SimRig
+from processing.simulator import Fault, FieldSpec, HitchSpec, Route, SimSpec
+
+
+def test_route_layout() -> None:
+    f = FieldSpec(passes=3, length_m=100.0, spacing_m=3.3)
+    r = Route(f)
+    bounds = r.pass_bounds_m()
+    assert len(bounds) == 3
+    assert all(abs((e - s) - 100.0) < 1e-9 for s, e in bounds)
+    x, y, _h, p, along = r.at(np.array([bounds[0][0] + 10, bounds[1][0] + 10, bounds[1][1] + 1]))
+    assert p.tolist() == [0, 1, -1]
+    assert x[0] == pytest.approx(10.0) and y[0] == pytest.approx(0.0)
+    assert x[1] == pytest.approx(90.0) and y[1] == pytest.approx(3.3)  # pass 1 runs west
+    assert along[1] == pytest.approx(10.0)
+
+
+def _raw_run(spec: SimSpec, preset, seconds: float) -> list:  # type: ignore[no-untyped-def]
+    rig = SimRig(preset, spec)
+    out = []
+    while rig.t_ns < seconds * 1e9:
+        _t, raws = rig.advance()
+        out += raws
+    return out
+
+
+def test_same_seed_same_signals(preset) -> None:  # type: ignore[no-untyped-def]
+    spec = SimSpec(seed=5, field=FieldSpec(passes=1, length_m=30))
+    a, b = _raw_run(spec, preset, 2.0), _raw_run(spec, preset, 2.0)
+    c = _raw_run(SimSpec(seed=6, field=FieldSpec(passes=1, length_m=30)), preset, 2.0)
+    assert len(a) == len(b)
+    for x, y in zip(a, b, strict=True):
+        assert x.chain == y.chain and x.t0_ns == y.t0_ns
+        for k in x.counts:
+            assert np.array_equal(x.counts[k], y.counts[k])
+    assert any(
+        not np.array_equal(x.counts["LLP"], z.counts["LLP"])
+        for x, z in zip(a, c, strict=False)
+        if x.chain == "pins" and z.chain == "pins"
+    )
+
+
+def _flags_during(preset, kind: str, channel: str, start: float = 12.0, dur: float = 2.0) -> tuple[int, int]:  # type: ignore[no-untyped-def]
+    spec = SimSpec(
+        seed=2,
+        field=FieldSpec(passes=1, length_m=60),
+        faults=(Fault(kind, start, dur),),  # type: ignore[arg-type]
+        hitch=HitchSpec("position", 11.0),
+    )
+    rig = SimRig(preset, spec)
+    cals = calibrators(preset)
+    gseq = [0]
+    inside = outside = 0
+    while rig.t_ns < (start + dur + 3.0) * 1e9:
+        _t, raws = rig.advance()
+        for r in raws:
+            b = to_block(r, cals, gseq)
+            if channel == "GNSS":
+                bits = b.gnss.flags if b.gnss else 0
+                t = b.t0_ns / 1e9
+                if start <= t < start + dur:
+                    inside |= bits
+                elif t > 5:
+                    outside |= bits
+            elif channel in b.channels:
+                f = b.channels[channel].flags
+                t = b.times_ns() / 1e9
+                inside |= int(np.bitwise_or.reduce(f[(t >= start + 0.6) & (t < start + dur)], initial=0))
+                outside |= int(np.bitwise_or.reduce(f[(t > 5) & ((t < start) | (t > start + dur + 0.1))], initial=0))
+    return inside, outside
+
+
+@pytest.mark.parametrize(
+    ("kind", "channel", "bit"),
+    [
+        ("pin_open", "LLP", v.ELECTRICAL),
+        ("pot_stuck", "ELP", v.STUCK),
+        ("encoder_dropout", "SOG", v.MISSING),
+        ("gnss_loss", "GNSS", v.NOT_AVAILABLE),
+    ],
+)
+def test_injected_faults_are_flagged(preset, kind: str, channel: str, bit: int) -> None:  # type: ignore[no-untyped-def]
+    if kind == "encoder_dropout":
+        # the chain delivers nothing during the dropout; the first block after it says so
+        spec = SimSpec(seed=2, field=FieldSpec(passes=1, length_m=60), faults=(Fault(kind, 12.0, 2.0),))
+        rig = SimRig(preset, spec)
+        cal = ChainCalibrator(preset, "encoders")
+        times, flags = [], []
+        while rig.t_ns < 16e9:
+            for r in rig.advance()[1]:
+                if r.chain == "encoders":
+                    b = cal.calibrate(r.t0_ns, r.counts)
+                    times.append(b.t0_ns / 1e9)
+                    flags.append(int(b.channels["SOG"].flags[0]))
+        t = np.array(times)
+        assert not ((t >= 12.0) & (t < 14.0 - 0.01)).any()
+        after = int(np.flatnonzero(t >= 14.0)[0])
+        assert flags[after] & v.MISSING and not any(flags[:after])
+        return
+    inside, outside = _flags_during(preset, kind, channel)
+    assert inside & bit, (kind, inside)
+    assert not outside & bit, (kind, outside)
+
+
+@pytest.fixture(scope="module")
+def draught_400(preset):  # type: ignore[no-untyped-def]
+    return calibrate_dial(preset, SimSpec(seed=1, field=FieldSpec(passes=2)), "draught", 400.0).as_dict()
+
+
+def test_calibrated_to_appendix_c_at_400_mm(draught_400) -> None:  # type: ignore[no-untyped-def]
+    d = draught_400
+    assert abs(d["depth_mean_mm"] - 400.0) <= 5.0  # the dial was set so
+    assert d["draught_mean_kn"] == pytest.approx(36.0, rel=0.15)
+    assert d["draught_std_kn"] == pytest.approx(5.8, rel=0.35)
+
+
+def test_depth_wheel_spread_at_400_mm(draught_400) -> None:  # type: ignore[no-untyped-def]
+    assert draught_400["aid_std_mm"] == pytest.approx(18.0, rel=0.35)
+
+
+def test_calibrated_to_appendix_c_at_200_mm(preset) -> None:  # type: ignore[no-untyped-def]
+    d = calibrate_dial(preset, SimSpec(seed=1, field=FieldSpec(passes=2)), "draught", 200.0).as_dict()
+    assert abs(d["depth_mean_mm"] - 200.0) <= 5.0
+    assert d["draught_mean_kn"] == pytest.approx(8.0, rel=0.25)
