@@ -248,7 +248,7 @@ def sim_compare(
         ("fuel_l_per_ha", "L/ha"),
     ]
     for _k, title in cols:
-        table.add_column(title, justify="left" if _k == "hitch" else "right")
+        table.add_column(title, justify="left" if _k == "hitch" else "right", no_wrap=True)
     for r in rows:
         table.add_row(
             *[
@@ -256,7 +256,7 @@ def sim_compare(
                 for k, _t in cols
             ]
         )
-    Console().print(table)
+    Console(width=max(Console().width, 110)).print(table)
     typer.echo(METHOD)
 
 

@@ -24,6 +24,7 @@ EVENT_KINDS = {
     "rejected_input": pb.REJECTED_INPUT,
 }
 EVENT_NAMES = {v: k for k, v in EVENT_KINDS.items()}
+_NO_COUNTS = np.zeros(0, dtype=np.int64)
 
 
 def block_to_msg(b: ChainBlock) -> Message:
@@ -89,12 +90,13 @@ def msg_to_block(chain: str, m: Message, with_raw: bool = True) -> ChainBlock:
         if not m.HasField(fname):
             continue
         c = getattr(m, fname)
-        _raw, value, flags = schemas.channel_arrays(c)
+        value, flags = schemas.channel_values(c)
         if value.size != b.n:
             raise schemas.DecodeError(f"{chain}.{fname}: {value.size} values for {b.n} samples")
-        b.channels[ch] = ChannelData(
-            ch, c.unit, c.raw_unit, c.raw_scale, c.raw_offset, np.asarray(c.raw_counts, dtype=np.int64), value, flags
-        )
+        counts = np.array(c.raw_counts, dtype=np.int64) if with_raw else _NO_COUNTS
+        if with_raw and counts.size != b.n:
+            raise schemas.DecodeError(f"{chain}.{fname}: {counts.size} raw readings for {b.n} samples")
+        b.channels[ch] = ChannelData(ch, c.unit, c.raw_unit, c.raw_scale, c.raw_offset, counts, value, flags)
     return b
 
 

@@ -22,6 +22,7 @@ linkage because the GNSS lost its fix would be the wrong call.
 from __future__ import annotations
 
 import math
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -41,6 +42,7 @@ IMPLAUSIBLE = 1 << 8
 PLAUSIBLE_MM = 100.0
 CLEAR_NS = 100_000_000  #: a fault clears 100 ms after its last bad sample (the smoothing window flushes)
 STALE_NS = 250_000_000  #: a chain silent this long (beyond its block) is missing
+LIFT_RATE_MM_S = 150.0  #: the predicted depth falling faster than this is a lift, not the soil
 LAW_CHAINS = ("pins", "links", "pots")
 
 
@@ -145,9 +147,10 @@ class ControllerCore:
         self.state = ControlState()
         self.latest: dict[str, ChainBlock] = {}
         self.has_aid = config.has("AID")
-        self._win_d = _Window(self.window)
-        self._win_p = _Window(self.window)
-        self._win_f = _Window(self.ff_window)
+        # windows are whole control steps (the published law: a value every 10 ms)
+        self._win_d = _Window(round(self.window / self.step))
+        self._win_p = _Window(round(self.window / self.step))
+        self._win_f = _Window(round(self.ff_window / self.step))
         self._n_seen = 0
         self._steps = 0
         self.faults: dict[str, _Fault] = {}
@@ -160,6 +163,8 @@ class ControllerCore:
         self.last_depth_mm = math.nan
         self._blk_sog = np.zeros(0)
         self._first_t_ns: int | None = None
+        self._last_pred = math.nan
+        self._last_pred_t = 0
         self._blk_alpha = np.zeros(0)
 
     # settings --------------------------------------------------------------
@@ -456,42 +461,39 @@ class ControllerCore:
         return a.lines()
 
     def _update_lowered(self, t_ns: int, pred_s: float, out: Outputs) -> None:
+        """In work: the predicted depth at half the set depth or more for a
+        second. Out of work at once when it falls below half, or falls faster
+        than a correction ever moves the implement (the operator is lifting):
+        the law must not correct a lift as if the soil had pushed the tine up."""
         sd = self.set_depth_mm
         if not math.isfinite(pred_s):
             return
+        dt = (t_ns - self._last_pred_t) / 1e9 if self._last_pred_t else 0.0
+        rate = (pred_s - self._last_pred) / dt if dt > 0 else 0.0
+        self._last_pred, self._last_pred_t = pred_s, t_ns
+        # over one smoothing step the rate is noisy: judge it over the step against a generous limit
+        lifting = rate < -LIFT_RATE_MM_S
         if not self.lowered:
-            if pred_s >= 0.5 * sd:
+            if pred_s >= 0.5 * sd and not lifting:
                 if self._lowered_since is None:
                     self._lowered_since = t_ns
                 elif t_ns - self._lowered_since >= 1_000_000_000:
                     self.lowered = True
                     self.pass_id += 1
                     self._pass_stats = {}
-                    out.events.append(
-                        EventOut(
-                            t_ns,
-                            "pass_started",
-                            pass_id=self.pass_id,
-                            work_mode=self.work_mode,
-                            set_depth_mm=sd,
-                            enabled=self.enabled,
-                        )
-                    )
+                    # each pass starts from the set depth: no correction carried over the headland
+                    self.state = ControlState(wait_s=self.law.settle_s)
+                    out.events.append(self._pass_event(t_ns, "pass_started"))
             else:
                 self._lowered_since = None
-        elif pred_s < 0.3 * sd:
+        elif pred_s < 0.5 * sd or lifting:
             self.lowered = False
             self._lowered_since = None
-            out.events.append(
-                EventOut(
-                    t_ns,
-                    "pass_ended",
-                    pass_id=self.pass_id,
-                    work_mode=self.work_mode,
-                    set_depth_mm=sd,
-                    enabled=self.enabled,
-                )
-            )
+            out.events.append(self._pass_event(t_ns, "pass_ended"))
+
+    def _pass_event(self, t_ns: int, kind: str) -> EventOut:
+        return EventOut(t_ns, kind, pass_id=self.pass_id, work_mode=self.work_mode, set_depth_mm=self.set_depth_mm,
+                        enabled=self.enabled)
 
 
 def _mean(a: np.ndarray) -> float:
@@ -506,25 +508,46 @@ def _mean(a: np.ndarray) -> float:
 
 
 class _Window:
-    """Moving mean of the finite values over the last ``size`` samples, asked at
-    chosen samples of each block; keeps running sums, so a block costs its own
-    length, not the window's."""
+    """Moving mean of the finite values over the last ``steps`` control steps,
+    taken at the end of each step. Keeps one (sum, count) per step, so a block
+    costs a few operations per step, whatever the window's length."""
 
-    def __init__(self, size: int) -> None:
-        self.size = size
-        self._cs = np.zeros(1)  # cumulative sums of the last `size` samples (and one before)
-        self._cc = np.zeros(1, dtype=np.int64)
+    def __init__(self, steps: int) -> None:
+        self.steps = max(1, steps)
+        self._parts: deque[tuple[float, int]] = deque()
+        self._sum = 0.0
+        self._count = 0
+        self._carry = (0.0, 0)  # the current step's samples from earlier blocks
 
     def push(self, a: np.ndarray, at: np.ndarray) -> list[float]:
-        finite = np.isfinite(a)
-        cs = np.concatenate((self._cs, self._cs[-1] + np.cumsum(np.where(finite, a, 0.0))))
-        cc = np.concatenate((self._cc, self._cc[-1] + np.cumsum(finite)))
-        off = self._cs.size  # index in cs of the block's first sample's cumulative value
-        ends = off + at
-        starts = np.maximum(ends - self.size, 0)
-        cnt = cc[ends] - cc[starts]
-        means = np.full(at.size, np.nan)
-        np.divide(cs[ends] - cs[starts], cnt, out=means, where=cnt > 0)
-        keep = self.size + 1
-        self._cs, self._cc = cs[-keep:], cc[-keep:]
-        return means.tolist()
+        """Add a block; ``at`` are the block indices where steps end."""
+        out: list[float] = []
+        start = 0
+        cs, cc = self._carry
+        for e in at.tolist():
+            seg = a[start : e + 1]
+            tot = float(seg.sum())
+            if math.isfinite(tot):
+                cs, cc = cs + tot, cc + seg.size
+            else:
+                fin = seg[np.isfinite(seg)]
+                cs, cc = cs + float(fin.sum()), cc + fin.size
+            self._parts.append((cs, cc))
+            self._sum += cs
+            self._count += cc
+            if len(self._parts) > self.steps:
+                old_s, old_c = self._parts.popleft()
+                self._sum -= old_s
+                self._count -= old_c
+            out.append(self._sum / self._count if self._count else math.nan)
+            cs, cc = 0.0, 0
+            start = e + 1
+        rest = a[start:]
+        if rest.size:
+            tot = float(rest.sum())
+            if not math.isfinite(tot):
+                rest = rest[np.isfinite(rest)]
+                tot = float(rest.sum())
+            cs, cc = cs + tot, cc + rest.size
+        self._carry = (cs, cc)
+        return out

@@ -133,7 +133,7 @@ def fill_channel(
 
 def channel_values(ch: pb.Channel) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.uint32]]:
     """(value, dense flag words) of a Channel, without the raw readings."""
-    value = np.array(ch.value, dtype=np.float64)
+    value = np.array(list(ch.value), dtype=np.float64)  # list() first: numpy walks upb containers slowly
     flags = np.zeros(value.size, dtype=np.uint32)
     if len(ch.flag_index):
         idx = np.array(ch.flag_index, dtype=np.int64)

@@ -6,6 +6,8 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 from processing.closedloop import fast_config, run
 from processing.controller import ControllerCore
@@ -94,3 +96,25 @@ def test_no_depth_wheel_uses_predicted_depth(preset) -> None:  # type: ignore[no
         d.append(tr.depth_mm[m])
     depth = np.concatenate(d)
     assert abs(depth.mean() - 400.0) < 25.0  # the prediction misses only the surface's own shape
+
+
+@given(
+    values=st.lists(st.floats(-1e3, 1e3), min_size=30, max_size=200),
+    block=st.integers(1, 37),
+    steps=st.integers(1, 8),
+)
+def test_smoothing_window_is_the_mean_of_the_last_whole_steps(values: list[float], block: int, steps: int) -> None:
+    from processing.controller import _Window
+
+    step = 5
+    w = _Window(steps)
+    a = np.array(values)
+    got, want = [], []
+    for lo in range(0, a.size, block):
+        chunk = a[lo : lo + block]
+        ends = np.array([i for i in range(chunk.size) if (lo + i + 1) % step == 0], dtype=np.int64)
+        got += w.push(chunk, ends)
+        for e in ends.tolist():
+            g = lo + e + 1
+            want.append(float(a[max(0, g - steps * step) : g].mean()))
+    assert got == pytest.approx(want, rel=1e-9, abs=1e-6)
