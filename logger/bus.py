@@ -79,29 +79,27 @@ def all_keys(tractor: str) -> str:
     return f"tlog/{tractor}/**"
 
 
-def sensor_publisher(session: zenoh.Session, key: str) -> zenoh.Publisher:
+def _publisher(session: zenoh.Session, key: str, priority: zenoh.Priority, express: bool = False) -> zenoh.Publisher:
+    # reliable and blocking on every key: a congested link slows the publisher, it never drops silently
     return session.declare_publisher(
         key,
         congestion_control=zenoh.CongestionControl.BLOCK,
         reliability=zenoh.Reliability.RELIABLE,
-        priority=zenoh.Priority.DATA_HIGH,
+        priority=priority,
+        express=express,
     )
+
+
+def sensor_publisher(session: zenoh.Session, key: str) -> zenoh.Publisher:
+    """A sensor chain's publisher (data high priority)."""
+    return _publisher(session, key, zenoh.Priority.DATA_HIGH)
 
 
 def control_publisher(session: zenoh.Session, key: str) -> zenoh.Publisher:
-    return session.declare_publisher(
-        key,
-        congestion_control=zenoh.CongestionControl.BLOCK,
-        reliability=zenoh.Reliability.RELIABLE,
-        priority=zenoh.Priority.REAL_TIME,
-        express=True,
-    )
+    """The valve command's publisher (real time, express: no batching)."""
+    return _publisher(session, key, zenoh.Priority.REAL_TIME, express=True)
 
 
 def data_publisher(session: zenoh.Session, key: str) -> zenoh.Publisher:
-    return session.declare_publisher(
-        key,
-        congestion_control=zenoh.CongestionControl.BLOCK,
-        reliability=zenoh.Reliability.RELIABLE,
-        priority=zenoh.Priority.DATA,
-    )
+    """Derived state and events."""
+    return _publisher(session, key, zenoh.Priority.DATA)

@@ -5,7 +5,6 @@ share one process or run as their own processes on their own sessions."""
 from __future__ import annotations
 
 import logging
-import queue
 import threading
 import time
 from collections import Counter
@@ -120,7 +119,7 @@ class ControllerNode:
     command, derived state and events. A malformed payload is counted, reported
     as an event and changes nothing."""
 
-    def __init__(self, session: zenoh.Session, config: Config, tractor: str, queue_size: int = 10_000) -> None:
+    def __init__(self, session: zenoh.Session, config: Config, tractor: str) -> None:
         self.core = ControllerCore(config, tractor)
         self.core.on_command = self._send_command
         self.tractor = tractor
@@ -128,29 +127,20 @@ class ControllerNode:
         self.derived_pub = bus.data_publisher(session, bus.derived_key(tractor))
         self.event_pub = bus.data_publisher(session, bus.event_key(tractor, "controller"))
         self.rejected = Counter[str]()
-        self.overflow = 0
         self.seq = Counter[str]()
         self.events: list[EventOut] = []
         self.last_derived: pb.DerivedState | None = None
-        self._q: queue.Queue[tuple[str, bytes] | None] = queue.Queue(maxsize=queue_size)
         self._lock = threading.Lock()
         self._closed = False
         self._subs = [
             session.declare_subscriber(bus.chain_key(tractor, c), self._callback(c)) for c in schemas.CHAIN_TYPES
         ]
         self._subs.append(session.declare_subscriber(bus.request_key(tractor), self._on_request))
-        self.inline = True  # process in the Zenoh callback (lowest latency); queue otherwise
 
     def _callback(self, chain: str) -> Callable[[zenoh.Sample], None]:
         def cb(sample: zenoh.Sample) -> None:
-            payload = sample.payload.to_bytes()
-            if self.inline:
-                self.handle(chain, payload, str(sample.key_expr))
-            else:
-                try:
-                    self._q.put_nowait((chain, payload))
-                except queue.Full:
-                    self.overflow += 1
+            # processed in Zenoh's callback thread, in arrival order: the lowest latency to the command
+            self.handle(chain, sample.payload.to_bytes(), str(sample.key_expr))
 
         return cb
 

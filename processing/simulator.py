@@ -408,10 +408,8 @@ class TractorSim:
         self._valve: list[tuple[int, int, float]] = []
         self._valve_last: float | None = None
         self._valve_target = math.nan
-        self._fuel_slip = 0.0
         self.width_m = imp.width_m
         self.finished = False
-        self._v_t_work = spec.field.work_speed_m_s / (1.0 - 0.12)
 
     # commands ------------------------------------------------------------
 
