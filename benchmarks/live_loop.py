@@ -7,9 +7,9 @@ Figures:
   control chain) published here -> the valve command it produced, received
   here, with the controller in a process of its own (`tlog node controller`).
   Over >= 10,000 commands (2,000 with --quick), one block at a time (publish,
-  wait for its command), so the figure is latency, not queueing.
+  wait for its command, pause 3 ms), so the figure is latency, not queueing.
 - bare_rtt_p50_us / bare_rtt_p99_us: a bare Zenoh round trip to an echo in
-  another process, in the same run. Target: latency p99 <= 1 ms and within 2x
+  another process, in the same run, paced the same way. Target: latency p99 <= 1 ms and within 2x
   of the bare round trip (latency_p99_over_rtt_p99).
 - controller_cpu_share_pct: the controller process's CPU time over wall time
   while every chain is published at its real rate (1 kHz chains in 10 ms
@@ -45,6 +45,8 @@ from processing.simulator import FieldSpec, HitchSpec, SimSpec
 from schemas import pb
 
 TRACTOR = "bench"
+#: pause between round trips, the same for the bare round trip and the control path: both wake from idle
+GAP_S = 0.003
 TLOG = Path(sys.prefix) / "bin" / "tlog"
 
 ECHO = """
@@ -131,6 +133,7 @@ def bare_rtt(endpoint: str, n: int) -> list[float]:
             out.append((box["t"] - t) / 1000)
         elif not out:
             break  # the echo is not answering at all
+        time.sleep(GAP_S)
     sub.undeclare()
     ping.undeclare()
     listen.close()
@@ -166,7 +169,7 @@ def latency(endpoint: str, data: list[tuple[str, bytes, int]], n: int) -> list[f
         pub.put(payload)
         if got.wait(1.0):
             lat.append((box["t"] - t0) / 1000)
-        time.sleep(0.0005)
+        time.sleep(GAP_S)
     sub.undeclare()
     pub.undeclare()
     s.close()
