@@ -163,6 +163,11 @@ class ControllerCore:
         self.last_depth_mm = math.nan
         self._blk_sog = np.zeros(0)
         self._first_t_ns: int | None = None
+        #: (chain, fault name, ns of silence beyond which it is missing)
+        self._stale_limits = [
+            (c, c.upper(), max(3 * cc.block_samples * cc.period_ns, STALE_NS) + cc.block_samples * cc.period_ns)
+            for c, cc in ((c, config.chains[c]) for c in ("pins", "links", "encoders", "fuel"))
+        ]
         self._last_pred = math.nan
         self._last_pred_t = 0
         self._blk_alpha = np.zeros(0)
@@ -230,15 +235,16 @@ class ControllerCore:
 
     def _chain_flags(self, block: ChainBlock, out: Outputs) -> None:
         # what this block shows of each input: its newest sample time
-        names = [*block.channels, block.chain.upper(), block.chain.upper() + "_SEQ"]
-        if block.chain == "gnss":
-            names.append("GNSS")
-        if block.chain == "pots":
-            names.append("AID_PLAUSIBILITY")
-        for name in names:
-            f = self.faults.get(name)
-            if f is not None and f.bits:
-                f.seen_ns = max(f.seen_ns, block.t_end_ns)
+        if any(f.bits for f in self.faults.values()):
+            names = [*block.channels, block.chain.upper(), block.chain.upper() + "_SEQ"]
+            if block.chain == "gnss":
+                names.append("GNSS")
+            if block.chain == "pots":
+                names.append("AID_PLAUSIBILITY")
+            for name in names:
+                f = self.faults.get(name)
+                if f is not None and f.bits:
+                    f.seen_ns = max(f.seen_ns, block.t_end_ns)
         for name, ch in block.channels.items():
             if ch.flags.size and ch.flags.any():
                 idx = np.flatnonzero(ch.flags)
@@ -301,13 +307,10 @@ class ControllerCore:
         return {n: (b.channels[n].value[idx] if n in b.channels else np.full(t.size, np.nan)) for n in names}
 
     def _stale(self, out: Outputs, t_ns: int) -> None:
-        for chain in ("pins", "links", "encoders", "fuel"):
-            cc = self.config.chains[chain]
-            limit = max(3 * cc.block_samples * cc.period_ns, STALE_NS) + cc.block_samples * cc.period_ns
+        if self._first_t_ns is None:
+            self._first_t_ns = t_ns
+        for chain, name, limit in self._stale_limits:
             b = self.latest.get(chain)
-            name = chain.upper()
-            if self._first_t_ns is None:
-                self._first_t_ns = t_ns
             if b is None and t_ns - self._first_t_ns <= limit:
                 continue  # starting up: the chain has had no time to deliver yet
             if b is None or t_ns - b.t_end_ns > limit:
