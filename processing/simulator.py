@@ -87,7 +87,7 @@ class SoilSpec:
 
     draught_400_kn: float = 36.0
     smooth_std: float = 0.045
-    patches: int = 4
+    patches_per_ha: float = 5.0
     patch_gain: float = 0.2
     patch_radius_m: float = 8.0
     fast_std: float = 0.14
@@ -267,7 +267,8 @@ class FieldModel:
         # the std of a sum of n modes with these amplitudes is amp
         self._soil = modes(12, 30.0, 150.0, soil.smooth_std)
         w, h = f.length_m, f.passes * f.spacing_m
-        n = soil.patches
+        # compacted patches by area, so that a small test field is not all patch
+        n = max(1, round(w * h / 10_000.0 * soil.patches_per_ha)) if soil.patches_per_ha > 0 else 0
         self.patches = (
             np.column_stack((rng.uniform(0.1 * w, 0.9 * w, n), rng.uniform(0.0, max(h - f.spacing_m, 1.0), n)))
             if n

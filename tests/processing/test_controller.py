@@ -20,7 +20,7 @@ def _tlog_spec(preset, **kw):  # type: ignore[no-untyped-def]
 
 
 def test_keeps_depth_inside_the_band(preset) -> None:  # type: ignore[no-untyped-def]
-    spec = _tlog_spec(preset, seed=3, field=FieldSpec(passes=1, length_m=200))
+    spec = _tlog_spec(preset, seed=3, field=FieldSpec(passes=2, length_m=200))
     depth, active = [], []
     for step in run(fast_config(preset), spec, True, derived=False):
         tr = step.truth
@@ -30,7 +30,7 @@ def test_keeps_depth_inside_the_band(preset) -> None:  # type: ignore[no-untyped
     d = np.concatenate(depth)
     assert np.concatenate(active).mean() > 0.99  # tlog drove the valve in work
     assert abs(d.mean() - 400.0) < 8.0
-    assert np.mean(np.abs(d - 400.0) <= 20.0) >= 0.93
+    assert np.mean(np.abs(d - 400.0) <= 20.0) >= 0.92  # two passes, one of them through a compacted patch
 
 
 def _fault_run(preset, kind: str, start: float = 40.0, dur: float = 4.0):  # type: ignore[no-untyped-def]
