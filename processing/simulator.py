@@ -42,7 +42,7 @@ import math
 from bisect import insort
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
@@ -354,10 +354,8 @@ class Truth:
 
 
 def _lowpass(u: FloatArray, y_prev: float, a: float) -> FloatArray:
-    """y_k = a y_{k-1} + (1 - a) u_k over an array, vectorised (short arrays)."""
-    n = u.size
-    p = a ** np.arange(1, n + 1)
-    return p * (y_prev + (1.0 - a) * np.cumsum(u / p))
+    """y_k = a y_{k-1} + (1 - a) u_k over an array: a first-order lag."""
+    return _ar1((1.0 - a) * u, y_prev, a)
 
 
 def _ar1(e: FloatArray, y_prev: float, a: float) -> FloatArray:
@@ -467,7 +465,7 @@ class TractorSim:
         v_t = v_target / (1.0 - 0.12) if in_pass_now else v_target / (1.0 - slip_r_prev)
         v_g_scalar = v_t * (1.0 - slip_r_prev)
         dist = self.dist_m + v_g_scalar * DT_S * np.arange(1, n + 1)
-        x, y, hd, pidx, along = self.route.at(dist)  # type: ignore[arg-type]
+        x, y, hd, pidx, along = self.route.at(dist)
         lowered = pidx >= 0
         for pi_, at_m, length in f.obstacles:
             lowered &= ~((pidx == pi_) & (along >= at_m) & (along < at_m + length))
@@ -594,8 +592,7 @@ class TractorSim:
         # --- traction and fuel
         w_tot = t.front_static_load_kn + t.rear_static_load_kn + fy
         f_rr = soil.rolling_resistance * w_tot
-        mu = (fx + f_rr) / w_tot
-        slip_r = 0.02 + 0.28 * mu
+        slip_r = self._slip_from(fx, fy)
         slip_f = slip_r - 0.015
         v_g = v_t * (1.0 - slip_r)
         r_f = t.front_static_radius_mm - dzf / k_f
@@ -673,7 +670,8 @@ class TractorSim:
             valve_active=active_arr,
         )
 
-    def _slip_from(self, fx: float, fy: float) -> float:
+    def _slip_from(self, fx: Any, fy: Any) -> Any:
+        """Rear-wheel slip from the pull-to-weight ratio (floats or arrays)."""
         t = self.config.tractor
         w = t.front_static_load_kn + t.rear_static_load_kn + fy
         return 0.02 + 0.28 * (fx + self.spec.soil.rolling_resistance * w) / w
