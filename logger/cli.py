@@ -298,3 +298,6 @@ def node_controller(
 def run() -> None:
     """Console-script entry point."""
     app()
+
+
+from logger import cli_record  # noqa: E402,F401  (registers record, info, recover, node recorder)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import threading
 import time
+from collections.abc import Callable
 from typing import Protocol
 
 
@@ -51,4 +52,34 @@ class ManualClock:
         if stop is not None and stop.is_set():
             return False
         self.t_ns = max(self.t_ns, t_ns)
+        return True
+
+
+class UtcClock:
+    """Wall-clock UTC, ns since the Unix epoch: a recording's receipt times."""
+
+    def now_ns(self) -> int:
+        return time.time_ns()
+
+    def sleep_until_ns(self, t_ns: int, stop: threading.Event | None = None) -> bool:
+        return WallClock().sleep_until_ns(time.monotonic_ns() + (t_ns - time.time_ns()), stop)
+
+
+class FollowClock:
+    """``origin_ns`` plus another time source's current ns (the simulator's
+    time, as it advances): a recording of simulated work in simulated time."""
+
+    def __init__(self, origin_ns: int, source_ns: Callable[[], int]) -> None:
+        self.origin_ns = origin_ns
+        self.source_ns = source_ns
+
+    def now_ns(self) -> int:
+        return self.origin_ns + self.source_ns()
+
+    def sleep_until_ns(self, t_ns: int, stop: threading.Event | None = None) -> bool:
+        while self.now_ns() < t_ns:
+            if stop is not None and stop.wait(0.001):
+                return False
+            if stop is None:
+                time.sleep(0.001)
         return True

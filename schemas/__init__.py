@@ -124,8 +124,8 @@ def fill_channel(
     ch.value.extend(np.asarray(value, dtype=np.float32).tolist())
     if flags is not None:
         f = np.asarray(flags, dtype=np.uint32)
-        idx = np.flatnonzero(f)
-        if idx.size:
+        if f.any():  # most blocks have no flagged sample
+            idx = np.flatnonzero(f)
             ch.flag_index.extend(idx.tolist())
             ch.flag_bits.extend(f[idx].tolist())
     return ch

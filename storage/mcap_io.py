@@ -1,82 +1,418 @@
-"""MCAP files of tlog messages: a writer that embeds the schemas and the
-configuration, and a reader that decodes with only what the file carries."""
+"""MCAP files of tlog messages: a fast chunked writer that embeds the schemas
+and bounds what is only in memory, and readers that decode with only what the
+file carries.
+
+Why tlog writes its own chunks instead of calling ``mcap.writer.Writer``:
+that writer builds each message record through a dataclass and a byte
+builder (about 10 µs a message here), which alone would cap the recorder
+below its 100,000 msg/s target. This writer packs each message record with one
+precompiled ``struct`` call into the open chunk and writes every other record
+(header, schemas, channels, chunk, indexes, summary, footer) with the
+``mcap`` package's own record classes, so the file is the format the ``mcap``
+reader checks. The tests read every file back with that reader.
+
+What is in memory, and for how long: messages go into the open chunk; the
+chunk is compressed (zstd) and written with its message indexes when it
+reaches ``chunk_size`` bytes or when its oldest message is
+``flush_interval_ns`` old (``tick`` checks the latter when no message comes),
+and the file is ``fdatasync``-ed at most every ``flush_interval_ns`` too.
+(Compressing in a thread of its own was tried: on two cores the GIL hand-overs
+cost more than the compression they moved.) With the default half second each, a message
+received more than a second ago is on the disk, in a complete chunk with its
+CRC, which ``recover`` keeps.
+"""
 
 from __future__ import annotations
 
 import os
-from collections.abc import Iterator
+import struct
+import zlib
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from types import TracebackType
-from typing import IO, Any
+from typing import IO, Any, Protocol
 
+import zstandard
+from mcap.data_stream import RecordBuilder
+from mcap.opcode import Opcode
 from mcap.reader import make_reader
-from mcap.writer import CompressionType, Writer
+from mcap.records import (
+    Attachment,
+    AttachmentIndex,
+    Channel,
+    ChunkIndex,
+    DataEnd,
+    Footer,
+    Header,
+    Metadata,
+    MetadataIndex,
+    Schema,
+    Statistics,
+    SummaryOffset,
+)
 
 import schemas
 
 PROFILE = "tlog"
+MAGIC = b"\x89MCAP0\r\n"
 CONFIG_ATTACHMENT = "tlog-config.toml"
+CONFIG_JSON_ATTACHMENT = "tlog-config.json"
+#: metadata record names tlog writes
+META_RECORDING = "tlog.recording"
+META_ACCOUNTING = "tlog.accounting"
+
+_MSG = struct.Struct("<BQHIQQ")  # opcode, record length, channel id, sequence, log time, publish time
+_MSG_OVERHEAD = _MSG.size  # 31 bytes before the payload
+_CHUNK_HEAD = struct.Struct("<BQQQQI")  # opcode, length, start, end, uncompressed size, crc
+
+
+class MessageSink(Protocol):
+    """Where the recorder puts messages (one file, or a series of split files)."""
+
+    def write(
+        self, topic: str, type_name: str, data: bytes, log_time_ns: int, publish_time_ns: int, sequence: int = 0
+    ) -> None: ...
+
+    def tick(self, now_ns: int) -> None:
+        """Called when no message came for a while: flush what is too old."""
+        ...
+
+    def close(self) -> None: ...
+
+
+@dataclass
+class _ChannelInfo:
+    cid: int
+    topic: str
+    type_name: str
+    count: int = 0
+
+
+class _File:
+    """The output file and its write offset."""
+
+    def __init__(self, fh: IO[bytes]) -> None:
+        self.fh = fh
+        self.offset = 0
+
+    def write(self, data: bytes) -> None:
+        self.fh.write(data)
+        self.offset += len(data)
 
 
 class McapWriter:
     """Writes tlog messages to one MCAP file; a context manager that always
-    finishes the file (summary and footer), even when the body raises."""
+    finishes the file (summary and footer), even when the body raises.
+
+    ``after_chunk(bytes_on_disk)`` runs after every chunk written (the
+    recorder's free-space guard; in the file thread); ``fsync`` makes each
+    flush durable. A write error (a full disk) is raised by the next call."""
 
     def __init__(
         self,
         path: str | os.PathLike[str],
         chunk_size: int = 1 << 20,
-        compression: CompressionType = CompressionType.ZSTD,
+        flush_interval_ns: int = 500_000_000,
+        compression: str = "zstd",
+        level: int = 3,
+        fsync: bool = True,
         library: str = "tlog",
+        after_chunk: Callable[[int], None] | None = None,
     ) -> None:
+        if compression not in ("zstd", ""):
+            raise ValueError(f"compression {compression!r}: use 'zstd' or ''")
         self.path = os.fspath(path)
+        self.chunk_size = chunk_size
+        self.flush_interval_ns = flush_interval_ns
+        self.compression = compression
+        self.fsync = fsync
+        self.after_chunk = after_chunk
+        self._zstd = zstandard.ZstdCompressor(level=level) if compression == "zstd" else None
         self._fh: IO[bytes] = open(self.path, "wb")  # noqa: SIM115 - closed in close()
-        self._w = Writer(self._fh, chunk_size=chunk_size, compression=compression)
-        self._w.start(profile=PROFILE, library=library)
-        self._schema_ids: dict[str, int] = {}
-        self._channel_ids: dict[str, int] = {}
-        self._seq: dict[int, int] = {}
+        self._file = _File(self._fh)
+        self._schemas: dict[str, Schema] = {}
+        self._channels: dict[str, _ChannelInfo] = {}
+        # topic -> (channel id, the open chunk's (log time, offset) pairs, flattened)
+        self._cids: dict[str, tuple[int, list[int]]] = {}
+        self._channel_records: list[Channel] = []
+        self._chunk_indexes: list[ChunkIndex] = []
+        self._attachment_indexes: list[AttachmentIndex] = []
+        self._metadata_indexes: list[MetadataIndex] = []
+        # the open chunk's record bytes
+        self._parts: list[bytes] = []
+        self._chunk_bytes = 0
+        self._chunk_opened_ns = 0
+        self._last_sync_ns: int | None = None
+        self._unsynced = False
         self.messages = 0
+        self.chunks = 0
+        self.start_ns: int | None = None
+        self.end_ns = 0
         self.closed = False
+        self._record(MAGIC)
+        self._record(Header(profile=PROFILE, library=library))
 
-    def channel(self, topic: str, type_name: str, metadata: dict[str, str] | None = None) -> int:
-        """The channel id for a topic (key expression), registering it on first use."""
-        cid = self._channel_ids.get(topic)
-        if cid is not None:
-            return cid
-        sid = self._schema_ids.get(type_name)
-        if sid is None:
-            sid = self._w.register_schema(type_name, schemas.ENCODING, schemas.file_descriptor_set())
-            self._schema_ids[type_name] = sid
-        cid = self._w.register_channel(topic, schemas.ENCODING, sid, metadata or {})
-        self._channel_ids[topic] = cid
+    # -- records ------------------------------------------------------------
+
+    def _record(self, rec: Any, index: Callable[[int, int], None] | None = None) -> None:
+        """Queue one record outside a chunk; ``index(offset, length)`` runs once it is placed."""
+        if isinstance(rec, bytes):
+            data = rec
+        else:
+            rb = RecordBuilder()
+            rec.write(rb)
+            data = rb.end()  # type: ignore[no-untyped-call]
+        f = self._file
+        off = f.offset
+        f.write(data)
+        if index is not None:
+            index(off, len(data))
+
+    def channel(
+        self,
+        topic: str,
+        type_name: str,
+        metadata: dict[str, str] | None = None,
+        schema: tuple[str, bytes] | None = None,
+        message_encoding: str = schemas.ENCODING,
+    ) -> int:
+        """The channel id for a topic (key expression), registering it (and its
+        schema) on first use. Both go to the file before any of its messages.
+        A tlog.v1 type gets tlog's schemas; ``schema`` = (encoding, data) keeps
+        another (a recovered file's own)."""
+        ch = self._channels.get(topic)
+        if ch is not None:
+            return ch.cid
+        sc = self._schemas.get(type_name)
+        if sc is None:
+            if schema is not None:
+                enc, data = schema
+            elif type_name.startswith(schemas.PACKAGE + "."):
+                enc, data = schemas.ENCODING, schemas.file_descriptor_set()
+            else:
+                enc, data = "", b""
+            sc = Schema(id=len(self._schemas) + 1, data=data, encoding=enc, name=type_name)
+            self._schemas[type_name] = sc
+            self._record(sc)
+        cid = len(self._channels) + 1
+        rec = Channel(
+            id=cid,
+            topic=topic,
+            message_encoding=message_encoding,
+            metadata=metadata or {},
+            schema_id=sc.id,
+        )
+        self._channel_records.append(rec)
+        self._channels[topic] = _ChannelInfo(cid, topic, type_name)
+        self._record(rec)
+        self._cids[topic] = (cid, [])
         return cid
 
-    def write(self, topic: str, type_name: str, data: bytes, log_time_ns: int, publish_time_ns: int) -> None:
-        """Write one serialized message: log time = receipt, publish time = sample time."""
-        cid = self.channel(topic, type_name)
-        seq = self._seq.get(cid, 0)
-        self._seq[cid] = seq + 1
-        self._w.add_message(cid, log_time_ns, data, publish_time_ns, seq)
-        self.messages += 1
+    def write(
+        self, topic: str, type_name: str, data: bytes, log_time_ns: int, publish_time_ns: int, sequence: int = 0
+    ) -> None:
+        """Add one serialized message: log time = receipt, publish time = sample time."""
+        ch = self._cids.get(topic)
+        if ch is None:
+            self.channel(topic, type_name)
+            ch = self._cids[topic]
+        cid, idx = ch
+        if not self._parts:
+            self._chunk_opened_ns = log_time_ns
+        idx.append(log_time_ns)
+        idx.append(self._chunk_bytes)
+        self._parts.append(_MSG.pack(5, 22 + len(data), cid, sequence & 0xFFFFFFFF, log_time_ns, publish_time_ns))
+        self._parts.append(data)
+        self._chunk_bytes += _MSG_OVERHEAD + len(data)
+        if self._chunk_bytes >= self.chunk_size or log_time_ns - self._chunk_opened_ns >= self.flush_interval_ns:
+            self.flush(log_time_ns)
+
+    def tick(self, now_ns: int) -> None:
+        """Write the open chunk if its oldest message is ``flush_interval_ns`` old."""
+        if self._parts and now_ns - self._chunk_opened_ns >= self.flush_interval_ns:
+            self.flush(now_ns)
+        elif (
+            self._unsynced and self._last_sync_ns is not None and now_ns - self._last_sync_ns >= self.flush_interval_ns
+        ):
+            self._sync(now_ns)
+
+    @property
+    def messages_in_file(self) -> int:
+        """Messages written or waiting in the open chunk."""
+        return self.messages + len(self._parts) // 2
+
+    @property
+    def bytes_written(self) -> int:
+        """Bytes in the file so far plus the open chunk's (uncompressed)."""
+        return self._file.offset + self._chunk_bytes
+
+    def flush(self, now_ns: int | None = None) -> None:
+        """Compress and write the open chunk and its message indexes; sync the
+        file if the last sync is ``flush_interval_ns`` old."""
+        if self._parts:
+            self._write_chunk()
+        self._unsynced = True
+        t = now_ns if now_ns is not None else self.end_ns
+        if self._last_sync_ns is None or t - self._last_sync_ns >= self.flush_interval_ns:
+            self._sync(t)
+
+    def _sync(self, t: int) -> None:
+        self._fh.flush()
+        if self.fsync:
+            os.fdatasync(self._fh.fileno())
+        self._last_sync_ns = t
+        self._unsynced = False
+
+    def _write_chunk(self) -> None:
+        parts = self._parts
+        self._parts, self._chunk_bytes = [], 0
+        index: dict[int, list[int]] = {}
+        start = end = -1
+        for topic, (cid, lst) in self._cids.items():
+            if not lst:
+                continue
+            index[cid] = lst[:]
+            lst.clear()
+            times = index[cid][0::2]
+            lo, hi = min(times), max(times)
+            start = lo if start < 0 or lo < start else start
+            end = hi if hi > end else end
+            self._channels[topic].count += len(times)
+            self.messages += len(times)
+        if self.start_ns is None or start < self.start_ns:
+            self.start_ns = start
+        if end > self.end_ns:
+            self.end_ns = end
+        self.chunks += 1
+        comp, f = self.compression.encode(), self._file
+        body = b"".join(parts)
+        packed = self._zstd.compress(body) if self._zstd is not None else body
+        length = 8 + 8 + 8 + 4 + 4 + len(comp) + 8 + len(packed)
+        chunk_start = f.offset
+        f.write(
+            _CHUNK_HEAD.pack(Opcode.CHUNK, length, start, end, len(body), zlib.crc32(body))
+            + struct.pack("<I", len(comp))
+            + comp
+            + struct.pack("<Q", len(packed))
+        )
+        f.write(packed)
+        chunk_length = f.offset - chunk_start
+        index_start = f.offset
+        offsets: dict[int, int] = {}
+        for cid, flat in index.items():
+            offsets[cid] = f.offset
+            k = len(flat)  # (log time, offset) pairs, flattened
+            f.write(struct.pack(f"<BQHI{k}Q", Opcode.MESSAGE_INDEX, 6 + 8 * k, cid, 8 * k, *flat))
+        self._chunk_indexes.append(
+            ChunkIndex(
+                message_start_time=start,
+                message_end_time=end,
+                chunk_start_offset=chunk_start,
+                chunk_length=chunk_length,
+                message_index_offsets=offsets,
+                message_index_length=f.offset - index_start,
+                compression=self.compression,
+                compressed_size=len(packed),
+                uncompressed_size=len(body),
+            )
+        )
+        if self.after_chunk is not None:
+            self.after_chunk(f.offset)
 
     def attach(self, name: str, media_type: str, data: bytes, time_ns: int) -> None:
         """Attach a file (the configuration, for one)."""
-        self._w.add_attachment(time_ns, time_ns, name, media_type, data)
+
+        def index(offset: int, length: int) -> None:
+            self._attachment_indexes.append(
+                AttachmentIndex(
+                    offset=offset,
+                    length=length,
+                    log_time=time_ns,
+                    create_time=time_ns,
+                    data_size=len(data),
+                    name=name,
+                    media_type=media_type,
+                )
+            )
+
+        self._record(
+            Attachment(create_time=time_ns, log_time=time_ns, name=name, media_type=media_type, data=data), index
+        )
 
     def metadata(self, name: str, values: dict[str, str]) -> None:
         """Add a metadata record (string to string)."""
-        self._w.add_metadata(name, values)
+
+        def index(offset: int, length: int) -> None:
+            self._metadata_indexes.append(MetadataIndex(offset=offset, length=length, name=name))
+
+        self._record(Metadata(name=name, metadata=dict(values)), index)
 
     def close(self) -> None:
-        """Finish the file: summary, indexes, footer."""
+        """Finish the file: last chunk, summary, indexes, footer; sync it."""
         if self.closed:
             return
         self.closed = True
         try:
-            self._w.finish()  # type: ignore[no-untyped-call]
+            if self._parts:
+                self._write_chunk()
+            self._write_summary()
+            self._fh.flush()
+            if self.fsync:
+                os.fsync(self._fh.fileno())
         finally:
             self._fh.close()
+
+    def _write_summary(self) -> None:
+        """Data end, summary, footer."""
+        f = self._file
+
+        def put(rec: Any) -> None:
+            rb = RecordBuilder()
+            rec.write(rb)
+            f.write(rb.end())  # type: ignore[no-untyped-call]
+
+        put(DataEnd(data_section_crc=0))
+        summary_start = f.offset
+        rb = RecordBuilder()
+        groups: list[SummaryOffset] = []
+
+        def group(opcode: int, records: list[Any]) -> None:
+            start = rb.count
+            for r in records:
+                r.write(rb)
+            if records:
+                groups.append(SummaryOffset(opcode, summary_start + start, rb.count - start))
+
+        group(Opcode.SCHEMA, list(self._schemas.values()))
+        group(Opcode.CHANNEL, self._channel_records)
+        group(
+            Opcode.STATISTICS,
+            [
+                Statistics(
+                    attachment_count=len(self._attachment_indexes),
+                    channel_count=len(self._channels),
+                    channel_message_counts={c.cid: c.count for c in self._channels.values()},
+                    chunk_count=len(self._chunk_indexes),
+                    message_count=self.messages,
+                    message_end_time=self.end_ns,
+                    message_start_time=self.start_ns or 0,
+                    metadata_count=len(self._metadata_indexes),
+                    schema_count=len(self._schemas),
+                )
+            ],
+        )
+        group(Opcode.CHUNK_INDEX, self._chunk_indexes)
+        group(Opcode.ATTACHMENT_INDEX, self._attachment_indexes)
+        group(Opcode.METADATA_INDEX, self._metadata_indexes)
+        offsets_start = summary_start + rb.count
+        for g in groups:
+            g.write(rb)
+        summary = rb.end()  # type: ignore[no-untyped-call]
+        crc = zlib.crc32(summary)
+        crc = zlib.crc32(struct.pack("<BQQQ", Opcode.FOOTER, 8 + 8 + 4, summary_start, offsets_start), crc)
+        f.write(summary)
+        put(Footer(summary_start=summary_start, summary_offset_start=offsets_start, summary_crc=crc))
+        f.write(MAGIC)
 
     def __enter__(self) -> McapWriter:
         return self
@@ -94,15 +430,21 @@ class RecordedMessage:
     log_time_ns: int
     publish_time_ns: int
     data: bytes
+    sequence: int = 0
 
 
 def read_messages(path: str | os.PathLike[str]) -> Iterator[RecordedMessage]:
-    """Every message of a file in log-time order, undecoded."""
+    """Every message of a finished file in log-time order, undecoded."""
     with open(path, "rb") as fh:
         reader = make_reader(fh)
         for schema, channel, message in reader.iter_messages(log_time_order=True):
             yield RecordedMessage(
-                channel.topic, schema.name if schema else "", message.log_time, message.publish_time, message.data
+                channel.topic,
+                schema.name if schema else "",
+                message.log_time,
+                message.publish_time,
+                message.data,
+                message.sequence,
             )
 
 
@@ -124,3 +466,23 @@ def read_attachment(path: str | os.PathLike[str], name: str) -> bytes | None:
             if att.name == name:
                 return bytes(att.data)
     return None
+
+
+def read_metadata(path: str | os.PathLike[str]) -> dict[str, dict[str, str]]:
+    """Every metadata record of a finished file by name (a later one wins)."""
+    out: dict[str, dict[str, str]] = {}
+    with open(path, "rb") as fh:
+        for m in make_reader(fh).iter_metadata():
+            out[m.name] = dict(m.metadata)
+    return out
+
+
+@dataclass
+class WriterOptions:
+    """How each file of a recording is written."""
+
+    chunk_size: int = 1 << 20
+    flush_interval_ns: int = 500_000_000
+    #: zstd level 1: a third less CPU than 3 for 7 % more bytes (benchmarks/recorder.py)
+    level: int = 1
+    fsync: bool = True

@@ -1,0 +1,5 @@
+"""python -m logger: the tlog command."""
+
+from logger.cli import run
+
+run()

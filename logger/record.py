@@ -1,0 +1,156 @@
+"""A recording session: the split MCAP sink with the configuration attached
+to every file, the recorder on Zenoh, and its summary at the end. Used by
+``tlog record`` (with the simulated tractor or hardware sources) and by
+``tlog node recorder`` (the recorder alone, as a process of its own)."""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import time
+import uuid
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import TracebackType
+
+import zenoh
+
+from logger.clock import Clock
+from logger.recorder import KeyCount, Recorder, RecorderNode
+from processing import __version__
+from processing.config import Config, as_plain, preset_text
+from storage.mcap_io import CONFIG_ATTACHMENT, CONFIG_JSON_ATTACHMENT, McapWriter, WriterOptions
+from storage.recording import SplitMcapSink, SplitPolicy, free_bytes
+
+
+@dataclass
+class RecordOptions:
+    out_dir: Path
+    split: SplitPolicy = field(default_factory=SplitPolicy)
+    min_free_bytes: int = 1 << 30
+    writer: WriterOptions = field(default_factory=WriterOptions)
+    field_name: str = ""
+    operator: str = ""
+    capacity: int = 65536
+    prefix: str = ""
+
+
+@dataclass
+class RecordSummary:
+    files: list[Path]
+    counts: dict[str, KeyCount]
+    totals: KeyCount
+    stop_reason: str
+    error: str
+    bytes_on_disk: int
+
+
+def config_toml(config: Config) -> str:
+    """The configuration's TOML as loaded (a preset's text when it came from one)."""
+    if config.text:
+        return config.text
+    if config.source.startswith("preset:"):
+        return preset_text(config.source.split(":", 1)[1])
+    return ""
+
+
+class RecordSession:
+    """Records ``tlog/<tractor>/**`` from ``session`` until stopped."""
+
+    def __init__(
+        self,
+        session: zenoh.Session,
+        config: Config,
+        tractor: str,
+        options: RecordOptions,
+        clock: Clock,
+        source: str,
+        extra: dict[str, str] | None = None,
+    ) -> None:
+        self.config = config
+        self.options = options
+        self.clock = clock
+        self.started_ns = clock.now_ns()
+        meta = {
+            "tractor": config.tractor.name,
+            "tractor_id": tractor,
+            "implement": config.implement.name,
+            "field": options.field_name,
+            "operator": options.operator,
+            "tlog_version": __version__,
+            "start_time_utc": _iso(self.started_ns),
+            "start_ns": str(self.started_ns),
+            "session_id": uuid.uuid4().hex,
+            "config_identity": config.identity(),
+            "config_source": config.source,
+            "source": source,
+            "work_mode": config.control.work_mode,
+            "set_depth_mm": f"{config.control.set_depth_mm:g}",
+            **(extra or {}),
+        }
+        toml_text = config_toml(config).encode()
+        json_text = json.dumps(as_plain(config), indent=1, sort_keys=True).encode()
+
+        def on_open(w: McapWriter, index: int, t_ns: int) -> None:
+            w.attach(CONFIG_ATTACHMENT, "application/toml", toml_text, t_ns)
+            w.attach(CONFIG_JSON_ATTACHMENT, "application/json", json_text, t_ns)
+
+        self.sink = SplitMcapSink(
+            options.out_dir,
+            options.prefix or f"tlog_{tractor}",
+            options.writer,
+            options.split,
+            options.min_free_bytes,
+            on_open=on_open,
+        )
+        self.recorder = Recorder(tractor, self.sink, meta)
+        self.sink.open(self.started_ns)
+        if self.sink.stop_reason is not None:
+            raise RuntimeError(self.sink.stop_reason)
+        self.node = RecorderNode(session, self.recorder, clock, capacity=options.capacity)
+        self._summary: RecordSummary | None = None
+
+    def start(self) -> RecordSession:
+        self.node.start()
+        return self
+
+    @property
+    def stopped(self) -> bool:
+        """The recorder stopped by itself (free space, a write error)."""
+        return self.node.stopped.is_set()
+
+    def free_bytes(self) -> int:
+        return free_bytes(self.options.out_dir)
+
+    def bytes_on_disk(self) -> int:
+        total = 0
+        for p in self.sink.files:
+            with contextlib.suppress(OSError):
+                total += p.stat().st_size
+        return total
+
+    def stop(self) -> RecordSummary:
+        """Let in-flight messages arrive, finish the file, sum up."""
+        if self._summary is None:
+            self.node.stop()
+            rec = self.recorder
+            self._summary = RecordSummary(
+                list(self.sink.files),
+                rec.counts(),
+                rec.totals(),
+                self.node.reason or self.sink.stop_reason or "",
+                rec.error or "",
+                self.bytes_on_disk(),
+            )
+        return self._summary
+
+    def __enter__(self) -> RecordSession:
+        return self.start()
+
+    def __exit__(self, et: type[BaseException] | None, ev: BaseException | None, tb: TracebackType | None) -> None:
+        self.stop()
+
+
+def _iso(t_ns: int) -> str:
+    s, ns = divmod(t_ns, 1_000_000_000)
+    return time.strftime("%Y-%m-%dT%H:%M:%S", time.gmtime(s)) + f".{ns // 1_000_000:03d}Z"

@@ -1,0 +1,164 @@
+"""A recording of the simulated tractor made without the bus: the closed loop
+(simulated chains -> calibrators -> controller -> valve) in simulated time,
+every message encoded as the live nodes encode it and written through the
+recorder, so the file is what ``tlog record`` would have made of the same
+field, only deterministic and as fast as the CPU allows. Benchmarks and tests
+use it for long recordings."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import schemas
+from logger import bus
+from logger.messages import block_to_msg, command_to_msg, derived_to_msg, event_to_msg
+from logger.record import RecordOptions, RecordSummary, config_toml
+from logger.recorder import Recorder
+from processing import __version__
+from processing.blocks import ChainBlock, ChannelData
+from processing.closedloop import fast_config, run
+from processing.config import Config, as_plain
+from processing.simrig import UTC_EPOCH_NS
+from processing.simulator import SimSpec
+from storage.mcap_io import CONFIG_ATTACHMENT, CONFIG_JSON_ATTACHMENT, McapWriter
+from storage.recording import SplitMcapSink
+
+#: receipt after the block's last sample: what the bus adds on loopback, about
+RECEIPT_DELAY_NS = 200_000
+
+
+@dataclass(frozen=True)
+class SimMessage:
+    key: str
+    payload: bytes
+    log_ns: int
+    #: tlog channel samples the message carries (0 for controller outputs)
+    channel_samples: int
+
+
+def _split(b: ChainBlock, k: int, seq: dict[str, int]) -> Iterator[ChainBlock]:
+    """A long block as the publisher's blocks of ``k`` samples, numbered on."""
+    if b.chain == "gnss" or b.n <= k:
+        b.seq = seq.get(b.chain, 0)
+        seq[b.chain] = b.seq + 1
+        yield b
+        return
+    for i in range(0, b.n, k):
+        j = min(b.n, i + k)
+        part = ChainBlock(
+            b.chain,
+            seq.get(b.chain, 0),
+            b.t0_ns + i * b.period_ns,
+            b.period_ns,
+            j - i,
+            b.source,
+            b.tractor,
+            supply_v=b.supply_v,
+            excitation_v=b.excitation_v,
+        )
+        seq[b.chain] = part.seq + 1
+        for name, c in b.channels.items():
+            part.channels[name] = ChannelData(
+                c.name, c.unit, c.raw_unit, c.raw_scale, c.raw_offset, c.counts[i:j], c.value[i:j], c.flags[i:j]
+            )
+        yield part
+
+
+def simulated_messages(config: Config, spec: SimSpec, duration_s: float, tractor: str) -> Iterator[SimMessage]:
+    """Every message of a simulated session, in the order the bus would carry
+    them; log times on the simulator's UTC clock.
+
+    The loop runs on 250-sample blocks (as ``sim compare`` does, 40 times
+    faster than 10-sample ones; see ``processing.closedloop.fast_config``) and
+    the chains' blocks are then cut to the configured block size, so the file
+    carries the messages the publishers would have sent."""
+    seq = {"valve": 0, "derived": 0, "event": 0}
+    chain_seq: dict[str, int] = {}
+    end_ns = int(duration_s * 1e9)
+    vk, dk, ek = bus.valve_key(tractor), bus.derived_key(tractor), bus.event_key(tractor, "controller")
+    fast = fast_config(config)
+    for step in run(fast, spec, use_tlog=True, until=lambda tr: int(tr.t_ns[-1]) >= end_ns - 1_000_000):
+        for big in step.blocks:
+            big.tractor = tractor
+            for b in _split(big, config.chains[big.chain].block_samples, chain_seq):
+                t = UTC_EPOCH_NS + b.t0_ns + b.n * b.period_ns + RECEIPT_DELAY_NS
+                yield SimMessage(
+                    bus.chain_key(tractor, b.chain), schemas.encode(block_to_msg(b)), t, b.n * len(b.channels)
+                )
+        out = step.outputs
+        for c in out.commands:
+            yield SimMessage(
+                vk,
+                schemas.encode(command_to_msg(c, tractor, seq["valve"])),
+                UTC_EPOCH_NS + c.t_ns + RECEIPT_DELAY_NS,
+                0,
+            )
+            seq["valve"] += 1
+        for d in out.derived:
+            yield SimMessage(
+                dk,
+                schemas.encode(derived_to_msg(d, tractor, seq["derived"])),
+                UTC_EPOCH_NS + d.t_ns + RECEIPT_DELAY_NS,
+                0,
+            )
+            seq["derived"] += 1
+        for e in out.events:
+            yield SimMessage(
+                ek, schemas.encode(event_to_msg(e, tractor, seq["event"])), UTC_EPOCH_NS + e.t_ns + RECEIPT_DELAY_NS, 0
+            )
+            seq["event"] += 1
+
+
+def write_simulated_recording(
+    config: Config,
+    spec: SimSpec,
+    duration_s: float,
+    options: RecordOptions,
+    tractor: str = "mf8480",
+    messages: Callable[[SimMessage], None] | None = None,
+) -> RecordSummary:
+    """Record a simulated session through the recorder into ``options.out_dir``."""
+    meta = {
+        "tractor": config.tractor.name,
+        "tractor_id": tractor,
+        "implement": config.implement.name,
+        "field": options.field_name,
+        "operator": options.operator,
+        "tlog_version": __version__,
+        "config_identity": config.identity(),
+        "config_source": config.source,
+        "source": "sim-offline",
+        "sim_seed": str(spec.seed),
+        "work_mode": config.control.work_mode,
+        "set_depth_mm": f"{config.control.set_depth_mm:g}",
+    }
+    toml_text = config_toml(config).encode()
+    import json
+
+    json_text = json.dumps(as_plain(config), indent=1, sort_keys=True).encode()
+
+    def on_open(w: McapWriter, index: int, t_ns: int) -> None:
+        w.attach(CONFIG_ATTACHMENT, "application/toml", toml_text, t_ns)
+        w.attach(CONFIG_JSON_ATTACHMENT, "application/json", json_text, t_ns)
+
+    sink = SplitMcapSink(
+        options.out_dir,
+        options.prefix or f"tlog_{tractor}",
+        options.writer,
+        options.split,
+        options.min_free_bytes,
+        on_open=on_open,
+    )
+    rec = Recorder(tractor, sink, meta)
+    sink.open(UTC_EPOCH_NS)
+    try:
+        for m in simulated_messages(config, spec, duration_s, tractor):
+            rec.ingest(m.key, m.payload, m.log_ns)
+            if messages is not None:
+                messages(m)
+    finally:
+        rec.close()
+    on_disk = sum(p.stat().st_size for p in sink.files if Path(p).exists())
+    return RecordSummary(list(sink.files), rec.counts(), rec.totals(), sink.stop_reason or "", rec.error or "", on_disk)

@@ -1,0 +1,145 @@
+"""`tlog record`, `tlog info` and `tlog recover` through the command line."""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from typer.testing import CliRunner
+
+from logger.cli import app
+from storage.mcap_scan import describe
+
+runner = CliRunner()
+
+
+def test_record_duration_writes_a_finished_file_and_prints_info(tmp_path: Path) -> None:
+    out = tmp_path / "rec"
+    r = runner.invoke(
+        app,
+        [
+            "record",
+            "--out",
+            str(out),
+            "--duration",
+            "6",
+            "--speed",
+            "4",
+            "--passes",
+            "1",
+            "--length",
+            "60",
+            "--no-display",
+            "--log-every",
+            "0.5",
+            "--no-fsync",
+            "--field",
+            "North 7",
+            "--operator",
+            "Ann",
+        ],
+    )
+    assert r.exit_code == 0, r.output
+    files = sorted(out.glob("*.mcap"))
+    assert len(files) == 1
+    i = describe(files[0])
+    assert i.finalised
+    assert abs(i.duration_s - 6.0) < 0.1
+    meta = i.metadata["tlog.recording"]
+    assert meta["field"] == "North 7" and meta["operator"] == "Ann" and meta["source"] == "sim"
+    assert meta["config_identity"] and meta["tlog_version"]
+    assert {a[0] for a in i.attachments} == {"tlog-config.toml", "tlog-config.json"}
+    topics = {c.topic: c for c in i.channels}
+    assert topics["tlog/mf8480/pots/data"].messages == 600 and topics["tlog/mf8480/pots/data"].gaps == 0
+    assert "recorded" in r.output and "finalised" in r.output and "t=" in r.output  # summary, info, log lines
+
+
+def test_sigterm_finishes_the_file(tmp_path: Path) -> None:
+    out = tmp_path / "rec"
+    exe = Path(sys.prefix) / "bin" / "tlog"
+    p = subprocess.Popen(
+        [str(exe), "record", "--out", str(out), "--speed", "2", "--no-display", "--no-fsync"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and p.poll() is None:
+        files = list(out.glob("*.mcap"))
+        if files and files[0].stat().st_size > 200_000:
+            break
+        time.sleep(0.1)
+    p.send_signal(signal.SIGTERM)
+    text, _ = p.communicate(timeout=60)
+    assert p.returncode == 0, text
+    f = sorted(out.glob("*.mcap"))[0]
+    i = describe(f)
+    assert i.finalised and i.messages > 1000, text
+    assert "total" in text and "finalised" in text
+
+
+def test_info_and_recover_commands(tmp_path: Path) -> None:
+    out = tmp_path / "rec"
+    r = runner.invoke(
+        app,
+        [
+            "record",
+            "--out",
+            str(out),
+            "--duration",
+            "3",
+            "--speed",
+            "4",
+            "--passes",
+            "1",
+            "--length",
+            "60",
+            "--no-display",
+            "--no-fsync",
+            "--no-info",
+        ],
+    )
+    assert r.exit_code == 0, r.output
+    f = sorted(out.glob("*.mcap"))[0]
+    r = runner.invoke(app, ["info", str(f), "--format", "json"])
+    assert r.exit_code == 0, r.output
+    d = json.loads(r.output)[0]
+    assert d["finalised"] and d["messages"] > 1000 and abs(d["duration_s"] - 3.0) < 0.1
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(f.read_bytes()[: f.stat().st_size * 2 // 3])
+    r = runner.invoke(app, ["info", str(cut)])
+    assert r.exit_code == 0 and "NOT finalised" in r.output
+    r = runner.invoke(app, ["recover", str(cut)])
+    assert r.exit_code == 0, r.output
+    fixed = tmp_path / "cut.recovered.mcap"
+    assert "kept" in r.output and "lost" in r.output and fixed.exists()
+    assert describe(fixed).finalised
+    junk = tmp_path / "junk.mcap"
+    junk.write_text("hello")
+    r = runner.invoke(app, ["info", str(junk)])
+    assert r.exit_code == 1 and "not an MCAP file" in r.output
+    r = runner.invoke(app, ["recover", str(junk)])
+    assert r.exit_code == 1 and "not an MCAP file" in r.output
+
+
+def test_bad_sizes_and_unknown_sources_are_clear_errors(tmp_path: Path) -> None:
+    r = runner.invoke(app, ["record", "--out", str(tmp_path), "--split-size", "lots"])
+    assert r.exit_code == 2 and "a size such as" in r.output
+    r = runner.invoke(app, ["record", "--out", str(tmp_path), "--source", "nosuch"])
+    assert r.exit_code == 2 and "no source named 'nosuch'" in r.output
+
+
+def test_min_free_above_the_free_space_refuses_with_a_clear_message(tmp_path: Path) -> None:
+    import shutil
+
+    free = shutil.disk_usage(tmp_path).free
+    r = runner.invoke(
+        app,
+        ["record", "--out", str(tmp_path / "r"), "--duration", "2", "--no-display", "--min-free", str(free + 10**12)],
+    )
+    assert r.exit_code == 1
+    assert "below --min-free" in r.output
