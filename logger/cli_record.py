@@ -238,8 +238,9 @@ def _watch(live: Any, rs: Any, stop: threading.Event, console: Console, display:
 
 def _print_summary(console: Console, summary: Any) -> None:
     t = Table(title="recorded", title_justify="left")
-    for col in ("key", "received", "written", "rejected", "gaps", "missing"):
-        t.add_column(col, justify="left" if col == "key" else "right")
+    t.add_column("key", no_wrap=True, min_width=max((len(k) for k in summary.counts), default=3))
+    for col in ("received", "written", "rejected", "gaps", "missing"):
+        t.add_column(col, justify="right")
     for k, c in summary.counts.items():
         t.add_row(k, str(c.received), str(c.written), str(c.rejected), str(c.gaps), str(c.missing))
     tot = summary.totals
@@ -269,12 +270,16 @@ def _print_info(console: Console, path: Path) -> None:
         highlight=False,
     )
     t = Table(show_edge=False, pad_edge=False)
-    for col in ("channel", "schema", "messages", "rate Hz", "gaps", "rejected"):
-        t.add_column(col, justify="left" if col in ("channel", "schema") else "right")
+    width = max((len(c.topic) for c in i.channels), default=7)
+    # the key expression is never cut: it is what a user greps for
+    t.add_column("channel", no_wrap=True, min_width=width)
+    t.add_column("schema", no_wrap=True)  # tlog.v1.* shown without the package
+    for col in ("msgs", "Hz", "gaps", "rejected"):
+        t.add_column(col, justify="right")
     for c in i.channels:
         t.add_row(
             c.topic,
-            c.schema,
+            c.schema.removeprefix("tlog.v1."),
             str(c.messages),
             f"{c.rate_hz:.1f}",
             "?" if c.gaps is None else str(c.gaps),
