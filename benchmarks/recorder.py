@@ -316,6 +316,9 @@ def main() -> None:
         )
         for k, v in mem.items()
     ]
+    import shutil
+
+    shutil.rmtree(work, ignore_errors=True)
     if args.json:
         d = {k: v for k, v, _a, _b in figures}
         d["ingest_steps"] = rows  # type: ignore[assignment]

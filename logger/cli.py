@@ -300,4 +300,6 @@ def run() -> None:
     app()
 
 
-from logger import cli_record  # noqa: E402,F401  (registers record, info, recover, node recorder)
+
+# the commands of these modules register themselves on `app`
+from logger import cli_inputs, cli_record  # noqa: E402,F401

@@ -38,6 +38,8 @@ MESSAGE_TYPES: dict[str, type[Message]] = {
         pb.Event,
         pb.ControlRequest,
         pb.Rejected,
+        pb.CanFrame,
+        pb.J1939Message,
     )
 }
 
@@ -96,6 +98,13 @@ def decode_named(full_name: str, payload: bytes) -> Message:
     if cls is None:
         raise DecodeError(f"unknown message type {full_name!r}")
     return decode(cls, payload)
+
+
+def j1939_dbc_path() -> str:
+    """The DBC of the J1939 parameter groups tlog decodes (``schemas/can/j1939_tractor.dbc``)."""
+    from importlib import resources
+
+    return str(resources.files("schemas") / "can" / "j1939_tractor.dbc")
 
 
 def file_descriptor_set() -> bytes:
@@ -170,5 +179,6 @@ __all__ = [
     "encode",
     "file_descriptor_set",
     "fill_channel",
+    "j1939_dbc_path",
     "pb",
 ]

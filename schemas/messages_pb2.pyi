@@ -295,3 +295,55 @@ class Rejected(_message.Message):
     payload: bytes
     error: str
     def __init__(self, t_ns: _Optional[int] = ..., key: _Optional[str] = ..., payload: _Optional[bytes] = ..., error: _Optional[str] = ...) -> None: ...
+
+class CanFrame(_message.Message):
+    __slots__ = ("t_ns", "can_id", "extended", "data", "priority", "pgn", "source_address", "destination_address", "origin")
+    T_NS_FIELD_NUMBER: _ClassVar[int]
+    CAN_ID_FIELD_NUMBER: _ClassVar[int]
+    EXTENDED_FIELD_NUMBER: _ClassVar[int]
+    DATA_FIELD_NUMBER: _ClassVar[int]
+    PRIORITY_FIELD_NUMBER: _ClassVar[int]
+    PGN_FIELD_NUMBER: _ClassVar[int]
+    SOURCE_ADDRESS_FIELD_NUMBER: _ClassVar[int]
+    DESTINATION_ADDRESS_FIELD_NUMBER: _ClassVar[int]
+    ORIGIN_FIELD_NUMBER: _ClassVar[int]
+    t_ns: int
+    can_id: int
+    extended: bool
+    data: bytes
+    priority: int
+    pgn: int
+    source_address: int
+    destination_address: int
+    origin: str
+    def __init__(self, t_ns: _Optional[int] = ..., can_id: _Optional[int] = ..., extended: _Optional[bool] = ..., data: _Optional[bytes] = ..., priority: _Optional[int] = ..., pgn: _Optional[int] = ..., source_address: _Optional[int] = ..., destination_address: _Optional[int] = ..., origin: _Optional[str] = ...) -> None: ...
+
+class J1939Signal(_message.Message):
+    __slots__ = ("name", "value", "raw", "unit", "flag_bits")
+    NAME_FIELD_NUMBER: _ClassVar[int]
+    VALUE_FIELD_NUMBER: _ClassVar[int]
+    RAW_FIELD_NUMBER: _ClassVar[int]
+    UNIT_FIELD_NUMBER: _ClassVar[int]
+    FLAG_BITS_FIELD_NUMBER: _ClassVar[int]
+    name: str
+    value: float
+    raw: int
+    unit: str
+    flag_bits: int
+    def __init__(self, name: _Optional[str] = ..., value: _Optional[float] = ..., raw: _Optional[int] = ..., unit: _Optional[str] = ..., flag_bits: _Optional[int] = ...) -> None: ...
+
+class J1939Message(_message.Message):
+    __slots__ = ("t_ns", "pgn", "name", "source_address", "priority", "signals")
+    T_NS_FIELD_NUMBER: _ClassVar[int]
+    PGN_FIELD_NUMBER: _ClassVar[int]
+    NAME_FIELD_NUMBER: _ClassVar[int]
+    SOURCE_ADDRESS_FIELD_NUMBER: _ClassVar[int]
+    PRIORITY_FIELD_NUMBER: _ClassVar[int]
+    SIGNALS_FIELD_NUMBER: _ClassVar[int]
+    t_ns: int
+    pgn: int
+    name: str
+    source_address: int
+    priority: int
+    signals: _containers.RepeatedCompositeFieldContainer[J1939Signal]
+    def __init__(self, t_ns: _Optional[int] = ..., pgn: _Optional[int] = ..., name: _Optional[str] = ..., source_address: _Optional[int] = ..., priority: _Optional[int] = ..., signals: _Optional[_Iterable[_Union[J1939Signal, _Mapping]]] = ...) -> None: ...

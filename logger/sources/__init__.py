@@ -20,6 +20,7 @@ from processing.simrig import RawBlock
 #: name -> "module:Class"; hardware modules are imported only when picked
 REGISTRY: dict[str, str] = {
     "sim": "logger.sources.sim:SimSource",
+    "nmea": "logger.sources.nmea:NmeaSerialSource",
 }
 
 
