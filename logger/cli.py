@@ -300,6 +300,5 @@ def run() -> None:
     app()
 
 
-
 # the commands of these modules register themselves on `app`
 from logger import cli_inputs, cli_record  # noqa: E402,F401

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import re
 import signal
@@ -75,7 +76,14 @@ def _writer_options(flush_interval: float, fsync: bool) -> WriterOptions:
 @app.command("record")
 def record(
     out: Annotated[Path, typer.Option(help="Folder for the recording's files.")] = Path("recordings"),
-    source: Annotated[str, typer.Option(help="Where the samples come from (`sim`: the simulated tractor).")] = "sim",
+    source: Annotated[
+        Optional[list[str]],
+        typer.Option(help="Where the samples come from, repeatable (sim, board, nmea, can; `tlog sources`)."),
+    ] = None,
+    source_option: Annotated[
+        Optional[list[str]],
+        typer.Option("--source-option", help="SOURCE.KEY=VALUE for a source (over its [inputs.SOURCE] table)."),
+    ] = None,
     config: Annotated[Optional[Path], typer.Option(help="Tractor configuration (default: preset mf8480).")] = None,
     duration: Annotated[
         Optional[float], typer.Option(help="Seconds to record (recording time; default: until stopped).")
@@ -100,26 +108,22 @@ def record(
     connect: Annotated[Optional[list[str]], typer.Option(help="Zenoh endpoint to connect to.")] = None,
     info: Annotated[bool, typer.Option(help="Print `tlog info` of the files at the end.")] = True,
 ) -> None:
-    """Record every sample into MCAP with the operator display; with no
-    hardware configured, of the simulated tractor (publishers, controller and
-    recorder all started here). Stops cleanly on Ctrl-C, SIGTERM, q or --duration."""
+    """Record every sample into MCAP with the operator display. The sources are
+    --source, else those the configuration has [inputs.NAME] tables for; with no
+    hardware configured, the simulated tractor (publishers, controller, valve
+    and recorder all started here). Stops cleanly on Ctrl-C, SIGTERM, q or --duration."""
     from logger.bus import BusConfig
     from logger.clock import FollowClock
     from logger.live import LiveSim
     from logger.record import RecordOptions, RecordSession
     from processing.simrig import UTC_EPOCH_NS
 
-    if source != "sim":
-        from logger.sources import SourceError, source_class
-
-        try:
-            source_class(source)
-        except SourceError as exc:
-            typer.echo(str(exc), err=True)
-            raise typer.Exit(2) from None
-        typer.echo(f"source {source!r} cannot be recorded by `tlog record` yet: only `sim`", err=True)
-        raise typer.Exit(2)
     cfg = _with_control(_load(config), mode, set_depth)
+    # the sources: --source, else those the configuration has [inputs] for, else the simulated tractor
+    names = source or list(cfg.inputs) or ["sim"]
+    if names != ["sim"] and "sim" in names:
+        typer.echo("the simulated tractor delivers every chain: it cannot be mixed with other sources", err=True)
+        raise typer.Exit(2)
     faults = tuple(_parse_fault(f) for f in (fault or []))
     spec = SimSpec(seed=seed, field=FieldSpec(passes=passes, length_m=length), faults=faults)
     opts = RecordOptions(
@@ -133,6 +137,19 @@ def record(
         field,
         operator,
     )
+    if names != ["sim"]:
+        _record_hardware(
+            cfg,
+            names,
+            _source_options(source_option or []),
+            opts,
+            duration,
+            no_display,
+            log_every,
+            BusConfig(tuple(listen or ()), tuple(connect or ())),
+            info,
+        )
+        return
     stop = threading.Event()
     restore = _signals(stop)
     console = Console()
@@ -158,8 +175,9 @@ def record(
             if duration is not None:
                 sim.duration_ns = int(duration * 1e9)
             live.start()
-            _watch(live, rs, stop, console, display=not no_display and console.is_terminal, log_every=log_every)
             assert live.sensors is not None
+            display = not no_display and console.is_terminal
+            _watch(live, rs, stop, console, display, log_every, live.sensors.finished.is_set)
             live.sensors.close()
             time.sleep(0.05)  # the controller's last outputs
             summary = rs.stop()
@@ -175,6 +193,77 @@ def record(
         raise typer.Exit(EXIT_FAILED)
     if summary.stop_reason:
         err.print(f"tlog record: {summary.stop_reason}")
+        raise typer.Exit(EXIT_FAILED)
+
+
+def _source_options(items: list[str]) -> dict[str, dict[str, Any]]:
+    """SOURCE.KEY=VALUE items -> {source: {key: value}} (numbers as numbers)."""
+    out: dict[str, dict[str, Any]] = {}
+    for it in items:
+        m = re.fullmatch(r"([a-z_]+)\.([a-z_]+)=(.*)", it)
+        if not m:
+            raise typer.BadParameter(f"--source-option {it!r}: use SOURCE.KEY=VALUE, e.g. can.interface=virtual")
+        v: Any = m.group(3)
+        with contextlib.suppress(ValueError):
+            v = int(v, 0)
+        out.setdefault(m.group(1), {})[m.group(2)] = v
+    return out
+
+
+def _record_hardware(
+    cfg: Any,
+    names: list[str],
+    cli_opts: dict[str, dict[str, Any]],
+    opts: Any,
+    duration: float | None,
+    no_display: bool,
+    log_every: float,
+    bc: Any,
+    info: bool,
+) -> None:
+    """`tlog record` on real inputs: receipt times from the UTC wall clock."""
+    from logger.clock import UtcClock
+    from logger.hardware import HardwareLive, open_sources
+    from logger.live import tractor_id
+    from logger.record import RecordSession
+    from logger.sources import SourceError
+
+    try:
+        sources = open_sources(cfg, names, cli_opts)
+    except SourceError as exc:
+        typer.echo(f"tlog record: {exc}", err=True)
+        raise typer.Exit(2) from None
+    stop = threading.Event()
+    restore = _signals(stop)
+    console = Console()
+    tractor = tractor_id(cfg)
+    try:
+        with HardwareLive(cfg, sources, bc, tractor) as live:
+            try:
+                rs = RecordSession(live.sessions[0], cfg, tractor, opts, UtcClock(), "+".join(names))
+            except (RuntimeError, OSError) as exc:
+                typer.echo(f"tlog record: {exc}", err=True)
+                raise typer.Exit(EXIT_FAILED) from None
+            rs.start()
+            live.start()
+            t_end = time.monotonic() + duration if duration is not None else None
+
+            def finished() -> bool:
+                return live.finished() or (t_end is not None and time.monotonic() >= t_end)
+
+            _watch(live, rs, stop, console, not no_display and console.is_terminal, log_every, finished)
+            live.stop_sources()
+            time.sleep(0.05)
+            summary = rs.stop()
+            error = live.error
+    finally:
+        restore()
+    _print_summary(console, summary)
+    if info:
+        for f in summary.files:
+            _print_info(console, f)
+    if summary.error or error is not None or summary.stop_reason:
+        typer.echo(f"tlog record: {summary.error or summary.stop_reason or repr(error)}", err=True)
         raise typer.Exit(EXIT_FAILED)
 
 
@@ -195,7 +284,15 @@ def _health(rs: Any, meter: Any, t0: float) -> Any:
     )
 
 
-def _watch(live: Any, rs: Any, stop: threading.Event, console: Console, display: bool, log_every: float) -> None:
+def _watch(
+    live: Any,
+    rs: Any,
+    stop: threading.Event,
+    console: Console,
+    display: bool,
+    log_every: float,
+    finished: Callable[[], bool],
+) -> None:
     """Until the source ends, the recorder stops, or ``stop``: the display or log lines."""
     from logger.display import KeyReader, RateMeter, key_request, render, status_line
     from logger.nodes import put_request
@@ -204,7 +301,7 @@ def _watch(live: Any, rs: Any, stop: threading.Event, console: Console, display:
     t0 = time.monotonic()
 
     def done() -> bool:
-        return stop.is_set() or live.sensors.finished.is_set() or rs.stopped
+        return stop.is_set() or finished() or rs.stopped
 
     if not display:
         next_log = t0 + log_every

@@ -67,10 +67,14 @@ class SensorNode:
 
     def __init__(self, session: zenoh.Session, source: Source, config: Config, tractor: str) -> None:
         self.source = source
+        self.session = session
+        self.tractor = tractor
         self.publishers = {
             c: ChainPublisher(session, config, tractor, c, getattr(source, "name", "") or "source")
-            for c in config.chains
+            for c in source.chains
         }
+        self.extra: dict[str, zenoh.Publisher] = {}
+        self.extra_count = Counter[str]()
         self.stop = threading.Event()
         self.error: BaseException | None = None
         self.finished = threading.Event()
@@ -94,6 +98,12 @@ class SensorNode:
                         self.unknown_chain[raw.chain] += 1
                         continue
                     p.publish(raw)
+                for sub, _type, payload in self.source.messages():
+                    pub = self.extra.get(sub)
+                    if pub is None:
+                        pub = self.extra[sub] = bus.data_publisher(self.session, f"tlog/{self.tractor}/{sub}")
+                    pub.put(payload)
+                    self.extra_count[sub] += 1
         except BaseException as exc:  # reported by the owner, never lost
             self.error = exc
             log.exception("sensor node stopped")
@@ -112,6 +122,9 @@ class SensorNode:
         self._thread.join(5)
         for p in self.publishers.values():
             p.close()
+        for x in self.extra.values():
+            x.undeclare()
+        self.extra = {}
 
 
 class ControllerNode:

@@ -115,6 +115,11 @@ def _flat_stamp(m: Any) -> tuple[int, int]:
     return m.seq, m.t_ns
 
 
+def _time_stamp(m: Any) -> tuple[int, int]:
+    """Messages without a sequence number (CAN frames): no gap accounting."""
+    return -1, m.t_ns
+
+
 def route_for(tractor: str, key: str) -> tuple[type[Message] | None, Callable[[Any], tuple[int, int]] | None]:
     """The message type a key carries and how to read its (seq, sample time)."""
     prefix = f"tlog/{tractor}/"
@@ -131,6 +136,10 @@ def route_for(tractor: str, key: str) -> tuple[type[Message] | None, Callable[[A
         return pb.Event, _flat_stamp
     if parts == ["control", "request"]:
         return pb.ControlRequest, None
+    if parts == ["can", "frames"]:
+        return pb.CanFrame, _time_stamp
+    if len(parts) == 2 and parts[0] == "can":
+        return pb.J1939Message, _time_stamp
     return None, None
 
 
@@ -191,6 +200,8 @@ class Recorder:
                 r.next_seq = seq + 1
             else:
                 r.sequence(seq)
+        elif stamp is _time_stamp:
+            seq, t = 0, msg.t_ns  # type: ignore[attr-defined]
         elif stamp is not None:
             seq, t = stamp(msg)
             if seq == r.next_seq:

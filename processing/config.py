@@ -228,6 +228,8 @@ class Config:
     sensors: dict[str, SensorConfig]
     valve: ValveConfig
     control: ControlConfig
+    #: options of hardware sources by source name ([inputs.board], [inputs.can], ...)
+    inputs: dict[str, dict[str, Any]] = field(default_factory=dict)
     source: str = field(default="<string>", compare=False)
     text: str = field(default="", compare=False, repr=False)
 
@@ -248,6 +250,7 @@ class Config:
 
 
 _TOP_LEVEL = ("tractor", "linkage", "implement", "chains", "sensors", "valve", "control")
+_OPTIONAL = ("inputs",)
 
 _CAL_KINDS: dict[str, type] = {
     "linear": LinearCal,
@@ -271,7 +274,7 @@ def parse_config(text: str, source: str = "<string>") -> Config:
 def build_config(data: dict[str, Any], source: str = "<dict>", text: str = "") -> Config:
     """Validate a parsed table into a :class:`Config`, or raise :class:`ConfigError`."""
     errors: list[str] = []
-    _unknown_keys(data, _TOP_LEVEL, "", errors)
+    _unknown_keys(data, _TOP_LEVEL + _OPTIONAL, "", errors)
     for key in _TOP_LEVEL:
         if key not in data:
             errors.append(f"{key}: missing section [{key}]")
@@ -290,6 +293,8 @@ def build_config(data: dict[str, Any], source: str = "<dict>", text: str = "") -
         parts["chains"] = _build_chains(data["chains"], errors)
     if "sensors" in data:
         parts["sensors"] = _build_sensors(data["sensors"], errors)
+    if "inputs" in data:
+        parts["inputs"] = _build_inputs(data["inputs"], errors)
     if not errors:
         _cross_checks(parts, errors)
     if errors:
@@ -317,7 +322,9 @@ def preset_text(name: str) -> str:
 
 def config_digest(config: Config) -> str:
     """sha256 (first 16 hex digits) over everything but the text and source."""
-    blob = json.dumps(as_plain(config), sort_keys=True).encode()
+    plain = as_plain(config)
+    plain.pop("inputs", None)  # where the signals come from is not physics
+    blob = json.dumps(plain, sort_keys=True).encode()
     return hashlib.sha256(blob).hexdigest()[:16]
 
 
@@ -456,6 +463,24 @@ def _tname(value: Any) -> str:
     if isinstance(value, str):
         return f"string {value!r}"
     return f"{type(value).__name__} {value!r}"
+
+
+def _build_inputs(table: Any, errors: list[str]) -> dict[str, dict[str, Any]]:
+    """[inputs.<source>] tables: the options each hardware source is opened
+    with (the source checks their names and values when it opens)."""
+    out: dict[str, dict[str, Any]] = {}
+    if not isinstance(table, dict):
+        errors.append(f"inputs: expected a table of source tables, got {_tname(table)}")
+        return out
+    for name, opts in table.items():
+        if not isinstance(opts, dict):
+            errors.append(f"inputs.{name}: expected a table of options, got {_tname(opts)}")
+            continue
+        for k, v in opts.items():
+            if not isinstance(v, str | int | float | bool | list):
+                errors.append(f"inputs.{name}.{k}: expected a string, number, boolean or list, got {_tname(v)}")
+        out[name] = dict(opts)
+    return out
 
 
 def _build_chains(table: Any, errors: list[str]) -> dict[str, ChainConfig]:

@@ -21,6 +21,8 @@ from processing.simrig import RawBlock
 REGISTRY: dict[str, str] = {
     "sim": "logger.sources.sim:SimSource",
     "nmea": "logger.sources.nmea:NmeaSerialSource",
+    "board": "logger.sources.board:BoardSource",
+    "can": "logger.sources.can:CanSource",
 }
 
 
@@ -44,6 +46,16 @@ class Source(ABC):
 
     def close(self) -> None:  # noqa: B027 - most sources have nothing to release
         """Release the device."""
+
+    @property
+    def chains(self) -> list[str]:
+        """The tlog chains this source delivers (default: every configured chain)."""
+        return list(self.config.chains)
+
+    def messages(self) -> list[tuple[str, str, bytes]]:
+        """Other messages to publish as they are, (key under ``tlog/<t>/``, type
+        name, payload): a CAN source's frames and decoded groups."""
+        return []
 
     @classmethod
     def usable(cls) -> tuple[bool, str]:

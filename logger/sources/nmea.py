@@ -82,6 +82,10 @@ class NmeaSerialSource(Source):
                 out.append(RawBlock("gnss", self.clock.now_ns(), GNSS_PERIOD_NS, {}, gnss=fix_to_gnss(fix)))
         return out
 
+    @property
+    def chains(self) -> list[str]:
+        return ["gnss"]
+
     def close(self) -> None:
         self._serial.close()
 

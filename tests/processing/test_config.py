@@ -105,3 +105,17 @@ def test_optional_depth_wheel() -> None:
 def test_unknown_preset() -> None:
     with pytest.raises(ConfigError, match="no preset named 'jd'"):
         load_preset("jd")
+
+
+def test_inputs_tables_hold_source_options() -> None:
+    text = (
+        preset_text("mf8480")
+        + '\n[inputs.board]\nport = "/dev/ttyACM0"\nbaud = 921600\n\n[inputs.can]\nchannel = "can0"\n'
+    )
+    cfg = parse_config(text)
+    assert cfg.inputs == {"board": {"port": "/dev/ttyACM0", "baud": 921600}, "can": {"channel": "can0"}}
+    assert cfg.identity() == load_preset("mf8480").identity()  # where signals come from is not physics
+    with pytest.raises(ConfigError, match=r"inputs.board: expected a table of options"):
+        parse_config(preset_text("mf8480") + "\n[inputs]\nboard = 3\n")
+    with pytest.raises(ConfigError, match=r"inputs.can.channel: expected a string"):
+        parse_config(preset_text("mf8480") + "\n[inputs.can]\nchannel = {a = 1}\n")
