@@ -101,7 +101,14 @@ class SensorNode:
                 for sub, _type, payload in self.source.messages():
                     pub = self.extra.get(sub)
                     if pub is None:
-                        pub = self.extra[sub] = bus.data_publisher(self.session, f"tlog/{self.tractor}/{sub}")
+                        chain = sub.split("/")[0]
+                        own = self.publishers.get(chain) if sub == f"{chain}/{bus.CHAIN_DATA}" else None
+                        # a chain the source makes ready-calibrated (CAN) goes out on the chain's own publisher
+                        pub = self.extra[sub] = (
+                            own.pub
+                            if own is not None
+                            else bus.data_publisher(self.session, f"tlog/{self.tractor}/{sub}")
+                        )
                     pub.put(payload)
                     self.extra_count[sub] += 1
         except BaseException as exc:  # reported by the owner, never lost
@@ -122,8 +129,10 @@ class SensorNode:
         self._thread.join(5)
         for p in self.publishers.values():
             p.close()
+        own = {id(p.pub) for p in self.publishers.values()}
         for x in self.extra.values():
-            x.undeclare()
+            if id(x) not in own:
+                x.undeclare()
         self.extra = {}
 
 

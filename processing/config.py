@@ -477,8 +477,10 @@ def _build_inputs(table: Any, errors: list[str]) -> dict[str, dict[str, Any]]:
             errors.append(f"inputs.{name}: expected a table of options, got {_tname(opts)}")
             continue
         for k, v in opts.items():
-            if not isinstance(v, str | int | float | bool | list):
-                errors.append(f"inputs.{name}.{k}: expected a string, number, boolean or list, got {_tname(v)}")
+            inner = v.values() if isinstance(v, dict) else [v]  # one level of table: [inputs.can.map]
+            if not all(isinstance(x, str | int | float | bool | list) for x in inner):
+                errors.append(f"inputs.{name}.{k}: expected a string, number, boolean, list or table of them, "
+                              f"got {_tname(v)}")
         out[name] = dict(opts)
     return out
 

@@ -159,3 +159,55 @@ def test_sources_command_and_bad_source_options(tmp_path: Path) -> None:
     assert r.exit_code == 2 and "unknown option" in r.output
     r = runner.invoke(app, ["record", "--source", "sim", "--source", "can", "--out", str(tmp_path)])
     assert r.exit_code == 2 and "cannot be mixed" in r.output
+
+
+def test_can_mapped_chains_fuel_and_slip(preset) -> None:  # type: ignore[no-untyped-def]
+    import pytest
+
+    import schemas
+    from logger.messages import msg_to_block
+    from logger.sources import SourceError, open_source
+    from processing.j1939 import make_id
+
+    channel = f"tlog-{uuid.uuid4().hex[:8]}"
+    wheel = "WBSD.WheelBasedMachineSpeed"
+    m = {
+        "FUEL": "LFE.EngFuelRate",
+        "SOG": "GBSD.GroundBasedMachineSpeed",
+        "FOS": wheel,
+        "FNS": wheel,
+        "ROS": wheel,
+        "RNS": wheel,
+    }
+    src = open_source("can", preset, interface="virtual", channel=channel, map=m)
+    assert sorted(src.chains) == ["encoders", "fuel"]
+    with can.Bus(interface="virtual", channel=channel) as b:
+        b.send(can.Message(arbitration_id=make_id(3, 65097, 0x47), data=(1350).to_bytes(2, "little") + bytes(6)))
+        b.send(can.Message(arbitration_id=make_id(3, 65096, 0x47), data=(1500).to_bytes(2, "little") + bytes(6)))
+        b.send(can.Message(arbitration_id=make_id(6, 65266, 0x00), data=bytes([28, 0]) + b"\xff" * 6))
+        b.send(can.Message(arbitration_id=make_id(6, 65266, 0x00), data=b"\xff\xff" + b"\xff" * 6))
+        time.sleep(0.1)
+        src.read(0.5)
+    out = src.messages()
+    src.close()
+    blocks = {}
+    for key, type_name, payload in out:
+        if key.endswith("/data"):
+            chain = key.split("/")[0]
+            blk = msg_to_block(chain, schemas.decode_named(type_name, payload))
+            blocks.setdefault(chain, []).append(blk)
+    enc = blocks["encoders"][-1].channels
+    r_front = preset.tractor.front_static_radius_mm / 1000
+    r_rear = preset.tractor.rear_static_radius_mm / 1000
+    assert enc["SOG"].value[0] == pytest.approx(1.35, abs=1e-6)
+    assert enc["FOS"].value[0] == pytest.approx(1.5 / r_front, rel=1e-6)
+    assert enc["RNS"].value[0] == pytest.approx(1.5 / r_rear, rel=1e-6)
+    assert 1 - enc["SOG"].value[0] / (enc["ROS"].value[0] * r_rear) == pytest.approx(0.1, abs=1e-6)  # rear slip
+    fuel = blocks["fuel"]
+    assert fuel[0].channels["FUEL"].value[0] == pytest.approx(1.4) and fuel[0].channels["FUEL"].flags[0] == 0
+    assert fuel[1].channels["FUEL"].flags[0] == 32  # FFFF: not available, flagged
+    assert [f.seq for f in fuel] == [0, 1]
+    with pytest.raises(SourceError, match="needs all its channels mapped"):
+        open_source("can", preset, interface="virtual", channel=channel, map={"SOG": m["SOG"]})
+    with pytest.raises(SourceError, match="in 'rpm'"):
+        open_source("can", preset, interface="virtual", channel=channel, map={"FUEL": "EEC1.EngSpeed"})

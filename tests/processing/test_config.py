@@ -118,4 +118,4 @@ def test_inputs_tables_hold_source_options() -> None:
     with pytest.raises(ConfigError, match=r"inputs.board: expected a table of options"):
         parse_config(preset_text("mf8480") + "\n[inputs]\nboard = 3\n")
     with pytest.raises(ConfigError, match=r"inputs.can.channel: expected a string"):
-        parse_config(preset_text("mf8480") + "\n[inputs.can]\nchannel = {a = 1}\n")
+        parse_config(preset_text("mf8480") + "\n[inputs.can]\nchannel = {a = {b = 1}}\n")
