@@ -23,9 +23,8 @@ groups; tlog's linkage chains come from its own instrumented linkage.
 
 from __future__ import annotations
 
-from typing import Any
-
 import math
+from typing import Any
 
 import numpy as np
 
@@ -58,7 +57,7 @@ class CanSource(Source):
         bitrate: int = 250000,
         source_addresses: str | list[int] | None = None,
         clock: Clock | None = None,
-        map: dict[str, str] | None = None,  # noqa: A002 - the option's name in [inputs.can.map]
+        map: dict[str, str] | None = None,  # the option is called map: [inputs.can.map]
         **options: Any,
     ) -> None:
         super().__init__(config, interface=interface, channel=channel, **options)
