@@ -145,3 +145,9 @@ class BoardSource(Source):
 
     def close(self) -> None:
         self._serial.close()
+
+    @classmethod
+    def usable(cls) -> tuple[bool, str]:
+        from logger.sources.nmea import NmeaSerialSource
+
+        return NmeaSerialSource.usable()
