@@ -69,8 +69,30 @@ def _signals(stop: threading.Event) -> Callable[[], None]:
     return restore
 
 
-def _writer_options(flush_interval: float, fsync: bool) -> WriterOptions:
-    return WriterOptions(flush_interval_ns=int(flush_interval * 1e9), fsync=fsync)
+def _record_options(
+    out: Path,
+    split_size: str | None,
+    split_duration: str | None,
+    min_free: str,
+    flush_interval: float,
+    fsync: bool,
+    field: str,
+    operator: str,
+) -> Any:
+    """The recording options of `tlog record` and `tlog node recorder` from their flags."""
+    from logger.record import RecordOptions
+
+    return RecordOptions(
+        out,
+        SplitPolicy(
+            parse_size(split_size) if split_size else 0,
+            int(parse_duration(split_duration) * 1e9) if split_duration else 0,
+        ),
+        parse_size(min_free),
+        WriterOptions(flush_interval_ns=int(flush_interval * 1e9), fsync=fsync),
+        field,
+        operator,
+    )
 
 
 @app.command("record")
@@ -115,7 +137,7 @@ def record(
     from logger.bus import BusConfig
     from logger.clock import FollowClock
     from logger.live import LiveSim
-    from logger.record import RecordOptions, RecordSession
+    from logger.record import RecordSession
     from processing.simrig import UTC_EPOCH_NS
 
     cfg = _with_control(_load(config), mode, set_depth)
@@ -126,17 +148,7 @@ def record(
         raise typer.Exit(2)
     faults = tuple(_parse_fault(f) for f in (fault or []))
     spec = SimSpec(seed=seed, field=FieldSpec(passes=passes, length_m=length), faults=faults)
-    opts = RecordOptions(
-        out,
-        SplitPolicy(
-            parse_size(split_size) if split_size else 0,
-            int(parse_duration(split_duration) * 1e9) if split_duration else 0,
-        ),
-        parse_size(min_free),
-        _writer_options(flush_interval, fsync),
-        field,
-        operator,
-    )
+    opts = _record_options(out, split_size, split_duration, min_free, flush_interval, fsync, field, operator)
     if names != ["sim"]:
         _record_hardware(
             cfg,
@@ -486,20 +498,10 @@ def node_recorder(
     Ctrl-C or --duration, with receipt times from the UTC wall clock."""
     from logger.bus import BusConfig, open_session
     from logger.clock import UtcClock
-    from logger.record import RecordOptions, RecordSession
+    from logger.record import RecordSession
 
     cfg = _load(config)
-    opts = RecordOptions(
-        out,
-        SplitPolicy(
-            parse_size(split_size) if split_size else 0,
-            int(parse_duration(split_duration) * 1e9) if split_duration else 0,
-        ),
-        parse_size(min_free),
-        _writer_options(flush_interval, fsync),
-        field,
-        operator,
-    )
+    opts = _record_options(out, split_size, split_duration, min_free, flush_interval, fsync, field, operator)
     stop = threading.Event()
     restore = _signals(stop)
     session = open_session(BusConfig(tuple(listen or ()), tuple(connect or ())))

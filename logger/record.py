@@ -54,6 +54,48 @@ def config_toml(config: Config) -> str:
     return ""
 
 
+def recording_metadata(
+    config: Config, tractor: str, options: RecordOptions, source: str, start_ns: int, extra: dict[str, str] | None
+) -> dict[str, str]:
+    """The ``tlog.recording`` metadata every file of a session carries."""
+    return {
+        "tractor": config.tractor.name,
+        "tractor_id": tractor,
+        "implement": config.implement.name,
+        "field": options.field_name,
+        "operator": options.operator,
+        "tlog_version": __version__,
+        "start_time_utc": _iso(start_ns),
+        "start_ns": str(start_ns),
+        "session_id": uuid.uuid4().hex,
+        "config_identity": config.identity(),
+        "config_source": config.source,
+        "source": source,
+        "work_mode": config.control.work_mode,
+        "set_depth_mm": f"{config.control.set_depth_mm:g}",
+        **(extra or {}),
+    }
+
+
+def open_sink(config: Config, tractor: str, options: RecordOptions) -> SplitMcapSink:
+    """The session's split MCAP sink; every file gets the configuration attached."""
+    toml_text = config_toml(config).encode()
+    json_text = json.dumps(as_plain(config), indent=1, sort_keys=True).encode()
+
+    def on_open(w: McapWriter, index: int, t_ns: int) -> None:
+        w.attach(CONFIG_ATTACHMENT, "application/toml", toml_text, t_ns)
+        w.attach(CONFIG_JSON_ATTACHMENT, "application/json", json_text, t_ns)
+
+    return SplitMcapSink(
+        options.out_dir,
+        options.prefix or f"tlog_{tractor}",
+        options.writer,
+        options.split,
+        options.min_free_bytes,
+        on_open=on_open,
+    )
+
+
 class RecordSession:
     """Records ``tlog/<tractor>/**`` from ``session`` until stopped."""
 
@@ -71,38 +113,8 @@ class RecordSession:
         self.options = options
         self.clock = clock
         self.started_ns = clock.now_ns()
-        meta = {
-            "tractor": config.tractor.name,
-            "tractor_id": tractor,
-            "implement": config.implement.name,
-            "field": options.field_name,
-            "operator": options.operator,
-            "tlog_version": __version__,
-            "start_time_utc": _iso(self.started_ns),
-            "start_ns": str(self.started_ns),
-            "session_id": uuid.uuid4().hex,
-            "config_identity": config.identity(),
-            "config_source": config.source,
-            "source": source,
-            "work_mode": config.control.work_mode,
-            "set_depth_mm": f"{config.control.set_depth_mm:g}",
-            **(extra or {}),
-        }
-        toml_text = config_toml(config).encode()
-        json_text = json.dumps(as_plain(config), indent=1, sort_keys=True).encode()
-
-        def on_open(w: McapWriter, index: int, t_ns: int) -> None:
-            w.attach(CONFIG_ATTACHMENT, "application/toml", toml_text, t_ns)
-            w.attach(CONFIG_JSON_ATTACHMENT, "application/json", json_text, t_ns)
-
-        self.sink = SplitMcapSink(
-            options.out_dir,
-            options.prefix or f"tlog_{tractor}",
-            options.writer,
-            options.split,
-            options.min_free_bytes,
-            on_open=on_open,
-        )
+        meta = recording_metadata(config, tractor, options, source, self.started_ns, extra)
+        self.sink = open_sink(config, tractor, options)
         self.recorder = Recorder(tractor, self.sink, meta)
         self.sink.open(self.started_ns)
         if self.sink.stop_reason is not None:

@@ -14,16 +14,13 @@ from pathlib import Path
 import schemas
 from logger import bus
 from logger.messages import block_to_msg, command_to_msg, derived_to_msg, event_to_msg
-from logger.record import RecordOptions, RecordSummary, config_toml
+from logger.record import RecordOptions, RecordSummary, open_sink, recording_metadata
 from logger.recorder import Recorder
-from processing import __version__
 from processing.blocks import ChainBlock, ChannelData
 from processing.closedloop import fast_config, run
-from processing.config import Config, as_plain
+from processing.config import Config
 from processing.simrig import UTC_EPOCH_NS
 from processing.simulator import SimSpec
-from storage.mcap_io import CONFIG_ATTACHMENT, CONFIG_JSON_ATTACHMENT, McapWriter
-from storage.recording import SplitMcapSink
 
 #: receipt after the block's last sample: what the bus adds on loopback, about
 RECEIPT_DELAY_NS = 200_000
@@ -120,37 +117,8 @@ def write_simulated_recording(
     messages: Callable[[SimMessage], None] | None = None,
 ) -> RecordSummary:
     """Record a simulated session through the recorder into ``options.out_dir``."""
-    meta = {
-        "tractor": config.tractor.name,
-        "tractor_id": tractor,
-        "implement": config.implement.name,
-        "field": options.field_name,
-        "operator": options.operator,
-        "tlog_version": __version__,
-        "config_identity": config.identity(),
-        "config_source": config.source,
-        "source": "sim-offline",
-        "sim_seed": str(spec.seed),
-        "work_mode": config.control.work_mode,
-        "set_depth_mm": f"{config.control.set_depth_mm:g}",
-    }
-    toml_text = config_toml(config).encode()
-    import json
-
-    json_text = json.dumps(as_plain(config), indent=1, sort_keys=True).encode()
-
-    def on_open(w: McapWriter, index: int, t_ns: int) -> None:
-        w.attach(CONFIG_ATTACHMENT, "application/toml", toml_text, t_ns)
-        w.attach(CONFIG_JSON_ATTACHMENT, "application/json", json_text, t_ns)
-
-    sink = SplitMcapSink(
-        options.out_dir,
-        options.prefix or f"tlog_{tractor}",
-        options.writer,
-        options.split,
-        options.min_free_bytes,
-        on_open=on_open,
-    )
+    meta = recording_metadata(config, tractor, options, "sim-offline", UTC_EPOCH_NS, {"sim_seed": str(spec.seed)})
+    sink = open_sink(config, tractor, options)
     rec = Recorder(tractor, sink, meta)
     sink.open(UTC_EPOCH_NS)
     try:

@@ -252,32 +252,22 @@ class NmeaDecoder:
     def _gga(self, f: list[str]) -> NmeaFix:
         if len(f) < 14:
             raise NmeaError("malformed", f"GGA with {len(f)} fields")
-        s = self._new()
-        self._time(f[0])
-        q = int(f[5]) if f[5] else 0
-        s.fix_quality = q
-        s.satellites = int(f[6]) if f[6] else 0
-        s.hdop = _f(f[7])
-        if q == 0:
-            s.mode = 1
-            return s
-        s.lat_deg, s.lon_deg = _latlon_field(f[1], f[2], True), _latlon_field(f[3], f[4], False)
-        s.alt_m = _f(f[8])
-        self._alt_known = math.isfinite(s.alt_m)
-        s.mode = 3 if self._alt_known else 2
-        return s
+        return self._fix(f, int(f[5]) if f[5] else 0)
 
     def _gns(self, f: list[str]) -> NmeaFix:
         if len(f) < 12:
             raise NmeaError("malformed", f"GNS with {len(f)} fields")
+        return self._fix(f, max((QUALITY_OF_MODE.get(c, 0) for c in f[5]), default=0))
+
+    def _fix(self, f: list[str], quality: int) -> NmeaFix:
+        """GGA and GNS share their layout: time, lat, N/S, lon, E/W, quality or
+        modes, satellites, HDOP, MSL altitude."""
         s = self._new()
         self._time(f[0])
-        modes = f[5]
-        q = max((QUALITY_OF_MODE.get(c, 0) for c in modes), default=0)
-        s.fix_quality = q
+        s.fix_quality = quality
         s.satellites = int(f[6]) if f[6] else 0
         s.hdop = _f(f[7])
-        if q == 0:
+        if quality == 0:
             s.mode = 1
             return s
         s.lat_deg, s.lon_deg = _latlon_field(f[1], f[2], True), _latlon_field(f[3], f[4], False)
