@@ -237,3 +237,21 @@ def test_a_full_queue_slows_the_publisher_and_loses_nothing(tmp_path: Path, capa
     finally:
         s.close()
     assert [m.sequence for m in read_messages(sink.files[0])] == list(range(5000))
+
+
+def test_offline_simulated_recording_is_what_the_publishers_would_send(preset, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    """The benchmarks' long recordings: 10-sample chain blocks, numbered without gaps, controller outputs beside."""
+    from logger.simfile import write_simulated_recording
+
+    s = write_simulated_recording(
+        preset, SimSpec(seed=2), 3.0, RecordOptions(tmp_path, writer=WriterOptions(fsync=False), min_free_bytes=0)
+    )
+    assert s.totals.gaps == 0 and s.totals.rejected == 0
+    c = s.counts
+    assert c["tlog/mf8480/pots/data"].written == 300 and c["tlog/mf8480/fuel/data"].written == 30
+    assert c["tlog/mf8480/control/valve"].written == 300 and c["tlog/mf8480/derived/state"].written == 150
+    blocks = [m for t, _lt, m in read_decoded(s.files[0]) if t == "tlog/mf8480/pins/data"]
+    assert [b.header.seq for b in blocks] == list(range(300))
+    assert all(b.header.n_samples == 10 and len(b.left.value) == 10 for b in blocks)
+    t0 = blocks[0].header.t0_ns
+    assert [b.header.t0_ns - t0 for b in blocks[:3]] == [0, 10_000_000, 20_000_000]
