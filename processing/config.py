@@ -328,6 +328,20 @@ def config_digest(config: Config) -> str:
     return hashlib.sha256(blob).hexdigest()[:16]
 
 
+def config_from_plain(data: dict[str, Any], source: str = "<json>") -> Config:
+    """The inverse of :func:`as_plain` (a recording's ``tlog-config.json``):
+    None stood for an infinite limit, which is every such key's default."""
+
+    def drop(v: Any) -> Any:
+        if isinstance(v, dict):
+            return {k: drop(x) for k, x in v.items() if x is not None}
+        if isinstance(v, list):
+            return [drop(x) for x in v]
+        return v
+
+    return build_config(drop(data), source=source)
+
+
 def as_plain(obj: Any) -> Any:
     """A configuration (or part of one) as plain dicts, lists and numbers, for
     JSON; a calibration carries its ``kind``, infinite limits become None."""
