@@ -4,6 +4,7 @@ share one process or run as their own processes on their own sessions."""
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import threading
 import time
@@ -154,17 +155,34 @@ class ControllerNode:
         self.last_derived: pb.DerivedState | None = None
         self._lock = threading.Lock()
         self._closed = False
-        self._subs = [
-            session.declare_subscriber(bus.chain_key(tractor, c), self._callback(c)) for c in schemas.CHAIN_TYPES
-        ]
-        self._subs.append(session.declare_subscriber(bus.request_key(tractor), self._on_request))
+        # One FIFO for every key, drained by one thread: the controller takes the
+        # chains in the order Zenoh delivered them to the FIFO, which is the
+        # order a recorder's FIFO sees, so `tlog verify` can feed a recording in
+        # the same order. (Python callbacks run on several Zenoh threads: with
+        # them the order of two chains' blocks was a race.)
+        self._chain_of = {bus.chain_key(tractor, c): c for c in schemas.CHAIN_TYPES}
+        self._request_key = bus.request_key(tractor)
+        self._sub = session.declare_subscriber(bus.all_keys(tractor), zenoh.handlers.FifoChannel(4096))
+        self._fifo = self._sub.handler
+        self._thread = threading.Thread(target=self._drain, name="tlog-controller", daemon=True)
+        self._thread.start()
 
-    def _callback(self, chain: str) -> Callable[[zenoh.Sample], None]:
-        def cb(sample: zenoh.Sample) -> None:
-            # processed in Zenoh's callback thread, in arrival order: the lowest latency to the command
-            self.handle(chain, sample.payload.to_bytes(), str(sample.key_expr))
-
-        return cb
+    def _drain(self) -> None:
+        chain_of, request_key, fifo = self._chain_of, self._request_key, self._fifo
+        while True:
+            try:
+                sample = fifo.recv()
+            except Exception:  # closed: the subscriber was undeclared
+                return
+            key = str(sample.key_expr)
+            chain = chain_of.get(key)
+            try:
+                if chain is not None:
+                    self.handle(chain, sample.payload.to_bytes(), key)
+                elif key == request_key:
+                    self._on_request(sample)
+            except Exception:  # never lose the controller to one bad sample
+                log.exception("controller: sample on %s", key)
 
     def handle(self, chain: str, payload: bytes, key: str = "") -> Outputs:
         """Decode and feed one chain payload; publish what it produced."""
@@ -231,13 +249,13 @@ class ControllerNode:
     def close(self) -> None:
         if self._closed:
             return
-        for s in self._subs:
-            s.undeclare()
+        with contextlib.suppress(Exception):  # the session may be closed already
+            self._sub.undeclare()
+        self._thread.join(5)  # it handles what was queued, then sees the FIFO closed
         with self._lock:
             self._closed = True
             for p in (self.valve_pub, self.derived_pub, self.event_pub):
                 p.undeclare()
-        self._subs = []
 
 
 class ValveNode:

@@ -199,7 +199,8 @@ def test_kill_9_loses_at_most_the_last_second(tmp_path: Path, endpoint: str) -> 
             while not ready.exists() and p.poll() is None and time.monotonic() < deadline:
                 time.sleep(0.02)
             assert ready.exists(), p.communicate()[0]
-            time.sleep(rnd.uniform(1.3, 3.5))
+            t_ready = time.monotonic()
+            time.sleep(rnd.uniform(2.0, 4.0))
             t_kill = time.monotonic()
             p.send_signal(signal.SIGKILL)
             p.wait(10)
@@ -209,10 +210,14 @@ def test_kill_9_loses_at_most_the_last_second(tmp_path: Path, endpoint: str) -> 
             assert not fixed.source.finalised
             seqs = [msg.header.seq for _t, _lt, msg in read_decoded(tmp_path / f"fixed{k}.mcap")]
             assert seqs, f"kill {k}: nothing recovered"
-            first = seqs[0]
-            due = [s for s, t in list(log) if t < t_kill - 1.0 and s >= first]
-            assert seqs[: len(due)] == due, f"kill {k}: missing messages published over 1 s before the kill"
-            assert seqs == list(range(first, first + len(seqs)))
+            # from half a second after the recorder subscribed (the subscription has reached the
+            # publisher) to one second before the kill: every message is in the recovered file
+            due = [s for s, t in list(log) if t_ready + 0.5 < t < t_kill - 1.0]
+            assert len(due) > 500
+            got = set(seqs)
+            missing = [s for s in due if s not in got]
+            assert not missing, f"kill {k}: {len(missing)} messages published over 1 s before the kill are missing"
+            assert seqs == sorted(seqs)
     finally:
         stop.set()
         pub.join(5)

@@ -25,8 +25,9 @@ T0 = 1_780_293_600_000_000_000
 @pytest.fixture(scope="module")
 def source(preset, tmp_path_factory) -> Path:  # type: ignore[no-untyped-def]
     d = tmp_path_factory.mktemp("src")
-    s = write_simulated_recording(preset, SimSpec(seed=6), 4.0, RecordOptions(d, writer=WriterOptions(fsync=False),
-                                                                              min_free_bytes=0))
+    s = write_simulated_recording(
+        preset, SimSpec(seed=6), 4.0, RecordOptions(d, writer=WriterOptions(fsync=False), min_free_bytes=0)
+    )
     return s.files[0]
 
 
@@ -41,8 +42,14 @@ def _sensor(path: Path, tractor: str = "mf8480") -> dict[str, list[bytes]]:
 def _record_replay(preset, source: Path, tmp_path: Path, opts: ReplayOptions, tractor: str = "mf8480"):  # type: ignore[no-untyped-def]
     s = bus.open_session(bus.BusConfig())
     try:
-        rs = RecordSession(s, preset, tractor, RecordOptions(tmp_path, writer=WriterOptions(fsync=False),
-                                                             min_free_bytes=0), ManualClock(T0), "replay").start()
+        rs = RecordSession(
+            s,
+            preset,
+            tractor,
+            RecordOptions(tmp_path, writer=WriterOptions(fsync=False), min_free_bytes=0),
+            ManualClock(T0),
+            "replay",
+        ).start()
         clock = ManualClock(T0)
         summary = Replayer(s, [source], opts, clock).run()
         rec = rs.stop()
@@ -62,8 +69,9 @@ def test_a_recording_of_a_replay_equals_the_source(preset, source: Path, tmp_pat
 
 
 def test_filters_window_and_remap(preset, source: Path, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
-    opts = ReplayOptions(rate=0, topics=r"/(pots|gnss)/", exclude="gnss", start_offset_s=1.0, until_s=2.0,
-                         remap="bench")
+    opts = ReplayOptions(
+        rate=0, topics=r"/(pots|gnss)/", exclude="gnss", start_offset_s=1.0, until_s=2.0, remap="bench"
+    )
     summary, rec, _clock = _record_replay(preset, source, tmp_path, opts, tractor="bench")
     assert set(summary.published) == {"tlog/bench/pots/data"}
     assert 95 <= summary.published["tlog/bench/pots/data"] <= 101  # one second of 10 ms blocks
