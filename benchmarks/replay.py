@@ -1,0 +1,138 @@
+"""Replay, verification and viewer benchmarks on a simulated recording.
+
+    .venv/bin/python benchmarks/replay.py [--json] [--quick]
+
+The recording is a simulated hour at 1 kHz (one minute with --quick) made
+by ``logger.simfile`` (every chain in 10-sample blocks, controller outputs).
+
+Figures:
+- verify_x_real_time: `tlog verify`'s work (every sensor message decoded and
+  fed to the controller, outputs encoded and compared) as a multiple of the
+  recording's duration. Target >= 100. (This file's outputs were made by the
+  controller on 250-sample blocks, so they do not verify clean: the figure is
+  the speed, not the verdict.)
+- replay_max_msg_s: `tlog replay --max` publishing rate, with a subscriber
+  in another process counting what arrives. Target >= 50,000.
+- view_s / view_peak_rss_mib: `tlog view --out` on the same file, wall time
+  and the process's peak resident memory (a child process of its own).
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _common import parse, report
+
+from logger import bus
+from logger.clock import WallClock
+from logger.record import RecordOptions
+from logger.replay import Replayer, ReplayOptions
+from logger.simfile import write_simulated_recording
+from logger.verify import compare, recompute, recording_config
+from processing.config import load_preset
+from processing.simulator import SimSpec
+from storage.mcap_io import WriterOptions
+
+
+def free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+COUNTER = r"""
+import sys, time, json, zenoh
+c = zenoh.Config(); c.insert_json5("scouting/multicast/enabled", "false")
+c.insert_json5("connect/endpoints", json.dumps([sys.argv[1]]))
+s = zenoh.open(c)
+sub = s.declare_subscriber("tlog/**", zenoh.handlers.FifoChannel(1 << 16))
+h = sub.handler
+print("ready", flush=True)
+n = 0; last = time.monotonic()
+while time.monotonic() - last < 2.0:
+    x = h.try_recv()
+    if x is None:
+        time.sleep(0.001); continue
+    n += 1; last = time.monotonic()
+print(n, flush=True)
+"""
+
+
+def main() -> None:
+    args = parse(__doc__.splitlines()[0])
+    dur = 60.0 if args.quick else 3600.0
+    work = Path(tempfile.mkdtemp(prefix="tlog-bench-replay-"))
+    try:
+        cfg = load_preset("mf8480")
+        summ = write_simulated_recording(
+            cfg, SimSpec(seed=1), dur, RecordOptions(work, writer=WriterOptions(fsync=False), min_free_bytes=0)
+        )
+        f = summ.files[0]
+        t = time.perf_counter()
+        run = recompute(f, recording_config(f))
+        compare(run)
+        verify_s = time.perf_counter() - t
+        x_real = (run.span_ns / 1e9) / verify_s
+
+        endpoint = f"tcp/127.0.0.1:{free_port()}"
+        s = bus.open_session(bus.BusConfig(listen=(endpoint,)))
+        child = subprocess.Popen([sys.executable, "-c", COUNTER, endpoint], stdout=subprocess.PIPE, text=True)
+        assert child.stdout is not None and child.stdout.readline().strip() == "ready"
+        time.sleep(0.5)
+        until = 60.0 if args.quick else 600.0  # ten minutes of the hour is plenty for a rate
+        t = time.perf_counter()
+        rs = Replayer(s, [f], ReplayOptions(rate=0, until_s=until), WallClock()).run()
+        replay_s = time.perf_counter() - t
+        received = int(child.stdout.readline())
+        child.wait(10)
+        s.close()
+        replay_rate = rs.messages / replay_s
+
+        rrd = work / "v.rrd"
+        t = time.perf_counter()
+        p = subprocess.run(
+            [
+                sys.executable,
+                "-c",
+                "import sys, resource; from logger.view import write_rrd; write_rrd(sys.argv[1], sys.argv[2]);"
+                "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)",
+                str(f),
+                str(rrd),
+            ],
+            capture_output=True,
+            text=True,
+            check=True,
+        )
+        view_s = time.perf_counter() - t
+        peak_mib = int(p.stdout.split()[-1]) / 1024
+        rows = [
+            ("recording_simulated_s", dur, "", ""),
+            ("verify_x_real_time", x_real, ">= 100", "ok" if x_real >= 100 else "MISS"),
+            ("verify_s", verify_s, "", ""),
+            ("replay_max_msg_s", replay_rate, ">= 50000", "ok" if replay_rate >= 50_000 else "MISS"),
+            ("replay_messages", float(rs.messages), "", ""),
+            ("replay_received_by_subscriber", float(received), "", ""),
+            ("view_s", view_s, "", ""),
+            ("view_peak_rss_mib", peak_mib, "", ""),
+            ("view_rrd_mib", rrd.stat().st_size / 2**20, "", ""),
+            ("recording_mib", f.stat().st_size / 2**20, "", ""),
+        ]
+        if args.json:
+            print(json.dumps({k: v for k, v, _a, _b in rows}))
+        else:
+            report("replay, verify, view", rows, False)
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+
+
+if __name__ == "__main__":
+    main()
