@@ -46,7 +46,7 @@ from logger.record import RecordOptions
 from logger.recorder import Recorder, RecorderNode
 from logger.simfile import write_simulated_recording
 from processing.config import load_preset
-from processing.simulator import SimSpec
+from processing.simulator import FieldSpec, SimSpec
 from storage.mcap_io import McapWriter, WriterOptions
 from storage.mcap_scan import ScanReport, scan
 from storage.recording import SplitMcapSink
@@ -280,7 +280,7 @@ def main() -> None:
     dur = 60.0 if quick else hour_s
     summ = write_simulated_recording(
         cfg,
-        SimSpec(seed=1),
+        SimSpec(seed=1, field=FieldSpec(passes=24)),  # 24 passes of 200 m: over an hour of work
         dur,
         RecordOptions(work / "session", writer=WriterOptions(), min_free_bytes=0),
         TRACTOR,

@@ -13,8 +13,11 @@ Figures:
   the speed, not the verdict.)
 - replay_max_msg_s: `tlog replay --max` publishing rate, with a subscriber
   in another process counting what arrives. Target >= 50,000.
-- view_s / view_peak_rss_mib: `tlog view --out` on the same file, wall time
-  and the process's peak resident memory (a child process of its own).
+- view_s / view_peak_rss_mib / view_peak_anon_rss_mib: `tlog view --out` on
+  the same file in a child process: wall time, peak resident memory, and the
+  peak of its anonymous part (without the pages of the memory-mapped MCAP
+  file, which the kernel can drop at will). The field has 24 passes of 200 m:
+  over an hour of work.
 """
 
 from __future__ import annotations
@@ -37,7 +40,7 @@ from logger.replay import Replayer, ReplayOptions
 from logger.simfile import write_simulated_recording
 from logger.verify import compare, recompute, recording_config
 from processing.config import load_preset
-from processing.simulator import SimSpec
+from processing.simulator import FieldSpec, SimSpec
 from storage.mcap_io import WriterOptions
 
 
@@ -67,6 +70,22 @@ print(n, flush=True)
 """
 
 
+VIEW_CHILD = r"""
+import resource, sys, threading, time
+from logger.view import write_rrd
+anon = [0]
+def watch():
+    while True:
+        for line in open("/proc/self/status"):
+            if line.startswith("RssAnon"):
+                anon[0] = max(anon[0], int(line.split()[1]))
+        time.sleep(0.5)
+threading.Thread(target=watch, daemon=True).start()
+write_rrd(sys.argv[1], sys.argv[2])
+print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, anon[0])
+"""
+
+
 def main() -> None:
     args = parse(__doc__.splitlines()[0])
     dur = 60.0 if args.quick else 3600.0
@@ -74,7 +93,10 @@ def main() -> None:
     try:
         cfg = load_preset("mf8480")
         summ = write_simulated_recording(
-            cfg, SimSpec(seed=1), dur, RecordOptions(work, writer=WriterOptions(fsync=False), min_free_bytes=0)
+            cfg,
+            SimSpec(seed=1, field=FieldSpec(passes=24)),
+            dur,
+            RecordOptions(work, writer=WriterOptions(fsync=False), min_free_bytes=0),
         )
         f = summ.files[0]
         t = time.perf_counter()
@@ -100,20 +122,10 @@ def main() -> None:
         rrd = work / "v.rrd"
         t = time.perf_counter()
         p = subprocess.run(
-            [
-                sys.executable,
-                "-c",
-                "import sys, resource; from logger.view import write_rrd; write_rrd(sys.argv[1], sys.argv[2]);"
-                "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)",
-                str(f),
-                str(rrd),
-            ],
-            capture_output=True,
-            text=True,
-            check=True,
+            [sys.executable, "-c", VIEW_CHILD, str(f), str(rrd)], capture_output=True, text=True, check=True
         )
         view_s = time.perf_counter() - t
-        peak_mib = int(p.stdout.split()[-1]) / 1024
+        peak_mib, anon_mib = (int(x) / 1024 for x in p.stdout.split()[-2:])
         rows = [
             ("recording_simulated_s", dur, "", ""),
             ("verify_x_real_time", x_real, ">= 100", "ok" if x_real >= 100 else "MISS"),
@@ -123,6 +135,7 @@ def main() -> None:
             ("replay_received_by_subscriber", float(received), "", ""),
             ("view_s", view_s, "", ""),
             ("view_peak_rss_mib", peak_mib, "", ""),
+            ("view_peak_anon_rss_mib", anon_mib, "", ""),
             ("view_rrd_mib", rrd.stat().st_size / 2**20, "", ""),
             ("recording_mib", f.stat().st_size / 2**20, "", ""),
         ]

@@ -148,6 +148,7 @@ def write_rrd(
             s.t.clear()
             s.v.clear()
         pending = 0
+        rec.flush()  # to the file now: the SDK would otherwise hold every batch until the end
 
     rep = ScanReport(os.fspath(path))
     for m in scan(path, rep):

@@ -123,3 +123,26 @@ def test_files_it_cannot_verify(tmp_path: Path) -> None:
         w.finish()
     with pytest.raises(VerifyError, match="not a tlog recording"):
         verify(other)
+
+
+def test_view_of_one_pass(recording: Path, tmp_path: Path) -> None:
+    """`tlog view --pass` keeps the pass's time range only (this recording's pass 1 starts 10 s in)."""
+    import subprocess
+    import sys
+
+    whole = runner.invoke(app, ["view", str(recording), "--out", str(tmp_path / "all.rrd")])
+    one = runner.invoke(app, ["view", str(recording), "--pass", "1", "--out", str(tmp_path / "p1.rrd")])
+    assert whole.exit_code == 0 and one.exit_code == 0, one.output
+
+    def samples(out: str) -> int:
+        return int(out.split(" samples")[0].split()[-1])
+
+    assert 0 < samples(one.stdout) < 0.7 * samples(whole.stdout)
+    v = subprocess.run(
+        [str(Path(sys.prefix) / "bin" / "rerun"), "rrd", "verify", str(tmp_path / "p1.rrd")],
+        capture_output=True,
+        text=True,
+    )
+    assert v.returncode == 0, v.stderr
+    bad = runner.invoke(app, ["view", str(recording), "--pass", "7", "--out", str(tmp_path / "p7.rrd")])
+    assert bad.exit_code == 2 and "no pass 7" in bad.output
