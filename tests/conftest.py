@@ -38,3 +38,38 @@ def free_port() -> int:
 def endpoint() -> str:
     """A loopback Zenoh endpoint of this test's own."""
     return f"tcp/127.0.0.1:{free_port()}"
+
+
+@pytest.fixture(scope="session")
+def record_sim():  # type: ignore[no-untyped-def]
+    """`tlog record` of the simulated tractor (one 60 m pass, 4x speed, no
+    display) as a function: (out, duration_s, *extra args) -> the file."""
+    from typer.testing import CliRunner
+
+    from logger.cli import app
+
+    def run(out: Path, duration_s: float, *extra: str) -> Path:
+        args = [
+            "record",
+            "--out",
+            str(out),
+            "--duration",
+            str(duration_s),
+            "--speed",
+            "4",
+            "--passes",
+            "1",
+            "--length",
+            "60",
+            "--no-display",
+            "--no-fsync",
+            "--no-info",
+            "--min-free",
+            "0",
+            *extra,
+        ]
+        r = CliRunner().invoke(app, args)
+        assert r.exit_code == 0, r.output
+        return sorted(out.glob("*.mcap"))[0]
+
+    return run

@@ -82,29 +82,8 @@ def test_sigterm_finishes_the_file(tmp_path: Path) -> None:
     assert "total" in text and "finalised" in text
 
 
-def test_info_and_recover_commands(tmp_path: Path) -> None:
-    out = tmp_path / "rec"
-    r = runner.invoke(
-        app,
-        [
-            "record",
-            "--out",
-            str(out),
-            "--duration",
-            "3",
-            "--speed",
-            "4",
-            "--passes",
-            "1",
-            "--length",
-            "60",
-            "--no-display",
-            "--no-fsync",
-            "--no-info",
-        ],
-    )
-    assert r.exit_code == 0, r.output
-    f = sorted(out.glob("*.mcap"))[0]
+def test_info_and_recover_commands(tmp_path: Path, record_sim) -> None:  # type: ignore[no-untyped-def]
+    f = record_sim(tmp_path / "rec", 3)
     r = runner.invoke(app, ["info", str(f), "--format", "json"])
     assert r.exit_code == 0, r.output
     d = json.loads(r.output)[0]

@@ -16,34 +16,9 @@ runner = CliRunner()
 
 
 @pytest.fixture(scope="module")
-def recording(tmp_path_factory) -> Path:  # type: ignore[no-untyped-def]
+def recording(tmp_path_factory, record_sim) -> Path:  # type: ignore[no-untyped-def]
     """Twenty simulated seconds of `tlog record` in work-rate mode (its own live controller)."""
-    out = tmp_path_factory.mktemp("rec")
-    r = runner.invoke(
-        app,
-        [
-            "record",
-            "--out",
-            str(out),
-            "--duration",
-            "20",
-            "--speed",
-            "4",
-            "--passes",
-            "1",
-            "--length",
-            "80",
-            "--mode",
-            "work-rate",
-            "--no-display",
-            "--no-fsync",
-            "--no-info",
-            "--min-free",
-            "0",
-        ],
-    )
-    assert r.exit_code == 0, r.output
-    return sorted(out.glob("*.mcap"))[0]
+    return record_sim(tmp_path_factory.mktemp("rec"), 20, "--mode", "work-rate")  # type: ignore[no-any-return]
 
 
 def test_own_recording_verifies_clean(recording: Path) -> None:

@@ -14,33 +14,8 @@ runner = CliRunner()
 RERUN = Path(sys.prefix) / "bin" / "rerun"
 
 
-def test_view_writes_a_verified_rrd(tmp_path: Path) -> None:
-    out = tmp_path / "rec"
-    r = runner.invoke(
-        app,
-        [
-            "record",
-            "--out",
-            str(out),
-            "--duration",
-            "6",
-            "--speed",
-            "4",
-            "--passes",
-            "1",
-            "--length",
-            "60",
-            "--fault",
-            "pin_open@2+1",
-            "--no-display",
-            "--no-fsync",
-            "--no-info",
-            "--min-free",
-            "0",
-        ],
-    )
-    assert r.exit_code == 0, r.output
-    f = sorted(out.glob("*.mcap"))[0]
+def test_view_writes_a_verified_rrd(tmp_path: Path, record_sim) -> None:  # type: ignore[no-untyped-def]
+    f = record_sim(tmp_path / "rec", 6, "--fault", "pin_open@2+1")
     rrd = tmp_path / "v.rrd"
     r = runner.invoke(app, ["view", str(f), "--out", str(rrd)])
     assert r.exit_code == 0, r.output
