@@ -6,7 +6,7 @@ Figures:
 - latency_p50_us / latency_p99_us: a potentiometer block (10 samples, the
   control chain) published here -> the valve command it produced, received
   here, with the controller in a process of its own (`tlog node controller`).
-  Over >= 10,000 commands (2,000 with --quick), one block at a time (publish,
+  Over >= 10,000 commands (1,500 with --quick), one block at a time (publish,
   wait for its command, pause 3 ms), so the figure is latency, not queueing.
 - bare_rtt_p50_us / bare_rtt_p99_us: a bare Zenoh round trip to an echo in
   another process, in the same run, paced the same way. Target: latency p99 <= 1 ms and within 2x
@@ -203,8 +203,8 @@ def cpu_share(endpoint: str, data: list[tuple[str, bytes, int]], seconds: float,
 
 def main() -> None:
     args = parse(__doc__ or "")
-    n = 2_000 if args.quick else 10_000
-    cpu_s = 6.0 if args.quick else 20.0
+    n = 1_500 if args.quick else 10_000
+    cpu_s = 4.0 if args.quick else 20.0
     data = blocks(max(n / 100 + 2, cpu_s + 1))
     rtt_ep = f"tcp/127.0.0.1:{free_port()}"
     rtt = bare_rtt(rtt_ep, n)

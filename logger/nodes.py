@@ -155,34 +155,28 @@ class ControllerNode:
         self.last_derived: pb.DerivedState | None = None
         self._lock = threading.Lock()
         self._closed = False
-        # One FIFO for every key, drained by one thread: the controller takes the
-        # chains in the order Zenoh delivered them to the FIFO, which is the
-        # order a recorder's FIFO sees, so `tlog verify` can feed a recording in
-        # the same order. (Python callbacks run on several Zenoh threads: with
-        # them the order of two chains' blocks was a race.)
+        # One subscriber for every key with a direct callback: Zenoh runs it in
+        # the thread that delivers the sample (the publisher's, for a local put;
+        # the link's, for a remote one), so the controller takes the chains in
+        # delivery order, the order a recorder sees, and `tlog verify` can feed a
+        # recording the same way. (Plain Python callbacks are dispatched to
+        # several threads: the order of two chains' blocks was then a race.)
         self._chain_of = {bus.chain_key(tractor, c): c for c in schemas.CHAIN_TYPES}
         self._request_key = bus.request_key(tractor)
-        self._sub = session.declare_subscriber(bus.all_keys(tractor), zenoh.handlers.FifoChannel(4096))
-        self._fifo = self._sub.handler
-        self._thread = threading.Thread(target=self._drain, name="tlog-controller", daemon=True)
-        self._thread.start()
+        self._sub = session.declare_subscriber(
+            bus.all_keys(tractor), zenoh.handlers.Callback(self._on_sample, indirect=False)
+        )
 
-    def _drain(self) -> None:
-        chain_of, request_key, fifo = self._chain_of, self._request_key, self._fifo
-        while True:
-            try:
-                sample = fifo.recv()
-            except Exception:  # closed: the subscriber was undeclared
-                return
-            key = str(sample.key_expr)
-            chain = chain_of.get(key)
-            try:
-                if chain is not None:
-                    self.handle(chain, sample.payload.to_bytes(), key)
-                elif key == request_key:
-                    self._on_request(sample)
-            except Exception:  # never lose the controller to one bad sample
-                log.exception("controller: sample on %s", key)
+    def _on_sample(self, sample: zenoh.Sample) -> None:
+        key = str(sample.key_expr)
+        chain = self._chain_of.get(key)
+        try:
+            if chain is not None:
+                self.handle(chain, sample.payload.to_bytes(), key)
+            elif key == self._request_key:
+                self._on_request(sample)
+        except Exception:  # never lose the controller to one bad sample
+            log.exception("controller: sample on %s", key)
 
     def handle(self, chain: str, payload: bytes, key: str = "") -> Outputs:
         """Decode and feed one chain payload; publish what it produced."""
@@ -251,7 +245,6 @@ class ControllerNode:
             return
         with contextlib.suppress(Exception):  # the session may be closed already
             self._sub.undeclare()
-        self._thread.join(5)  # it handles what was queued, then sees the FIFO closed
         with self._lock:
             self._closed = True
             for p in (self.valve_pub, self.derived_pub, self.event_pub):
