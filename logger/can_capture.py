@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import csv
 import re
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 
 from processing.j1939 import make_id
@@ -64,71 +64,63 @@ def _bytes(text: str, dlc: int | None = None) -> bytes:
     return data
 
 
-def read_keysight(lines: Iterable[str], rep: CaptureReport) -> Iterator[CaptureFrame]:
-    """``Marked,Time,Serial Bus,ID,Type,DLC,Data,CRC,Errors`` (ID in hex)."""
+def _csv_frames(
+    lines: Iterable[str],
+    rep: CaptureReport,
+    header: list[str],
+    first: int,
+    what: str,
+    parse: Callable[[int, list[str]], CaptureFrame],
+) -> Iterator[CaptureFrame]:
+    """Rows of a CSV export after its header; a row ``parse`` rejects is reported with its line number."""
     rows = csv.reader(lines)
-    header = next(rows, None)
-    if header is None or [h.strip() for h in header[:7]] != [
-        "Marked",
-        "Time",
-        "Serial Bus",
-        "ID",
-        "Type",
-        "DLC",
-        "Data",
-    ]:
-        rep.rejected.append((1, f"not a Keysight serial-bus export header: {header}"))
+    head = next(rows, None)
+    if head is None or [h.strip() for h in head[first : first + len(header)]] != header:
+        rep.rejected.append((1, f"not a {what} header: {head}"))
         return
     for n, row in enumerate(rows, 2):
         rep.rows += 1
         try:
             if len(row) < 7:
                 raise ValueError(f"{len(row)} columns")
-            _m, t, _bus, ident, kind, dlc, data = (c.strip() for c in row[:7])
-            if not ident:
-                raise ValueError("no identifier")
-            if kind and kind != "Data":
-                raise ValueError(f"frame type {kind!r}")
-            can_id = int(ident, 16)
-            frame = CaptureFrame(
-                n, _time_ns(t, "s"), can_id, len(ident) > 3 or can_id > 0x7FF, _bytes(data, int(dlc) if dlc else None)
-            )
+            frame = parse(n, row)
         except ValueError as exc:
             rep.rejected.append((n, str(exc)))
             continue
         rep.frames += 1
         yield frame
+
+
+def _keysight_row(n: int, row: list[str]) -> CaptureFrame:
+    _m, t, _bus, ident, kind, dlc, data = (c.strip() for c in row[:7])
+    if not ident:
+        raise ValueError("no identifier")
+    if kind and kind != "Data":
+        raise ValueError(f"frame type {kind!r}")
+    can_id = int(ident, 16)
+    return CaptureFrame(
+        n, _time_ns(t, "s"), can_id, len(ident) > 3 or can_id > 0x7FF, _bytes(data, int(dlc) if dlc else None)
+    )
+
+
+def _polycan_row(n: int, row: list[str]) -> CaptureFrame:
+    t, pgn, prio, src, dst = (row[i].strip() for i in range(1, 6))
+    if not (pgn and prio and src):
+        raise ValueError("pgn, priority or source missing")
+    can_id = make_id(int(prio), int(pgn), int(src), int(dst) if dst else 255)
+    return CaptureFrame(n, _time_ns(t, "ms"), can_id, True, _bytes(row[6]))
+
+
+def read_keysight(lines: Iterable[str], rep: CaptureReport) -> Iterator[CaptureFrame]:
+    """``Marked,Time,Serial Bus,ID,Type,DLC,Data,CRC,Errors`` (ID in hex)."""
+    header = ["Marked", "Time", "Serial Bus", "ID", "Type", "DLC", "Data"]
+    return _csv_frames(lines, rep, header, 0, "Keysight serial-bus export", _keysight_row)
 
 
 def read_polycan(lines: Iterable[str], rep: CaptureReport) -> Iterator[CaptureFrame]:
     """``,time,pgn,priority,source,destination,data,description`` (time in ms, decimal fields)."""
-    rows = csv.reader(lines)
-    header = next(rows, None)
-    if header is None or [h.strip() for h in header[1:7]] != [
-        "time",
-        "pgn",
-        "priority",
-        "source",
-        "destination",
-        "data",
-    ]:
-        rep.rejected.append((1, f"not a J1939 logger export header: {header}"))
-        return
-    for n, row in enumerate(rows, 2):
-        rep.rows += 1
-        try:
-            if len(row) < 7:
-                raise ValueError(f"{len(row)} columns")
-            t, pgn, prio, src, dst = (row[i].strip() for i in range(1, 6))
-            if not (pgn and prio and src):
-                raise ValueError("pgn, priority or source missing")
-            can_id = make_id(int(prio), int(pgn), int(src), int(dst) if dst else 255)
-            frame = CaptureFrame(n, _time_ns(t, "ms"), can_id, True, _bytes(row[6]))
-        except ValueError as exc:
-            rep.rejected.append((n, str(exc)))
-            continue
-        rep.frames += 1
-        yield frame
+    header = ["time", "pgn", "priority", "source", "destination", "data"]
+    return _csv_frames(lines, rep, header, 1, "J1939 logger export", _polycan_row)
 
 
 _CANDUMP_LOG = re.compile(r"\(\s*([0-9.]+)\)\s+(\S+)\s+([0-9A-Fa-f]+)#([0-9A-Fa-f]*)\s*$")

@@ -85,27 +85,15 @@ def simulated_messages(config: Config, spec: SimSpec, duration_s: float, tractor
                     bus.chain_key(tractor, b.chain), schemas.encode(block_to_msg(b)), t, b.n * len(b.channels)
                 )
         out = step.outputs
-        for c in out.commands:
-            yield SimMessage(
-                vk,
-                schemas.encode(command_to_msg(c, tractor, seq["valve"])),
-                UTC_EPOCH_NS + c.t_ns + RECEIPT_DELAY_NS,
-                0,
-            )
-            seq["valve"] += 1
-        for d in out.derived:
-            yield SimMessage(
-                dk,
-                schemas.encode(derived_to_msg(d, tractor, seq["derived"])),
-                UTC_EPOCH_NS + d.t_ns + RECEIPT_DELAY_NS,
-                0,
-            )
-            seq["derived"] += 1
-        for e in out.events:
-            yield SimMessage(
-                ek, schemas.encode(event_to_msg(e, tractor, seq["event"])), UTC_EPOCH_NS + e.t_ns + RECEIPT_DELAY_NS, 0
-            )
-            seq["event"] += 1
+        for key, name, items, encode in (
+            (vk, "valve", out.commands, command_to_msg),
+            (dk, "derived", out.derived, derived_to_msg),
+            (ek, "event", out.events, event_to_msg),
+        ):
+            for item in items:
+                msg = encode(item, tractor, seq[name])  # type: ignore[arg-type]
+                yield SimMessage(key, schemas.encode(msg), UTC_EPOCH_NS + item.t_ns + RECEIPT_DELAY_NS, 0)
+                seq[name] += 1
 
 
 def write_simulated_recording(
