@@ -301,4 +301,4 @@ def run() -> None:
 
 
 # the commands of these modules register themselves on `app`
-from logger import cli_inputs, cli_record, cli_replay, cli_verify, cli_view  # noqa: E402,F401
+from logger import cli_inputs, cli_passes, cli_record, cli_replay, cli_verify, cli_view  # noqa: E402,F401

@@ -78,9 +78,13 @@ def _record_options(
     fsync: bool,
     field: str,
     operator: str,
+    db: str | None = None,
+    summary: bool = True,
+    cell_m: float = 5.0,
 ) -> Any:
     """The recording options of `tlog record` and `tlog node recorder` from their flags."""
     from logger.record import RecordOptions
+    from storage.summary_db import DEFAULT_DB_NAME
 
     return RecordOptions(
         out,
@@ -92,6 +96,8 @@ def _record_options(
         WriterOptions(flush_interval_ns=int(flush_interval * 1e9), fsync=fsync),
         field,
         operator,
+        db=(db or str(out / DEFAULT_DB_NAME)) if summary else None,
+        cell_m=cell_m,
     )
 
 
@@ -129,6 +135,13 @@ def record(
     listen: Annotated[Optional[list[str]], typer.Option(help="Zenoh endpoint to listen on.")] = None,
     connect: Annotated[Optional[list[str]], typer.Option(help="Zenoh endpoint to connect to.")] = None,
     info: Annotated[bool, typer.Option(help="Print `tlog info` of the files at the end.")] = True,
+    db: Annotated[
+        Optional[str], typer.Option(help="Summary database: a path or SQLAlchemy URL (default: OUT/tlog.sqlite).")
+    ] = None,
+    write_summary: Annotated[
+        bool, typer.Option("--summary/--no-summary", help="Write each pass's summary and map cells to the database.")
+    ] = True,
+    cell_m: Annotated[float, typer.Option("--cell-m", help="Map cell length along a pass, m.", min=0.5)] = 5.0,
 ) -> None:
     """Record every sample into MCAP with the operator display. The sources are
     --source, else those the configuration has [inputs.NAME] tables for; with no
@@ -148,7 +161,9 @@ def record(
         raise typer.Exit(2)
     faults = tuple(_parse_fault(f) for f in (fault or []))
     spec = SimSpec(seed=seed, field=FieldSpec(passes=passes, length_m=length), faults=faults)
-    opts = _record_options(out, split_size, split_duration, min_free, flush_interval, fsync, field, operator)
+    opts = _record_options(
+        out, split_size, split_duration, min_free, flush_interval, fsync, field, operator, db, write_summary, cell_m
+    )
     if names != ["sim"]:
         _record_hardware(
             cfg,
@@ -357,6 +372,10 @@ def _print_summary(console: Console, summary: Any) -> None:
     console.print(t)
     files = ", ".join(str(f) for f in summary.files)
     console.print(f"{len(summary.files)} file(s), {summary.bytes_on_disk / 2**20:.2f} MiB: {files}", highlight=False)
+    if summary.db:
+        console.print(f"{summary.passes} pass(es), {summary.cells} map cells into {summary.db}", highlight=False)
+    if summary.db_error:
+        console.print(f"[red]{summary.db_error}[/red]", highlight=False)
 
 
 def _fmt_time(t_ns: int) -> str:
@@ -493,6 +512,13 @@ def node_recorder(
     field: Annotated[str, typer.Option(help="Field name, into the metadata.")] = "",
     operator: Annotated[str, typer.Option(help="Operator, into the metadata.")] = "",
     ready_file: Annotated[Optional[Path], typer.Option(help="Write this file once subscribed.")] = None,
+    db: Annotated[
+        Optional[str], typer.Option(help="Summary database: a path or SQLAlchemy URL (default: OUT/tlog.sqlite).")
+    ] = None,
+    write_summary: Annotated[
+        bool, typer.Option("--summary/--no-summary", help="Write each pass's summary and map cells to the database.")
+    ] = True,
+    cell_m: Annotated[float, typer.Option("--cell-m", help="Map cell length along a pass, m.", min=0.5)] = 5.0,
 ) -> None:
     """The recorder alone: records tlog/<tractor>/** from the bus until SIGTERM,
     Ctrl-C or --duration, with receipt times from the UTC wall clock."""
@@ -501,7 +527,9 @@ def node_recorder(
     from logger.record import RecordSession
 
     cfg = _load(config)
-    opts = _record_options(out, split_size, split_duration, min_free, flush_interval, fsync, field, operator)
+    opts = _record_options(
+        out, split_size, split_duration, min_free, flush_interval, fsync, field, operator, db, write_summary, cell_m
+    )
     stop = threading.Event()
     restore = _signals(stop)
     session = open_session(BusConfig(tuple(listen or ()), tuple(connect or ())))

@@ -12,6 +12,7 @@ import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import TracebackType
+from typing import TYPE_CHECKING, Any
 
 import zenoh
 
@@ -21,6 +22,9 @@ from processing import __version__
 from processing.config import Config, as_plain, preset_text
 from storage.mcap_io import CONFIG_ATTACHMENT, CONFIG_JSON_ATTACHMENT, McapWriter, WriterOptions
 from storage.recording import SplitMcapSink, SplitPolicy, free_bytes
+
+if TYPE_CHECKING:
+    from logger.passes import PassLog
 
 
 @dataclass
@@ -33,6 +37,9 @@ class RecordOptions:
     operator: str = ""
     capacity: int = 65536
     prefix: str = ""
+    #: the summary database (path or SQLAlchemy URL); None: no pass summaries
+    db: str | None = None
+    cell_m: float = 5.0
 
 
 @dataclass
@@ -43,6 +50,11 @@ class RecordSummary:
     stop_reason: str
     error: str
     bytes_on_disk: int
+    #: the summary database, passes and cells written to it, and what went wrong with it
+    db: str = ""
+    passes: int = 0
+    cells: int = 0
+    db_error: str = ""
 
 
 def config_toml(config: Config) -> str:
@@ -96,6 +108,36 @@ def open_sink(config: Config, tractor: str, options: RecordOptions) -> SplitMcap
     )
 
 
+def open_passlog(
+    config: Config, tractor: str, options: RecordOptions, meta: dict[str, str], background: bool = True
+) -> PassLog | None:
+    """The session's pass log into ``options.db`` (None without a database)."""
+    if not options.db:
+        return None
+    from logger.passes import PassLog, params_for
+    from storage.summary_db import open_db
+
+    return PassLog(
+        open_db(options.db),
+        tractor,
+        params_for(config, options.cell_m),
+        meta,
+        {n: c.block_samples for n, c in config.chains.items()},
+        background=background,
+    )
+
+
+def passlog_summary(options: RecordOptions, passlog: PassLog | None, observer_error: str) -> dict[str, Any]:
+    """The RecordSummary fields about the summary database."""
+    if passlog is None:
+        return {}
+    st = passlog.stats
+    err = observer_error or st.last_error
+    if st.write_errors:
+        err = f"{st.write_errors} summary write(s) failed: {st.last_error} (tlog reindex rebuilds them)"
+    return {"db": options.db or "", "passes": st.passes, "cells": st.cells, "db_error": err}
+
+
 class RecordSession:
     """Records ``tlog/<tractor>/**`` from ``session`` until stopped."""
 
@@ -115,11 +157,20 @@ class RecordSession:
         self.started_ns = clock.now_ns()
         meta = recording_metadata(config, tractor, options, source, self.started_ns, extra)
         self.sink = open_sink(config, tractor, options)
-        self.recorder = Recorder(tractor, self.sink, meta)
+        self.passlog = open_passlog(config, tractor, options, meta)
+        self.recorder = Recorder(tractor, self.sink, meta, self.passlog)
         self.sink.open(self.started_ns)
         if self.sink.stop_reason is not None:
             raise RuntimeError(self.sink.stop_reason)
         self.node = RecorderNode(session, self.recorder, clock, capacity=options.capacity)
+        self._pass_pub: zenoh.Publisher | None = None
+        if self.passlog is not None:
+            from logger import bus
+            from schemas import encode
+
+            pub = session.declare_publisher(bus.event_key(tractor, "recorder"))
+            self._pass_pub = pub
+            self.passlog.publish = lambda e: pub.put(encode(e))
         self._summary: RecordSummary | None = None
 
     def start(self) -> RecordSession:
@@ -145,6 +196,12 @@ class RecordSession:
         """Let in-flight messages arrive, finish the file, sum up."""
         if self._summary is None:
             self.node.stop()
+            if self.passlog is not None:
+                self.passlog.publish = None  # the session's last pass ends after the bus has gone quiet
+                self.passlog.close()
+            if self._pass_pub is not None:
+                with contextlib.suppress(Exception):
+                    self._pass_pub.undeclare()
             rec = self.recorder
             self._summary = RecordSummary(
                 list(self.sink.files),
@@ -153,6 +210,7 @@ class RecordSession:
                 self.node.reason or self.sink.stop_reason or "",
                 rec.error or "",
                 self.bytes_on_disk(),
+                **passlog_summary(self.options, self.passlog, rec.observer_error),
             )
         return self._summary
 

@@ -22,7 +22,7 @@ import time
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, TypeVar
+from typing import Any, Protocol, TypeVar
 
 import zenoh
 from google.protobuf.message import Message
@@ -85,6 +85,7 @@ class _Route(KeyCount):
         self.keep_latest = keep
         self.next_seq: int | None = None
         self.at_file_open = KeyCount()
+        self.observed = False
 
     def counts(self) -> KeyCount:
         return KeyCount(*(getattr(self, f) for f in _COUNTS))
@@ -143,13 +144,34 @@ def route_for(tractor: str, key: str) -> tuple[type[Message] | None, Callable[[A
     return None, None
 
 
+class Observer(Protocol):
+    """Sees what the recorder wrote (the pass log): keys it ``wants``, each
+    message as written, and each file opened and closed."""
+
+    def wants(self, key: str) -> bool: ...
+
+    def observe(self, key: str, msg: Any, payload: bytes, log_ns: int, seq: int) -> None: ...
+
+    def file_opened(self, path: str, index: int) -> None: ...
+
+    def file_closed(self, start_ns: int | None, end_ns: int | None) -> None: ...
+
+
 class Recorder:
     """The recorder's core, without Zenoh: ``ingest`` one payload received at
     ``log_ns`` (the recording's clock). ``latest`` holds the newest decoded
     message per key, for the operator display."""
 
-    def __init__(self, tractor: str, sink: SplitMcapSink, metadata: dict[str, str] | None = None) -> None:
+    def __init__(
+        self,
+        tractor: str,
+        sink: SplitMcapSink,
+        metadata: dict[str, str] | None = None,
+        observer: Observer | None = None,
+    ) -> None:
         self.tractor = tractor
+        self.observer = observer
+        self.observer_error = ""
         self.sink = sink
         self.metadata = dict(metadata or {})
         self.routes: dict[str, _Route] = {}
@@ -168,6 +190,8 @@ class Recorder:
             w.metadata(META_RECORDING, {**self.metadata, "file_index": str(index), "file_start_ns": str(t_ns)})
             if prev_open is not None:
                 prev_open(w, index, t_ns)
+            if self.observer is not None:
+                self.observer.file_opened(w.path, index)
 
         sink.on_open = on_open
 
@@ -176,6 +200,7 @@ class Recorder:
         if r is None:
             cls, stamp = route_for(self.tractor, key)
             r = _Route(key, cls, stamp, cls in (pb.DerivedState, pb.ValveCommand))
+            r.observed = self.observer is not None and cls is not None and self.observer.wants(key)
             self.routes[key] = r
         return r
 
@@ -216,6 +241,13 @@ class Recorder:
             self.latest[key] = (cls, payload)
         elif cls is pb.Event:
             self.events.append((key, msg))  # type: ignore[arg-type]
+        if r.observed:
+            try:
+                self.observer.observe(key, msg, payload, log_ns, seq)  # type: ignore[union-attr]
+            except Exception as exc:  # the recording goes on; the summary can be rebuilt from it
+                if not self.observer_error:
+                    log.exception("pass log failed on %s", key)
+                self.observer_error = f"pass log: {exc!r} (tlog reindex rebuilds the summary)"
 
     def newest(self, cls: type[M]) -> M | None:
         """The newest message of a type the display shows, decoded."""
@@ -234,6 +266,8 @@ class Recorder:
         rk.written += 1
 
     def _on_close(self, w: McapWriter) -> None:
+        if self.observer is not None:
+            self.observer.file_closed(*w.log_time_range())
         acc = {}
         for k, r in sorted(self.routes.items()):
             in_file = r.counts().minus(r.at_file_open)

@@ -14,7 +14,14 @@ from pathlib import Path
 import schemas
 from logger import bus
 from logger.messages import block_to_msg, command_to_msg, derived_to_msg, event_to_msg
-from logger.record import RecordOptions, RecordSummary, open_sink, recording_metadata
+from logger.record import (
+    RecordOptions,
+    RecordSummary,
+    open_passlog,
+    open_sink,
+    passlog_summary,
+    recording_metadata,
+)
 from logger.recorder import Recorder
 from processing.blocks import ChainBlock, ChannelData
 from processing.closedloop import fast_config, run
@@ -107,7 +114,9 @@ def write_simulated_recording(
     """Record a simulated session through the recorder into ``options.out_dir``."""
     meta = recording_metadata(config, tractor, options, "sim-offline", UTC_EPOCH_NS, {"sim_seed": str(spec.seed)})
     sink = open_sink(config, tractor, options)
-    rec = Recorder(tractor, sink, meta)
+    # the pass log writes as it goes, in this thread: the file and the rows come out deterministic
+    passlog = open_passlog(config, tractor, options, meta, background=False)
+    rec = Recorder(tractor, sink, meta, passlog)
     sink.open(UTC_EPOCH_NS)
     try:
         for m in simulated_messages(config, spec, duration_s, tractor):
@@ -116,5 +125,15 @@ def write_simulated_recording(
                 messages(m)
     finally:
         rec.close()
+        if passlog is not None:
+            passlog.close()
     on_disk = sum(p.stat().st_size for p in sink.files if Path(p).exists())
-    return RecordSummary(list(sink.files), rec.counts(), rec.totals(), sink.stop_reason or "", rec.error or "", on_disk)
+    return RecordSummary(
+        list(sink.files),
+        rec.counts(),
+        rec.totals(),
+        sink.stop_reason or "",
+        rec.error or "",
+        on_disk,
+        **passlog_summary(options, passlog, rec.observer_error),
+    )

@@ -236,6 +236,17 @@ class McapWriter:
         ):
             self._sync(now_ns)
 
+    def log_time_range(self) -> tuple[int | None, int | None]:
+        """(first, last) log time of the messages in the file, the open chunk's included."""
+        lo, hi = self.start_ns, (self.end_ns if self.start_ns is not None else None)
+        for _cid, lst in self._cids.values():
+            if lst:
+                times = lst[0::2]
+                a, b = min(times), max(times)
+                lo = a if lo is None or a < lo else lo
+                hi = b if hi is None or b > hi else hi
+        return lo, hi
+
     @property
     def messages_in_file(self) -> int:
         """Messages written or waiting in the open chunk."""

@@ -15,7 +15,7 @@ import mmap
 import os
 import struct
 import zlib
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Generator, Iterator
 from dataclasses import dataclass, field
 from io import BytesIO
 from typing import Any
@@ -64,15 +64,45 @@ class ScanReport:
     metadata: list[Metadata] = field(default_factory=list)
     profile: str = ""
     library: str = ""
+    #: first and last log time of the messages read (from the chunks' headers)
+    start_ns: int | None = None
+    end_ns: int | None = None
+    #: bytes of the file read so far
+    offset: int = 0
+
+    def saw(self, start_ns: int, end_ns: int) -> None:
+        if self.start_ns is None or start_ns < self.start_ns:
+            self.start_ns = start_ns
+        if self.end_ns is None or end_ns > self.end_ns:
+            self.end_ns = end_ns
 
 
 def _body(rec_type: Any, body: bytes) -> Any:
     return rec_type.read(ReadDataStream(BytesIO(body)))
 
 
-def scan(path: str | os.PathLike[str], report: ScanReport | None = None) -> Iterator[ScannedMessage]:
+def scan(path: str | os.PathLike[str], report: ScanReport | None = None) -> Generator[ScannedMessage, None, None]:
     """Every message that can be read, in file order; ``report`` is filled in
     as the scan goes (complete once the iterator is exhausted)."""
+    return _scan(path, report, None)
+
+
+#: (channel id, sequence, log time ns, data) of a message
+RawMessage = tuple[int, int, int, bytes]
+
+
+def scan_raw(
+    path: str | os.PathLike[str], report: ScanReport, keep: Callable[[Channel], bool]
+) -> Generator[RawMessage, None, None]:
+    """As :func:`scan`, as tuples, and only the messages of channels ``keep``
+    accepts (asked once per channel): what a reader that wants a few topics of
+    a long file needs, at a fraction of the cost."""
+    return _scan(path, report, keep)
+
+
+def _scan(
+    path: str | os.PathLike[str], report: ScanReport | None, keep: Callable[[Channel], bool] | None
+) -> Generator[Any, None, None]:
     p = os.fspath(path)
     rep = report if report is not None else ScanReport(p)
     rep.path = p
@@ -86,11 +116,14 @@ def scan(path: str | os.PathLike[str], report: ScanReport | None = None) -> Iter
             return
         with mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) as mm:
             rep.finalised = size >= 2 * len(MAGIC) + 9 and mm[size - len(MAGIC) :] == MAGIC
-            yield from _scan_data(mm, size, rep)
+            yield from _scan_data(mm, size, rep, keep)
 
 
-def _scan_data(mm: mmap.mmap, size: int, rep: ScanReport) -> Iterator[ScannedMessage]:
+def _scan_data(
+    mm: mmap.mmap, size: int, rep: ScanReport, keep: Callable[[Channel], bool] | None
+) -> Iterator[Any]:
     pos = len(MAGIC)
+    kept: dict[int, bool] = {}
     while True:
         if pos + 9 > size:
             rep.lost_bytes = size - pos
@@ -106,9 +139,10 @@ def _scan_data(mm: mmap.mmap, size: int, rep: ScanReport) -> Iterator[ScannedMes
         body = mm[pos + 9 : pos + 9 + length]
         start = pos
         pos += 9 + length
+        rep.offset = pos
         try:
             if op == Opcode.CHUNK:
-                msgs = _chunk(body, rep)
+                msgs = _chunk(body, rep) if keep is None else _chunk_raw(body, rep, keep, kept)
                 if msgs is None:
                     rep.damaged_chunks.append(f"chunk at byte {start}: {rep.stopped}")
                     rep.stopped = ""
@@ -118,7 +152,12 @@ def _scan_data(mm: mmap.mmap, size: int, rep: ScanReport) -> Iterator[ScannedMes
                 yield from msgs
             elif op == Opcode.MESSAGE:
                 rep.messages += 1
-                yield _message(body, 0)
+                m = _message(body, 0)
+                rep.saw(m.log_time_ns, m.log_time_ns)
+                if keep is None:
+                    yield m
+                elif _kept(m.channel_id, rep, keep, kept):
+                    yield (m.channel_id, m.sequence, m.log_time_ns, m.data)
             elif op == Opcode.SCHEMA:
                 s = _body(Schema, body)
                 rep.schemas[s.id] = s
@@ -153,6 +192,32 @@ def _message(buf: bytes, off: int) -> ScannedMessage:
 
 def _chunk(body: bytes, rep: ScanReport) -> list[ScannedMessage] | None:
     """A whole chunk's messages, or None (``rep.stopped`` says why)."""
+    raw = _chunk_bytes(body, rep)
+    if raw is None:
+        return None
+    out: list[ScannedMessage] = []
+    pos, n = 0, len(raw)
+    while pos + 9 <= n:
+        op, length = _REC.unpack_from(raw, pos)
+        b0 = pos + 9
+        pos = b0 + length
+        if pos > n:
+            rep.stopped = "a record inside runs past the chunk"
+            return None
+        if op == Opcode.MESSAGE:
+            cid, seq, lt, pt = _MSG_BODY.unpack_from(raw, b0)
+            out.append(ScannedMessage(cid, seq, lt, pt, raw[b0 + 22 : pos]))
+        elif op == Opcode.SCHEMA:
+            s = _body(Schema, raw[b0:pos])
+            rep.schemas[s.id] = s
+        elif op == Opcode.CHANNEL:
+            c = _body(Channel, raw[b0:pos])
+            rep.channels[c.id] = c
+    return out
+
+
+def _chunk_bytes(body: bytes, rep: ScanReport) -> bytes | None:
+    """A chunk's records, decompressed and checked, or None (``rep.stopped`` says why)."""
     _start, _end, usize, crc = _CHUNK_FIXED.unpack_from(body, 0)
     (clen,) = struct.unpack_from("<I", body, 28)
     comp = body[32 : 32 + clen].decode()
@@ -179,24 +244,53 @@ def _chunk(body: bytes, rep: ScanReport) -> list[ScannedMessage] | None:
     if crc and zlib.crc32(raw) != crc:
         rep.stopped = "CRC mismatch"
         return None
-    out: list[ScannedMessage] = []
+    rep.saw(_start, _end)
+    return raw
+
+
+def _kept(cid: int, rep: ScanReport, keep: Callable[[Channel], bool], kept: dict[int, bool]) -> bool:
+    k = kept.get(cid)
+    if k is None:
+        ch = rep.channels.get(cid)
+        if ch is None:
+            return True  # a message before its channel: the caller reports it
+        k = kept[cid] = keep(ch)
+    return k
+
+
+def _chunk_raw(
+    body: bytes, rep: ScanReport, keep: Callable[[Channel], bool], kept: dict[int, bool]
+) -> list[RawMessage] | None:
+    """A chunk's messages of kept channels as tuples, or None (``rep.stopped`` says why)."""
+    raw = _chunk_bytes(body, rep)
+    if raw is None:
+        return None
+    out: list[RawMessage] = []
     pos, n = 0, len(raw)
+    unpack_rec, unpack_msg = _REC.unpack_from, _MSG_BODY.unpack_from
+    total = 0
     while pos + 9 <= n:
-        op, length = _REC.unpack_from(raw, pos)
+        op, length = unpack_rec(raw, pos)
         b0 = pos + 9
         pos = b0 + length
         if pos > n:
             rep.stopped = "a record inside runs past the chunk"
             return None
         if op == Opcode.MESSAGE:
-            cid, seq, lt, pt = _MSG_BODY.unpack_from(raw, b0)
-            out.append(ScannedMessage(cid, seq, lt, pt, raw[b0 + 22 : pos]))
+            total += 1
+            cid, seq, lt, _pt = unpack_msg(raw, b0)
+            k = kept.get(cid)
+            if k is None:
+                k = _kept(cid, rep, keep, kept)
+            if k:
+                out.append((cid, seq, lt, raw[b0 + 22 : pos]))
         elif op == Opcode.SCHEMA:
             s = _body(Schema, raw[b0:pos])
             rep.schemas[s.id] = s
         elif op == Opcode.CHANNEL:
             c = _body(Channel, raw[b0:pos])
             rep.channels[c.id] = c
+    rep.messages += total - len(out)  # the kept ones are counted by the caller's loop
     return out
 
 

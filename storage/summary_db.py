@@ -1,0 +1,472 @@
+"""The per-pass summary database (SQLAlchemy 2 Core): fields, recordings
+(one row per MCAP file), passes and map cells.
+
+Any SQLAlchemy URL works; a plain path is a SQLite file. SQLite runs in WAL
+mode (readers browse while the recorder writes), with foreign keys on and
+``synchronous=FULL``: in WAL mode that makes every committed pass durable
+across a power cut (``NORMAL`` may lose the last commits, though never the
+database). A pass is one commit every few minutes, so FULL costs nothing.
+
+The schema is made and moved on by Alembic migrations (``storage/migrations``);
+:func:`open_db` upgrades an older database to the current schema. The rows
+are derived data: ``tlog reindex`` rebuilds them from the MCAP files, and
+:func:`upsert_session` is idempotent (rows whose values have not changed are
+not touched, so ids stay put).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Iterable, Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from sqlalchemy import (
+    BigInteger,
+    Column,
+    Engine,
+    Float,
+    ForeignKey,
+    Index,
+    Integer,
+    MetaData,
+    String,
+    Table,
+    Text,
+    UniqueConstraint,
+    create_engine,
+    delete,
+    event,
+    insert,
+    select,
+    update,
+)
+from sqlalchemy.engine import Connection
+
+from processing.passes import Cell, PassResult, PassSummary
+
+DEFAULT_DB_NAME = "tlog.sqlite"
+HEAD = "0002"
+
+metadata = MetaData()
+
+fields_t = Table(
+    "field",
+    metadata,
+    Column("id", Integer, primary_key=True),
+    Column("name", String(200), nullable=False, unique=True),
+)
+
+recordings_t = Table(
+    "recording",
+    metadata,
+    Column("id", Integer, primary_key=True),
+    Column("path", String(1024), nullable=False, unique=True),
+    Column("name", String(255), nullable=False),
+    Column("session_id", String(64), nullable=False),
+    Column("file_index", Integer, nullable=False),
+    Column("tractor", String(100), nullable=False),
+    Column("implement", String(100), nullable=False),
+    Column("operator", String(100), nullable=False),
+    Column("field_id", Integer, ForeignKey("field.id"), nullable=True),
+    Column("source", String(100), nullable=False),
+    Column("config_identity", String(100), nullable=False),
+    Column("start_ns", BigInteger, nullable=True),
+    Column("end_ns", BigInteger, nullable=True),
+    Index("ix_recording_session", "session_id", "file_index"),
+)
+
+_INT_SUMMARY = {"number", "gnss_fixes", "faults", "samples_missing", "samples"}
+_NS = {"t_start_ns", "t_end_ns"}
+_TEXT_SUMMARY = {"work_mode": String(32), "fault_names": Text(), "ended_by": String(16)}
+
+
+def _summary_columns() -> list[Column[Any]]:
+    cols: list[Column[Any]] = []
+    for name in PassSummary.__dataclass_fields__:
+        if name in _NS:
+            cols.append(Column(name, BigInteger, nullable=False))
+        elif name in _INT_SUMMARY:
+            cols.append(Column(name, Integer, nullable=False))
+        elif name in _TEXT_SUMMARY:
+            cols.append(Column(name, _TEXT_SUMMARY[name], nullable=False))
+        else:
+            cols.append(Column(name, Float, nullable=True))
+    return cols
+
+
+def _cell_columns() -> list[Column[Any]]:
+    cols: list[Column[Any]] = []
+    for name in Cell.__dataclass_fields__:
+        if name in _NS:
+            cols.append(Column(name, BigInteger, nullable=False))
+        elif name in ("index", "samples"):
+            cols.append(Column("cell_index" if name == "index" else name, Integer, nullable=False))
+        else:
+            cols.append(Column(name, Float, nullable=True))
+    return cols
+
+
+passes_t = Table(
+    "pass",
+    metadata,
+    Column("id", Integer, primary_key=True),
+    Column("session_id", String(64), nullable=False),
+    Column("recording_id", Integer, ForeignKey("recording.id", ondelete="CASCADE"), nullable=False),
+    Column("end_recording_id", Integer, ForeignKey("recording.id", ondelete="CASCADE"), nullable=False),
+    Column("field_id", Integer, ForeignKey("field.id"), nullable=True),
+    Column("tractor", String(100), nullable=False),
+    *_summary_columns(),
+    UniqueConstraint("session_id", "number", name="uq_pass_session_number"),
+    Index("ix_pass_field_start", "field_id", "t_start_ns"),
+    Index("ix_pass_start", "t_start_ns"),
+    Index("ix_pass_mode", "work_mode"),
+)
+
+cells_t = Table(
+    "cell",
+    metadata,
+    Column("id", Integer, primary_key=True),
+    Column("pass_id", Integer, ForeignKey("pass.id", ondelete="CASCADE"), nullable=False),
+    *_cell_columns(),
+    Index("ix_cell_pass", "pass_id", "cell_index"),
+)
+
+SUMMARY_COLUMNS = tuple(PassSummary.__dataclass_fields__)
+CELL_COLUMNS = tuple("cell_index" if n == "index" else n for n in Cell.__dataclass_fields__)
+
+
+class DatabaseError(RuntimeError):
+    """The summary database cannot be opened or written; says which and why."""
+
+
+def db_url(db: str | os.PathLike[str]) -> str:
+    """A SQLAlchemy URL from ``db``: a URL as given, a path as a SQLite file."""
+    s = os.fspath(db)
+    if "://" in s:
+        return s
+    return "sqlite:///" + str(Path(s).expanduser().resolve())
+
+
+def _sqlite_pragmas(dbapi_conn: Any, _record: Any) -> None:
+    cur = dbapi_conn.cursor()
+    cur.execute("PRAGMA journal_mode=WAL")
+    cur.execute("PRAGMA synchronous=FULL")
+    cur.execute("PRAGMA foreign_keys=ON")
+    cur.execute("PRAGMA busy_timeout=10000")
+    cur.close()
+
+
+def make_engine(db: str | os.PathLike[str]) -> Engine:
+    """An engine for ``db`` (path or URL), SQLite set up as the module says."""
+    url = db_url(db)
+    if url.startswith("sqlite:///"):
+        Path(url[len("sqlite:///") :]).parent.mkdir(parents=True, exist_ok=True)
+    engine = create_engine(url)
+    if engine.dialect.name == "sqlite":
+        event.listen(engine, "connect", _sqlite_pragmas)
+    return engine
+
+
+def migrate(engine: Engine, revision: str = "head") -> None:
+    """Bring the schema to ``revision`` with the Alembic migrations."""
+    from alembic import command
+    from alembic.config import Config as AlembicConfig
+
+    cfg = AlembicConfig()
+    cfg.set_main_option("script_location", str(Path(__file__).parent / "migrations"))
+    with engine.begin() as conn:
+        cfg.attributes["connection"] = conn
+        command.upgrade(cfg, revision)
+
+
+def current_revision(engine: Engine) -> str | None:
+    """The schema revision the database is at (None: not made by tlog)."""
+    from alembic.runtime.migration import MigrationContext
+
+    with engine.connect() as conn:
+        return MigrationContext.configure(conn).get_current_revision()
+
+
+def open_db(db: str | os.PathLike[str]) -> Engine:
+    """Open (and make or upgrade) the summary database."""
+    try:
+        engine = make_engine(db)
+        if current_revision(engine) != HEAD:
+            migrate(engine)
+    except Exception as exc:
+        raise DatabaseError(f"cannot open the summary database {db}: {exc}") from exc
+    return engine
+
+
+# --- writing -------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class RecordingInfo:
+    """One MCAP file of a session, as the recording table holds it."""
+
+    path: str
+    session_id: str
+    file_index: int
+    tractor: str = ""
+    implement: str = ""
+    operator: str = ""
+    field: str = ""
+    source: str = ""
+    config_identity: str = ""
+    start_ns: int | None = None
+    end_ns: int | None = None
+
+
+def _clean(v: Any) -> Any:
+    return None if isinstance(v, float) and not math.isfinite(v) else v
+
+
+def _summary_row(s: PassSummary) -> dict[str, Any]:
+    return {k: _clean(v) for k, v in asdict(s).items()}
+
+
+def _cell_row(c: Cell, pass_id: int) -> dict[str, Any]:
+    d = {("cell_index" if k == "index" else k): _clean(v) for k, v in asdict(c).items()}
+    d["pass_id"] = pass_id
+    return d
+
+
+def _same(a: Any, b: Any) -> bool:
+    if isinstance(a, float) and isinstance(b, float):
+        return a == b or (math.isnan(a) and math.isnan(b))
+    return bool(a == b)
+
+
+def _field_id(conn: Connection, name: str) -> int | None:
+    if not name:
+        return None
+    fid = conn.execute(select(fields_t.c.id).where(fields_t.c.name == name)).scalar()
+    if fid is None:
+        fid = conn.execute(insert(fields_t).values(name=name)).inserted_primary_key[0]  # type: ignore[index]
+    return int(fid)
+
+
+def _recording_id(conn: Connection, r: RecordingInfo) -> int:
+    row = {
+        "path": r.path,
+        "name": Path(r.path).name,
+        "session_id": r.session_id,
+        "file_index": r.file_index,
+        "tractor": r.tractor,
+        "implement": r.implement,
+        "operator": r.operator,
+        "field_id": _field_id(conn, r.field),
+        "source": r.source,
+        "config_identity": r.config_identity,
+        "start_ns": r.start_ns,
+        "end_ns": r.end_ns,
+    }
+    old = conn.execute(select(recordings_t).where(recordings_t.c.path == r.path)).mappings().first()
+    if old is None:
+        return int(conn.execute(insert(recordings_t).values(**row)).inserted_primary_key[0])  # type: ignore[index]
+    # times only known once the file is finished: keep what is known
+    for k in ("start_ns", "end_ns"):
+        if row[k] is None:
+            row[k] = old[k]
+    changed = {k: v for k, v in row.items() if not _same(old[k], v)}
+    if changed:
+        conn.execute(update(recordings_t).where(recordings_t.c.id == old["id"]).values(**changed))
+    return int(old["id"])
+
+
+@dataclass
+class UpsertCounts:
+    inserted: int = 0
+    updated: int = 0
+    unchanged: int = 0
+    deleted: int = 0
+
+    def add(self, o: UpsertCounts) -> None:
+        self.inserted += o.inserted
+        self.updated += o.updated
+        self.unchanged += o.unchanged
+        self.deleted += o.deleted
+
+
+def write_pass(
+    conn: Connection, start: RecordingInfo, end: RecordingInfo, result: PassResult, counts: UpsertCounts
+) -> int:
+    """Insert or update one pass and its cells (in the caller's transaction); its id."""
+    rid, eid = _recording_id(conn, start), _recording_id(conn, end)
+    s = result.summary
+    row = {
+        "session_id": start.session_id,
+        "recording_id": rid,
+        "end_recording_id": eid,
+        "field_id": _field_id(conn, start.field),
+        "tractor": start.tractor,
+        **_summary_row(s),
+    }
+    old = (
+        conn.execute(
+            select(passes_t).where((passes_t.c.session_id == start.session_id) & (passes_t.c.number == s.number))
+        )
+        .mappings()
+        .first()
+    )
+    cells = [_cell_row(c, 0) for c in result.cells]
+    if old is not None:
+        pid = int(old["id"])
+        changed = {k: v for k, v in row.items() if not _same(old[k], v)}
+        old_cells = [
+            dict(r)
+            for r in conn.execute(
+                select(*[cells_t.c[n] for n in CELL_COLUMNS]).where(cells_t.c.pass_id == pid).order_by(cells_t.c.id)
+            ).mappings()
+        ]
+        same_cells = len(old_cells) == len(cells) and all(
+            all(_same(o[k], c[k]) for k in CELL_COLUMNS) for o, c in zip(old_cells, cells, strict=True)
+        )
+        if not changed and same_cells:
+            counts.unchanged += 1
+            return pid
+        if changed:
+            conn.execute(update(passes_t).where(passes_t.c.id == pid).values(**changed))
+        if not same_cells:
+            conn.execute(delete(cells_t).where(cells_t.c.pass_id == pid))
+            _insert_cells(conn, pid, cells)
+        counts.updated += 1
+        return pid
+    pid = int(conn.execute(insert(passes_t).values(**row)).inserted_primary_key[0])  # type: ignore[index]
+    _insert_cells(conn, pid, cells)
+    counts.inserted += 1
+    return pid
+
+
+def _insert_cells(conn: Connection, pid: int, cells: list[dict[str, Any]]) -> None:
+    if cells:
+        for c in cells:
+            c["pass_id"] = pid
+        conn.execute(insert(cells_t), cells)
+
+
+def record_files(conn: Connection, files: Iterable[RecordingInfo]) -> None:
+    """Make sure each file has its recording row (a file may hold no pass)."""
+    for f in files:
+        _recording_id(conn, f)
+
+
+def session_has_passes(conn: Connection, session_id: str) -> bool:
+    q = select(passes_t.c.id).where(passes_t.c.session_id == session_id).limit(1)
+    return conn.execute(q).first() is not None
+
+
+def prune_session(conn: Connection, session_id: str, keep_numbers: Sequence[int]) -> int:
+    """Delete the session's passes not in ``keep_numbers`` (a reindex found fewer); how many."""
+    q = select(passes_t.c.id).where(passes_t.c.session_id == session_id)
+    if keep_numbers:
+        q = q.where(passes_t.c.number.not_in(list(keep_numbers)))
+    ids = [r[0] for r in conn.execute(q)]
+    if ids:
+        conn.execute(delete(cells_t).where(cells_t.c.pass_id.in_(ids)))
+        conn.execute(delete(passes_t).where(passes_t.c.id.in_(ids)))
+    return len(ids)
+
+
+@contextmanager
+def transaction(engine: Engine) -> Iterator[Connection]:
+    """One transaction: committed when the block ends, rolled back on error."""
+    with engine.begin() as conn:
+        yield conn
+
+
+# --- reading -------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class PassFilter:
+    field: str | None = None
+    since_ns: int | None = None
+    until_ns: int | None = None
+    mode: str | None = None
+    ids: tuple[int, ...] = ()
+
+
+def _pass_select(f: PassFilter, columns: Sequence[str] | None = None) -> Any:
+    cols = [passes_t] if columns is None else [passes_t.c[c] for c in columns if c in passes_t.c]
+    q = (
+        select(*cols, fields_t.c.name.label("field"), recordings_t.c.name.label("file"))
+        .select_from(
+            passes_t.outerjoin(fields_t, passes_t.c.field_id == fields_t.c.id).join(
+                recordings_t, passes_t.c.recording_id == recordings_t.c.id
+            )
+        )
+        .order_by(passes_t.c.t_start_ns, passes_t.c.id)
+    )
+    if f.field is not None:
+        q = q.where(fields_t.c.name == f.field)
+    if f.since_ns is not None:
+        q = q.where(passes_t.c.t_start_ns >= f.since_ns)
+    if f.until_ns is not None:
+        q = q.where(passes_t.c.t_start_ns < f.until_ns)
+    if f.mode is not None:
+        q = q.where(passes_t.c.work_mode == f.mode)
+    if f.ids:
+        q = q.where(passes_t.c.id.in_(list(f.ids)))
+    return q
+
+
+_FLOAT_COLUMNS = frozenset(k for k, col in passes_t.c.items() if isinstance(col.type, Float))
+
+
+def list_passes(
+    engine: Engine, f: PassFilter | None = None, columns: Sequence[str] | None = None
+) -> list[dict[str, Any]]:
+    """Passes with their field and start file, oldest first; only ``columns``
+    of the pass table if given (with ``field`` and ``file``). NULL floats as NaN."""
+    with engine.connect() as conn:
+        res = conn.execute(_pass_select(f or PassFilter(), columns))
+        keys = list(res.keys())
+        fix = [i for i, k in enumerate(keys) if k in _FLOAT_COLUMNS]
+        nan = math.nan
+        out = []
+        for row in res:
+            vals = list(row)
+            for i in fix:
+                if vals[i] is None:
+                    vals[i] = nan
+            out.append(dict(zip(keys, vals, strict=True)))
+        return out
+
+
+def cells_for(engine: Engine, pass_ids: Sequence[int]) -> dict[str, np.ndarray]:
+    """The cells of the given passes as numpy columns, with ``pass_id``, in
+    pass and cell order; NULL floats as NaN."""
+    names = ("pass_id", *CELL_COLUMNS)
+    rows: list[Any] = []
+    if pass_ids:
+        with engine.connect() as conn:
+            ids = list(pass_ids)
+            for i in range(0, len(ids), 500):
+                q = (
+                    select(*[cells_t.c[n] for n in names])
+                    .where(cells_t.c.pass_id.in_(ids[i : i + 500]))
+                    .order_by(cells_t.c.pass_id, cells_t.c.cell_index)
+                )
+                rows += conn.execute(q).all()
+    cols = list(zip(*rows, strict=True)) if rows else [() for _ in names]
+    out: dict[str, np.ndarray] = {}
+    for n, c in zip(names, cols, strict=True):
+        is_int = isinstance(cells_t.c[n].type, (Integer, BigInteger))
+        out[n] = np.array(c, dtype=np.int64 if is_int else np.float64)
+    return out
+
+
+def dump(engine: Engine) -> dict[str, list[tuple[Any, ...]]]:
+    """Every row of every table, ordered by id (for comparisons)."""
+    out: dict[str, list[tuple[Any, ...]]] = {}
+    with engine.connect() as conn:
+        for t in (fields_t, recordings_t, passes_t, cells_t):
+            out[t.name] = [tuple(r) for r in conn.execute(select(t).order_by(t.c.id))]
+    return out

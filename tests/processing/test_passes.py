@@ -1,0 +1,132 @@
+"""Pass detection and summaries on synthetic derived-state series."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from processing.passes import DERIVED_FIELDS, PassParams, PassResult, PassTracker, soil_resistance_kn
+
+RATE_HZ = 50
+DT_NS = 1_000_000_000 // RATE_HZ
+V = 1.4  # m/s
+RAISED, WORK = -180.0, 400.0
+EDGE_MM_S = 200.0
+
+
+def _profile(segments: list[tuple[str, float]]) -> tuple[np.ndarray, np.ndarray, list[tuple[float, float]]]:
+    """Depth per sample for ('work'|'raised', metres) segments driven at V; the
+    true (start, end) distance of each work segment (the lowering starts at the
+    segment's start, the lift at its end)."""
+    depth: list[float] = []
+    truth = []
+    s = 0.0
+    d = RAISED
+    step = V / RATE_HZ
+    for kind, length in segments:
+        n = round(length / step)
+        target = WORK if kind == "work" else RAISED
+        if kind == "work":
+            truth.append((s, s + length))
+        for _ in range(n):
+            d += float(np.clip(target - d, -EDGE_MM_S / RATE_HZ, EDGE_MM_S / RATE_HZ))
+            depth.append(d)
+        s += n * step
+    dd = np.asarray(depth)
+    return dd, np.arange(dd.size) * step, truth
+
+
+def _feed(depth: np.ndarray, params: PassParams | None = None, noise: float = 0.0, seed: int = 0) -> list[PassResult]:
+    rng = np.random.default_rng(seed)
+    tr = PassTracker(params or PassParams())
+    out: list[PassResult] = []
+    col = {n: i for i, n in enumerate(DERIVED_FIELDS)}
+    for k, d in enumerate(depth + rng.normal(0, noise, depth.size) if noise else depth):
+        v = [math.nan] * len(DERIVED_FIELDS)
+        v[col["iid_mm"]] = v[col["depth_mm"]] = v[col["aid_mm"]] = float(d)
+        v[col["speed_m_s"]] = V
+        v[col["set_depth_mm"]] = WORK
+        v[col["fx_kn"]] = 36.0 * max(d, 0.0) ** 2 / WORK**2
+        v[col["fuel_l_h"]] = 20.0
+        v[col["dbp_kw"]] = v[col["fx_kn"]] * V
+        out += tr.derived(10**18 + k * DT_NS, tuple(v), "depth")
+    return out + tr.finish()
+
+
+def _along(r: PassResult) -> tuple[float, float]:
+    """(start, end) distance of a detected pass, from the stream's own clock."""
+    s = r.summary
+    return (s.t_start_ns - 10**18) / 1e9 * V, (s.t_end_ns - 10**18) / 1e9 * V
+
+
+def test_two_passes_with_a_headland_are_found_within_half_a_metre() -> None:
+    depth, _s, truth = _profile([("raised", 10), ("work", 120), ("raised", 25), ("work", 80), ("raised", 20)])
+    res = _feed(depth, noise=1.0)
+    assert [r.summary.number for r in res] == [1, 2]
+    for r, (a, b) in zip(res, truth, strict=True):
+        sa, sb = _along(r)
+        assert abs(sa - a) < 0.5 and abs(sb - b) < 0.5, (sa, sb, a, b)
+        assert r.summary.ended_by == "raised"
+        assert abs(r.summary.distance_m - (b - a)) < 1.0
+
+
+def test_a_lift_over_an_obstacle_does_not_split_the_pass() -> None:
+    depth, _s, _t = _profile([("raised", 10), ("work", 50), ("raised", 3), ("work", 50), ("raised", 25)])
+    res = _feed(depth)
+    assert len(res) == 1
+    assert res[0].summary.distance_m > 100
+
+
+def test_a_short_dip_into_work_is_not_a_pass() -> None:
+    depth, _s, _t = _profile([("raised", 10), ("work", 8), ("raised", 30)])
+    tr_res = _feed(depth)
+    assert tr_res == []
+
+
+def test_a_pass_still_in_work_at_the_end_is_closed_as_cut_short() -> None:
+    depth, _s, _t = _profile([("raised", 10), ("work", 60)])
+    res = _feed(depth)
+    assert len(res) == 1 and res[0].summary.ended_by == "recording_end"
+
+
+@settings(max_examples=25, deadline=None)
+@given(gap_m=st.floats(1.0, 40.0), noise=st.floats(0.0, 3.0), seed=st.integers(0, 1000))
+def test_gaps_merge_below_the_merge_distance_and_split_above(gap_m: float, noise: float, seed: int) -> None:
+    p = PassParams()
+    depth, _s, _t = _profile([("raised", 10), ("work", 40), ("raised", gap_m), ("work", 40), ("raised", 40)])
+    res = _feed(depth, p, noise, seed)
+    # the depth is below the release threshold for the gap plus the lift and the drop (about 3 m at 1.4 m/s)
+    if gap_m + 4.0 < p.merge_gap_m:
+        assert len(res) == 1
+    elif gap_m > p.merge_gap_m:
+        assert len(res) == 2
+    assert all(r.summary.distance_m >= p.min_length_m for r in res)
+
+
+def test_cells_cut_the_pass_every_cell_length() -> None:
+    depth, _s, _t = _profile([("raised", 10), ("work", 101), ("raised", 25)])
+    (r,) = _feed(depth, PassParams(cell_m=5.0))
+    lengths = [c.length_m for c in r.cells]
+    assert all(abs(x - 5.0) < 0.05 for x in lengths[:-1])
+    assert abs(sum(lengths) - r.summary.distance_m) < 1e-6
+    assert [c.index for c in r.cells] == list(range(len(r.cells)))
+    # no GNSS in this stream: cells without a position
+    assert all(math.isnan(c.lat0_deg) for c in r.cells)
+    assert r.summary.gnss_fixes == 0
+
+
+def test_square_law_soil_resistance_is_depth_independent_for_square_law_soil() -> None:
+    for d in (200.0, 300.0, 400.0, 500.0):
+        assert math.isclose(soil_resistance_kn(36.0 * (d / 400.0) ** 2, d, 400.0), 36.0)
+    assert math.isnan(soil_resistance_kn(10.0, 20.0, 400.0))
+    a = soil_resistance_kn(np.array([9.0, 36.0]), np.array([200.0, 400.0]), 400.0)
+    assert np.allclose(a, [36.0, 36.0])
+
+
+def test_study_reference_pass_square_law_excess() -> None:
+    # DESIGN.md: 36.896 kN at 407.13 mm against 400 mm set: the 7.13 mm excess costs about 3.5 % of draught
+    at_set = soil_resistance_kn(36.896, 407.13, 400.0)
+    assert math.isclose(1 - at_set / 36.896, 0.035, abs_tol=0.001)

@@ -1,0 +1,159 @@
+"""The summary database: migrations, SQLite settings, idempotent writes; on
+SQLite and on a real PostgreSQL server."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+
+import pytest
+from alembic.autogenerate import compare_metadata
+from alembic.runtime.migration import MigrationContext
+from sqlalchemy import text
+
+from processing.passes import Cell, PassResult, PassSummary
+from storage import summary_db as db
+
+
+def _summary(number: int, **kw: object) -> PassSummary:
+    vals: dict[str, object] = {}
+    for f in dataclasses.fields(PassSummary):
+        if f.type in ("int",):
+            vals[f.name] = 0
+        elif f.type == "str":
+            vals[f.name] = ""
+        else:
+            vals[f.name] = 1.5
+    vals.update(number=number, t_start_ns=10**18 + number * 10**11, t_end_ns=10**18 + number * 10**11 + 9 * 10**10)
+    vals.update(work_mode="depth", ended_by="raised", fault_names="", aid_mm_std=math.nan)
+    vals.update(kw)
+    return PassSummary(**vals)  # type: ignore[arg-type]
+
+
+def _cell(i: int) -> Cell:
+    vals: dict[str, object] = {f.name: float(i) for f in dataclasses.fields(Cell)}
+    vals.update(index=i, samples=10, t_start_ns=i, t_end_ns=i + 1, roughness_mm=math.nan)
+    return Cell(**vals)  # type: ignore[arg-type]
+
+
+REC = db.RecordingInfo("/data/a.mcap", "s1", 0, "mf8480", "sub-soiler", "jo", "north", "sim", "abc", 1, 2)
+
+
+def _urls(tmp_path: Path, request: pytest.FixtureRequest) -> str:
+    if request.param == "sqlite":
+        return str(tmp_path / "t.sqlite")
+    return str(request.getfixturevalue("pg_url"))
+
+
+@pytest.fixture(params=["sqlite", "postgresql"])
+def url(tmp_path: Path, request: pytest.FixtureRequest) -> str:
+    return _urls(tmp_path, request)
+
+
+def test_migrations_make_exactly_the_models(url: str) -> None:
+    engine = db.open_db(url)
+    assert db.current_revision(engine) == db.HEAD
+    with engine.connect() as c:
+        assert compare_metadata(MigrationContext.configure(c), db.metadata) == []
+
+
+def test_a_database_made_by_an_older_tlog_opens_and_keeps_its_rows(url: str) -> None:
+    engine = db.make_engine(url)
+    db.migrate(engine, "0001")
+    with engine.begin() as c:
+        c.execute(text("INSERT INTO field (id, name) VALUES (1, 'north')"))
+        c.execute(
+            text(
+                "INSERT INTO recording (id, path, name, session_id, file_index, tractor, implement, operator,"
+                " field_id, source, config_identity) VALUES (1, '/d/a.mcap', 'a.mcap', 's0', 0, 't', 'i', 'o', 1,"
+                " 'sim', 'x')"
+            )
+        )
+        cols = [f.name for f in dataclasses.fields(PassSummary) if f.name not in ("ended_by", "cell_m")]
+        vals = {n: 0 for n in cols} | {"work_mode": "fuel", "fault_names": "", "number": 1, "fx_kn_mean": 30.5}
+        c.execute(
+            text(
+                "INSERT INTO pass (id, session_id, recording_id, end_recording_id, field_id, tractor, "
+                + ", ".join(cols)
+                + ") VALUES (1, 's0', 1, 1, 1, 't', "
+                + ", ".join(f":{n}" for n in cols)
+                + ")"
+            ),
+            vals,
+        )
+    engine.dispose()
+    e2 = db.open_db(url)
+    assert db.current_revision(e2) == db.HEAD
+    (row,) = db.list_passes(e2)
+    assert row["fx_kn_mean"] == 30.5 and row["work_mode"] == "fuel" and row["field"] == "north"
+    assert row["ended_by"] == "raised" and row["cell_m"] == 5.0
+
+
+def test_sqlite_runs_in_wal_with_foreign_keys_and_full_sync(tmp_path: Path) -> None:
+    engine = db.open_db(tmp_path / "s.sqlite")
+    with engine.connect() as c:
+        assert c.execute(text("PRAGMA journal_mode")).scalar() == "wal"
+        assert c.execute(text("PRAGMA foreign_keys")).scalar() == 1
+        assert c.execute(text("PRAGMA synchronous")).scalar() == 2  # FULL
+
+
+def test_write_pass_is_idempotent_and_updates_what_changed(url: str) -> None:
+    engine = db.open_db(url)
+    r1 = PassResult(_summary(1), [_cell(i) for i in range(3)])
+    r2 = PassResult(_summary(2), [_cell(i) for i in range(2)])
+    counts = db.UpsertCounts()
+    with db.transaction(engine) as c:
+        for r in (r1, r2):
+            db.write_pass(c, REC, REC, r, counts)
+    assert counts.inserted == 2
+    before = db.dump(engine)
+    counts = db.UpsertCounts()
+    with db.transaction(engine) as c:
+        for r in (r1, r2):
+            db.write_pass(c, REC, REC, r, counts)
+    assert (counts.unchanged, counts.inserted, counts.updated) == (2, 0, 0)
+    assert db.dump(engine) == before
+    # a changed value updates the row in place: the id stays
+    r1b = PassResult(_summary(1, fx_kn_mean=41.0), r1.cells)
+    counts = db.UpsertCounts()
+    with db.transaction(engine) as c:
+        db.write_pass(c, REC, REC, r1b, counts)
+        assert db.prune_session(c, "s1", [1]) == 1
+    assert counts.updated == 1
+    rows = db.list_passes(engine)
+    assert [(r["id"], r["fx_kn_mean"]) for r in rows] == [(1, 41.0)]
+    assert math.isnan(rows[0]["aid_mm_std"])  # NULL back as NaN
+    assert len(db.cells_for(engine, [1])["pass_id"]) == 3
+    assert len(db.cells_for(engine, [2])["pass_id"]) == 0
+
+
+def test_a_failed_transaction_writes_nothing(url: str) -> None:
+    engine = db.open_db(url)
+    r = PassResult(_summary(1), [_cell(0)])
+    with pytest.raises(RuntimeError), db.transaction(engine) as c:
+        db.write_pass(c, REC, REC, r, db.UpsertCounts())
+        raise RuntimeError("power cut")
+    assert db.list_passes(engine) == []
+
+
+def test_filters_select_by_field_time_and_mode(url: str) -> None:
+    engine = db.open_db(url)
+    other = dataclasses.replace(REC, path="/data/b.mcap", session_id="s2", field="south")
+    with db.transaction(engine) as c:
+        db.write_pass(c, REC, REC, PassResult(_summary(1), []), db.UpsertCounts())
+        db.write_pass(c, REC, REC, PassResult(_summary(2, work_mode="fuel"), []), db.UpsertCounts())
+        db.write_pass(c, other, other, PassResult(_summary(1), []), db.UpsertCounts())
+    F = db.PassFilter
+    assert [r["field"] for r in db.list_passes(engine, F(field="south"))] == ["south"]
+    assert [r["number"] for r in db.list_passes(engine, F(mode="fuel"))] == [2]
+    t2 = 10**18 + 2 * 10**11
+    assert [r["number"] for r in db.list_passes(engine, F(field="north", since_ns=t2))] == [2]
+    assert [r["number"] for r in db.list_passes(engine, F(field="north", until_ns=t2))] == [1]
+
+
+def test_a_database_that_cannot_be_opened_says_which_and_why(tmp_path: Path) -> None:
+    bad = tmp_path / "not-a-db.sqlite"
+    bad.write_bytes(b"this is not sqlite at all" * 100)
+    with pytest.raises(db.DatabaseError, match=r"not-a-db\.sqlite"):
+        db.open_db(bad)
