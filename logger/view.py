@@ -84,22 +84,29 @@ class ViewStats:
 
 
 def pass_window(path: str | os.PathLike[str], pass_id: int) -> tuple[int, int]:
-    """(start, end) log time of a pass, from its pass_started/ended events."""
-    start = end = None
+    """(start, end) log time of a pass: from the recorder's pass events (the
+    passes `tlog passes` lists; their times are on the recording clock), else
+    from the controller's in-work events (their log times)."""
+    found: dict[str, list[int | None]] = {}
     rep = ScanReport(os.fspath(path))
     for m in scan(path, rep):
         ch = rep.channels.get(m.channel_id)
         if ch is None or "/event/" not in ch.topic:
             continue
         e = schemas.decode(pb.Event, m.data)
-        if e.pass_id == pass_id and e.kind == pb.PASS_STARTED:
-            start = m.log_time_ns
-        elif e.pass_id == pass_id and e.kind == pb.PASS_ENDED and start is not None:
-            end = m.log_time_ns
-            break
-    if start is None:
+        if e.pass_id != pass_id or e.kind not in (pb.PASS_STARTED, pb.PASS_ENDED):
+            continue
+        origin = "recorder" if ch.topic.endswith("/event/recorder") else "controller"
+        t = e.t_ns if origin == "recorder" else m.log_time_ns
+        span = found.setdefault(origin, [None, None])
+        if e.kind == pb.PASS_STARTED and span[0] is None:
+            span[0] = t
+        elif e.kind == pb.PASS_ENDED and span[0] is not None and span[1] is None:
+            span[1] = t
+    best = found.get("recorder") or found.get("controller")
+    if best is None or best[0] is None:
         raise ValueError(f"{path}: no pass {pass_id} (no pass_started event with that id)")
-    return start, end if end is not None else 1 << 62
+    return best[0], best[1] if best[1] is not None else 1 << 62
 
 
 def write_rrd(
