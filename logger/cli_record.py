@@ -311,6 +311,18 @@ def _health(rs: Any, meter: Any, t0: float) -> Any:
     )
 
 
+def _print_pass_events(console: Console, recorder: Any, printed: int) -> int:
+    """Log lines for the passes the recorder started and ended since ``printed`` events; the new count."""
+    from logger.display import event_line
+
+    n = int(recorder.event_count)
+    new = list(recorder.events)[-(n - printed) :] if n > printed else []
+    for k, e in new:
+        if k.endswith("/event/recorder"):
+            console.print(event_line(k, e), highlight=False, soft_wrap=True)
+    return n
+
+
 def _watch(
     live: Any,
     rs: Any,
@@ -332,8 +344,10 @@ def _watch(
 
     if not display:
         next_log = t0 + log_every
+        printed = 0
         while not done():
             time.sleep(0.1)
+            printed = _print_pass_events(console, rs.recorder, printed)
             if time.monotonic() >= next_log:
                 console.print(status_line(rs.recorder, _health(rs, meter, t0)), highlight=False)
                 next_log += log_every

@@ -167,10 +167,7 @@ def render(recorder: Recorder, health: Health, title: str) -> Group:
         ("recording ", "bold"),
         f"{health.elapsed_s:.0f} s",
     )
-    events = [
-        f"{e.t_ns / 1e9:9.2f} s {pb.EventKind.Name(e.kind).lower()} {e.channel} {e.text}".rstrip()
-        for _k, e in list(recorder.events)[-4:]
-    ]
+    events = [event_line(k, e) for k, e in list(recorder.events)[-4:]]
     return Group(
         Panel(ctl, title=title, title_align="left"),
         Panel(advice, title="advice", title_align="left"),
@@ -178,6 +175,15 @@ def render(recorder: Recorder, health: Health, title: str) -> Group:
         Panel(Text("\n".join(events) or "no events yet"), title="events", title_align="left"),
         Text(KEYS_HELP, style="dim"),
     )
+
+
+def event_line(key: str, e: pb.Event) -> str:
+    """One event as a line: the recorder's (passes) on the recording's UTC clock, the others on the sample clock."""
+    if key.endswith("/event/recorder"):
+        when = time.strftime("%H:%M:%S UTC", time.gmtime(e.t_ns / 1e9))
+    else:
+        when = f"{e.t_ns / 1e9:9.2f} s"
+    return f"{when} {pb.EventKind.Name(e.kind).lower()} {e.channel} {e.text}".rstrip()
 
 
 def status_line(recorder: Recorder, health: Health) -> str:

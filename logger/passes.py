@@ -232,7 +232,7 @@ class PassLog:
         started = f.tracker.started
         if started:
             for number, t in started:
-                self._event(pb.PASS_STARTED, t, number, "implement in work")
+                self._event(pb.PASS_STARTED, t, number, f"pass {number}: implement in work")
             started.clear()
         for r in results:
             self._pass(r)

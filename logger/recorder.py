@@ -178,6 +178,8 @@ class Recorder:
         #: newest payload of the keys the display shows (derived state, valve); decoded when drawn
         self.latest: dict[str, tuple[type[Message], bytes]] = {}
         self.events: deque[tuple[str, pb.Event]] = deque(maxlen=50)
+        #: events seen in all (the deque keeps the last 50)
+        self.event_count = 0
         self.rejects: deque[str] = deque(maxlen=20)
         self.error: str | None = None
         self._rk = rejected_key(tractor)
@@ -241,6 +243,7 @@ class Recorder:
             self.latest[key] = (cls, payload)
         elif cls is pb.Event:
             self.events.append((key, msg))  # type: ignore[arg-type]
+            self.event_count += 1
         if r.observed:
             try:
                 self.observer.observe(key, msg, payload, log_ns, seq)  # type: ignore[union-attr]

@@ -334,3 +334,24 @@ def test_tlog_record_writes_the_passes_live(record_sim: Any, tmp_path: Path) -> 
             kinds.append(pb.Event.FromString(m.data).kind)
     assert kinds[:1] == [pb.PASS_STARTED]
     shutil.rmtree(tmp_path / "rec")
+
+
+def test_a_failing_database_never_stops_the_recording(preset: Any, tmp_path: Path) -> None:
+    from sqlalchemy import text
+
+    from logger.record import RecordOptions
+    from logger.simfile import write_simulated_recording
+    from processing.simulator import FieldSpec, SimSpec
+    from storage.mcap_io import WriterOptions
+
+    dbp = tmp_path / "broken.sqlite"
+    with db.open_db(dbp).begin() as c:
+        c.execute(text("DROP TABLE cell"))  # a damaged database: every pass write fails
+    opts = RecordOptions(tmp_path, writer=WriterOptions(fsync=False), min_free_bytes=0, db=str(dbp))
+    s = write_simulated_recording(preset, SimSpec(seed=2, field=FieldSpec(passes=1, length_m=40.0)), 80.0, opts)
+    assert not s.error and s.passes == 0
+    assert "summary write(s) failed" in s.db_error and "tlog reindex" in s.db_error
+    assert s.totals.written == s.totals.received > 0
+    # the recording has everything: reindexed into a good database it gives the pass
+    e = db.open_db(tmp_path / "good.sqlite")
+    assert reindex(e, s.files).passes == 1

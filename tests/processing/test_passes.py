@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -130,3 +131,44 @@ def test_study_reference_pass_square_law_excess() -> None:
     # DESIGN.md: 36.896 kN at 407.13 mm against 400 mm set: the 7.13 mm excess costs about 3.5 % of draught
     at_set = soil_resistance_kn(36.896, 407.13, 400.0)
     assert math.isclose(1 - at_set / 36.896, 0.035, abs_tol=0.001)
+
+
+# --- on simulated fields (the closed loop in simulated time, no files) -------------------------
+
+_NAMES = {"aid_mm": "aid_corr_mm", "iid_mm": "iid_pred_mm"}
+
+
+@pytest.mark.parametrize(
+    ("seed", "hitch"),
+    [(11, "draught"), (23, "mixed")],
+)
+def test_simulated_fields_passes_found_within_2_m_whatever_the_hitch_control(seed: int, hitch: str) -> None:
+    from processing.closedloop import fast_config, run
+    from processing.config import load_preset
+    from processing.geo import to_local
+    from processing.simulator import FieldSpec, HitchSpec, SimSpec
+
+    cfg = load_preset("mf8480")
+    f = FieldSpec(passes=3, length_m=70.0, obstacles=((2, 30.0, 4.0),))
+    dial = 13.0 if hitch == "mixed" else 30.0  # mixed: a lower-link angle; draught: kN on the pins
+    spec = SimSpec(seed=seed, field=f, hitch=HitchSpec(mode=hitch, dial=dial))  # type: ignore[arg-type]
+    tr = PassTracker(PassParams(width_m=cfg.implement.width_m))
+    res: list[PassResult] = []
+    for step in run(fast_config(cfg), spec, use_tlog=True):
+        for b in step.blocks:
+            g = b.gnss
+            if g is not None:
+                tr.gnss(b.t0_ns, g.lat_deg, g.lon_deg, g.alt_m, g.fix_quality)
+        for d in step.outputs.derived:
+            vals = tuple(float(d.values.get(_NAMES.get(n, n), math.nan)) for n in DERIVED_FIELDS[:-1])
+            res += tr.derived(d.t_ns, (*vals, d.set_depth_mm), d.work_mode)
+    res += tr.finish()
+    assert len(res) == f.passes
+    for i, r in enumerate(res):
+        s = r.summary
+        x0, x1 = (0.0, f.length_m) if i % 2 == 0 else (f.length_m, 0.0)
+        sx, sy = to_local(s.start_lat_deg, s.start_lon_deg, f.origin_lat_deg, f.origin_lon_deg)
+        ex, ey = to_local(s.end_lat_deg, s.end_lon_deg, f.origin_lat_deg, f.origin_lon_deg)
+        y = i * f.spacing_m
+        assert math.hypot(float(sx) - x0, float(sy) - y) < 2.0
+        assert math.hypot(float(ex) - x1, float(ey) - y) < 2.0
