@@ -16,8 +16,8 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from logger.cli import _load, _parse_fault, _with_control, app, node_app
-from processing.simulator import FieldSpec, SimSpec
+from logger.cli import _default_dial, _load, _parse_fault, _with_control, app, node_app
+from processing.simulator import FieldSpec, HitchSpec, SimSpec
 from storage.mcap_io import META_ACCOUNTING, WriterOptions
 from storage.recording import SplitPolicy
 
@@ -127,6 +127,10 @@ def record(
     speed: Annotated[float, typer.Option(help="Simulated tractor: simulated time per wall-clock time.")] = 1.0,
     passes: Annotated[int, typer.Option(help="Simulated tractor: passes in the field.")] = 12,
     length: Annotated[float, typer.Option(help="Simulated tractor: pass length, m.")] = 200.0,
+    hitch: Annotated[
+        str,
+        typer.Option(help="Simulated tractor: who drives the hitch: tlog (its valve), position, draught, mixed."),
+    ] = "tlog",
     mode: Annotated[Optional[str], typer.Option(help="Work mode at the start: work-rate, fuel or depth.")] = None,
     set_depth: Annotated[Optional[float], typer.Option("--set-depth", help="Set depth at the start, mm.")] = None,
     fault: Annotated[Optional[list[str]], typer.Option(help="Simulated tractor: inject KIND@START+DURATION.")] = None,
@@ -160,7 +164,14 @@ def record(
         typer.echo("the simulated tractor delivers every chain: it cannot be mixed with other sources", err=True)
         raise typer.Exit(2)
     faults = tuple(_parse_fault(f) for f in (fault or []))
-    spec = SimSpec(seed=seed, field=FieldSpec(passes=passes, length_m=length), faults=faults)
+    if hitch not in ("position", "draught", "mixed", "tlog"):
+        raise typer.BadParameter(f"--hitch {hitch!r}: use tlog, position, draught or mixed", param_hint="--hitch")
+    spec = SimSpec(
+        seed=seed,
+        field=FieldSpec(passes=passes, length_m=length),
+        faults=faults,
+        hitch=HitchSpec(mode=hitch, dial=_default_dial(cfg, hitch, cfg.control.set_depth_mm)),  # type: ignore[arg-type]
+    )
     opts = _record_options(
         out, split_size, split_duration, min_free, flush_interval, fsync, field, operator, db, write_summary, cell_m
     )
@@ -193,7 +204,12 @@ def record(
                     opts,
                     clock,
                     "sim",
-                    {"sim_seed": str(seed), "sim_speed": f"{speed:g}", "sim_field": f"{passes} x {length:g} m"},
+                    {
+                        "sim_seed": str(seed),
+                        "sim_speed": f"{speed:g}",
+                        "sim_field": f"{passes} x {length:g} m",
+                        "sim_hitch": hitch,
+                    },
                 )
             except (RuntimeError, OSError) as exc:
                 err.print(f"tlog record: {exc}")
