@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -172,3 +173,16 @@ def test_simulated_fields_passes_found_within_2_m_whatever_the_hitch_control(see
         y = i * f.spacing_m
         assert math.hypot(float(sx) - x0, float(sy) - y) < 2.0
         assert math.hypot(float(ex) - x1, float(ey) - y) < 2.0
+
+
+def test_every_statistic_the_study_tabulated_per_plot_is_a_summary_column(shared_dir: Path) -> None:
+    import csv
+
+    from processing.passes import SUMMARY_FIELDS
+
+    with open(shared_dir / "reference" / "field_summary_appendix_c.csv", newline="") as fh:
+        metrics = {r["metric"] for r in csv.DictReader(fh)}
+    assert len(metrics) >= 20
+    for m in metrics:
+        stat, name, unit = m.split("_")
+        assert f"{name.lower()}_{unit.lower()}_{stat}" in SUMMARY_FIELDS, m
