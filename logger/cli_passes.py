@@ -180,6 +180,11 @@ def _plain(v: Any) -> Any:
     return None if isinstance(v, float) and not math.isfinite(v) else v
 
 
+#: up to this many passes the list is a rich table; beyond, aligned plain text (rich takes seconds over thousands)
+RICH_ROWS = 200
+_LEFT = ("field", "mode", "start (UTC)")
+
+
 def _emit_rows(rows: list[dict[str, Any]], fmt: str, console: Console, title: str) -> None:
     if fmt == "json":
         nan_free = [{k: (None if v != v else v) for k, v in r.items()} for r in rows]  # NaN != NaN
@@ -193,6 +198,14 @@ def _emit_rows(rows: list[dict[str, Any]], fmt: str, console: Console, title: st
             w.writerow(keys)
             w.writerows([("" if v is None or v != v else v) for v in r.values()] for r in rows)
         sys.stdout.write(buf.getvalue())
+        return
+    if len(rows) <= RICH_ROWS:
+        t = Table(title=title, title_justify="left")
+        for name, _k, _f in _LIST:
+            t.add_column(name, justify="left" if name in _LEFT else "right", no_wrap=True)
+        for r in rows:
+            t.add_row(*(_fmt(r.get(k), f) for _n, k, f in _LIST))
+        console.print(t)
         return
     sys.stdout.write(_text_table(rows, title))
 
@@ -217,8 +230,7 @@ def _text_table(rows: list[dict[str, Any]], title: str) -> str:
     heads = [name for name, _k, _f in _LIST]
     cols = [_column([r.get(k) for r in rows], f) for _n, k, f in _LIST]
     widths = [max(len(h), max(map(len, c), default=0)) for h, c in zip(heads, cols, strict=True)]
-    left = ("field", "mode", "start (UTC)")
-    spec = "  ".join(f"{{:{'<' if h in left else '>'}{w}}}" for h, w in zip(heads, widths, strict=True))
+    spec = "  ".join(f"{{:{'<' if h in _LEFT else '>'}{w}}}" for h, w in zip(heads, widths, strict=True))
     out = [title, spec.format(*heads), "  ".join("-" * w for w in widths)]
     out += [spec.format(*r) for r in zip(*cols, strict=True)]
     return "\n".join(out) + "\n"

@@ -355,3 +355,28 @@ def test_a_failing_database_never_stops_the_recording(preset: Any, tmp_path: Pat
     # the recording has everything: reindexed into a good database it gives the pass
     e = db.open_db(tmp_path / "good.sqlite")
     assert reindex(e, s.files).passes == 1
+
+
+def test_a_long_list_is_aligned_text_with_every_pass(tmp_path: Path) -> None:
+    import dataclasses
+
+    from logger.cli_passes import RICH_ROWS
+    from processing.passes import PassResult, PassSummary
+
+    e = db.open_db(tmp_path / "many.sqlite")
+    n = RICH_ROWS + 50
+    fields = dataclasses.fields(PassSummary)
+    base = {f.name: (0 if f.type == "int" else "" if f.type == "str" else 1.25) for f in fields}
+    rec = db.RecordingInfo("/d/x.mcap", "s", 0, field="big")
+    with db.transaction(e) as c:
+        for i in range(n):
+            vals = {**base, "number": i + 1, "t_start_ns": 10**18 + i * 10**11, "work_mode": "fuel"}
+            s = PassSummary(**vals)  # type: ignore[arg-type]
+            db.write_pass(c, rec, rec, PassResult(s, []), db.UpsertCounts())
+    r = runner.invoke(app, ["passes", "list", "--db", str(tmp_path / "many.sqlite")])
+    assert r.exit_code == 0, r.output
+    lines = r.output.splitlines()
+    assert lines[0].startswith(f"{n} pass(es)")
+    body = lines[3:]
+    assert len(body) == n and all(len(x) == len(lines[1]) for x in body)
+    assert body[0].split()[:2] == ["1", "big"] and "fuel" in body[-1]
