@@ -97,8 +97,9 @@ def _corners(d: MapData, lat_c: float, lon_c: float) -> tuple[np.ndarray, np.nda
     e1 = np.where(short, e0 + d.width_m, e1)
     n1 = np.where(short, n0, n1)
     ox, oy = -un * d.width_m / 2, ue * d.width_m / 2
-    xs = np.stack([e0 + ox, e1 + ox, e1 - ox, e0 - ox], axis=1)
-    ys = np.stack([n0 + oy, n1 + oy, n1 - oy, n0 - oy], axis=1)
+    # counter-clockwise, as RFC 7946 wants exterior rings
+    xs = np.stack([e0 - ox, e1 - ox, e1 + ox, e0 + ox], axis=1)
+    ys = np.stack([n0 - oy, n1 - oy, n1 + oy, n0 + oy], axis=1)
     return xs, ys
 
 
@@ -147,7 +148,7 @@ def _clean(v: Any) -> Any:
 def _json_column(a: np.ndarray, decimals: int | None) -> list[str]:
     """A column as JSON literals (null for NaN), column-wise."""
     if a.dtype.kind in "iub":
-        return [str(int(v)) for v in a.tolist()]
+        return json.dumps(a.astype(np.int64).tolist())[1:-1].split(", ") if a.size else []
     if a.dtype.kind == "f":
         v = np.round(a, decimals) if decimals is not None else a
         if not v.size:
@@ -176,20 +177,19 @@ def write_geojson(d: MapData, path: str | os.PathLike[str], extra: dict[int, dic
         extra = extra or {}
         pids = d.columns["pass_id"].tolist()
         extra_s = {pid: "".join(f",{json.dumps(k)}:{json.dumps(v)}" for k, v in e.items()) for pid, e in extra.items()}
-        head = ",".join(f'"{k}":{{}}' for k in names)
+        head = ",".join(f'"{k}":%s' for k in names)
         tmpl = (
-            '{{"type":"Feature","geometry":{{"type":"Polygon","coordinates":[[[{},{}],[{},{}],[{},{}],[{},{}],[{},{}]]]}},'
-            '"properties":{{' + head + '{}' + f',"layer":{json.dumps(d.layer)},"value":{{}}' + "}}}}"
+            '{"type":"Feature","geometry":{"type":"Polygon","coordinates":[[[%s,%s],[%s,%s],[%s,%s],[%s,%s],[%s,%s]]]},'
+            '"properties":{' + head + "%s" + f',"layer":{json.dumps(d.layer)},"value":%s' + "}}"
         )
-        fmt = tmpl.format
-        for i in range(n):
-            la, lo = lat_s[i], lon_s[i]
-            lines.append(
-                fmt(
-                    lo[0], la[0], lo[1], la[1], lo[2], la[2], lo[3], la[3], lo[0], la[0],
-                    *(c[i] for c in cols), extra_s.get(int(pids[i]), ""), value[i],
-                )
-            )  # fmt: skip
+        ring = [
+            (lo[0], la[0], lo[1], la[1], lo[2], la[2], lo[3], la[3], lo[0], la[0])
+            for lo, la in zip(lon_s, lat_s, strict=True)
+        ]
+        ex = [extra_s.get(int(p), "") for p in pids]
+        # one %-format per feature over columns already turned into JSON text
+        rows = zip(ring, zip(*cols, strict=True), ex, value, strict=True)
+        lines = [tmpl % (*g, *props, e, v) for g, props, e, v in rows]
     with open(path, "w", encoding="utf-8") as fh:
         fh.write('{"type":"FeatureCollection","name":"tlog_cells",')
         fh.write('"crs":{"type":"name","properties":{"name":"urn:ogc:def:crs:OGC:1.3:CRS84"}},"features":[\n')

@@ -228,6 +228,11 @@ def test_map_exports_read_by_gdal_html_offline_and_png(sim_season: Any, tmp_path
     x1, y1 = to_local(lat1, lon1, f.origin_lat_deg, f.origin_lon_deg)
     assert -3 < x0 < 3 and f.length_m - 3 < x1 < f.length_m + 3
     assert -3 < y0 < 0 and (f.passes - 1) * f.spacing_m < y1 < f.passes * f.spacing_m
+    first = json.loads(gj.read_text())["features"][0]
+    ring = np.array(first["geometry"]["coordinates"][0])
+    assert (ring[0] == ring[-1]).all() and len(ring) == 5
+    area2 = np.sum(ring[:-1, 0] * ring[1:, 1] - ring[1:, 0] * ring[:-1, 1])
+    assert area2 > 0  # counter-clockwise, as RFC 7946 wants
     html_out = tmp_path / "m.html"
     r = runner.invoke(app, ["map", "--db", dbp, "--layer", "depth-error", "--out", str(html_out)])
     assert r.exit_code == 0, r.output
