@@ -456,6 +456,11 @@ def _reindex_session(
         take(feed.finish())
     if not spans:
         return
+    if feed is not None and feed.tracker.counts.derived == 0 and any(s.first_log_ns is not None for s in spans):
+        first_report.warnings.append(
+            f"session {sid}: no derived state (the controller's outputs) in it: no pass can be found; "
+            "`tlog replay` of it through the controller records one"
+        )
     has_gnss = feed is not None and feed.tracker.counts.gnss > 0
     if feed is not None and not has_gnss and results:
         first_report.warnings.append(f"session {sid}: no GNSS fix: passes are summarised but have no position (no map)")

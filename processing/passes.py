@@ -47,6 +47,8 @@ STUDY_FIELDS = ("dzr_kn", "dzf_kn", "aid_mm", "iid_mm", "fx_kn", "fy_kn")
 _COL = {n: i for i, n in enumerate(DERIVED_FIELDS)}
 
 IDLE, CANDIDATE, IN_PASS, GAP = range(4)
+#: GNSS fixes and axle blocks kept while no pass is open (minutes of them: the next pass's start is within)
+_KEEP_IDLE = 20_000
 #: axle-height samples: (t_ns, front mm, rear mm), in time order
 Axle = tuple[np.ndarray, np.ndarray, np.ndarray]
 
@@ -223,11 +225,15 @@ class PassTracker:
             return
         self.counts.gnss += 1
         self._gnss.append((t_ns, lat_deg, lon_deg, alt_m))
+        if self.state == IDLE and len(self._gnss) > _KEEP_IDLE:
+            del self._gnss[: _KEEP_IDLE // 2]  # no pass open (or no derived state at all): bounded
 
     def axle(self, t0_ns: int, period_ns: int, fah_mm: Sequence[float], rah_mm: Sequence[float]) -> None:
         """A block of front and rear axle-height samples (mm) from ``t0_ns``."""
         if len(fah_mm) and len(fah_mm) == len(rah_mm):
             self._axle.append((t0_ns, period_ns, fah_mm, rah_mm))
+            if self.state == IDLE and len(self._axle) > _KEEP_IDLE:
+                del self._axle[: _KEEP_IDLE // 2]
 
     def fault(self, t_ns: int, name: str) -> None:
         """A fault raised at ``t_ns`` on input ``name``."""

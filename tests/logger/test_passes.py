@@ -292,16 +292,16 @@ def test_a_file_from_another_program_is_reported_and_the_rest_indexed(sim_season
     assert len(db.list_passes(db.open_db(tmp_path / "o.sqlite"))) == 4
 
 
-def test_a_recording_without_gnss_gives_passes_without_a_map(sim_season: Any, tmp_path: Path) -> None:
+def _copy_without(files: list[Path], out: Path, suffix: str) -> None:
+    """The recording's messages, metadata and attachments into one file, without the topics ending in ``suffix``."""
     from storage.mcap_io import McapWriter
 
-    out = tmp_path / "nognss.mcap"
     with McapWriter(out, fsync=False) as w:
-        for f in sim_season.files:
+        for f in files:
             rep = ScanReport(str(f))
             for m in scan(f, rep):
                 ch = rep.channels[m.channel_id]
-                if ch.topic.endswith("gnss/data"):
+                if ch.topic.endswith(suffix):
                     continue
                 if not w.messages_in_file:
                     for md in rep.metadata:
@@ -311,6 +311,19 @@ def test_a_recording_without_gnss_gives_passes_without_a_map(sim_season: Any, tm
                 sch = rep.schemas[ch.schema_id]
                 w.channel(ch.topic, sch.name, schema=(sch.encoding, sch.data))
                 w.write(ch.topic, sch.name, m.data, m.log_time_ns, m.publish_time_ns, m.sequence)
+
+
+def test_a_recording_without_derived_state_says_why_it_has_no_passes(sim_season: Any, tmp_path: Path) -> None:
+    out = tmp_path / "raw-only.mcap"
+    _copy_without(sim_season.files[:1], out, "derived/state")
+    r = runner.invoke(app, ["reindex", "--db", str(tmp_path / "d.sqlite"), "--quiet", str(out)])
+    assert r.exit_code == 0, r.output
+    assert "no derived state" in r.output and "0 pass(es)" in r.output
+
+
+def test_a_recording_without_gnss_gives_passes_without_a_map(sim_season: Any, tmp_path: Path) -> None:
+    out = tmp_path / "nognss.mcap"
+    _copy_without(sim_season.files, out, "gnss/data")
     dbp = tmp_path / "n.sqlite"
     r = runner.invoke(app, ["reindex", "--db", str(dbp), "--quiet", str(out)])
     assert r.exit_code == 0, r.output
