@@ -20,6 +20,7 @@ from rich.console import Console
 from rich.table import Table
 
 from logger.cli import app
+from logger.cli_record import CellMOption
 
 EXIT_FAILED = 1
 EXIT_USAGE = 2
@@ -92,7 +93,7 @@ def _files(paths: list[Path]) -> list[Path]:
 def reindex_cmd(
     files: Annotated[list[Path], typer.Argument(help="MCAP files or folders of them (a session's files together).")],
     db: DbOption = None,
-    cell_m: Annotated[float, typer.Option("--cell-m", help="Map cell length along a pass, m.", min=0.5)] = 5.0,
+    cell_m: CellMOption = 5.0,
     quiet: Annotated[bool, typer.Option("--quiet", help="No progress bar.")] = False,
 ) -> None:
     """Rebuild the pass summaries and map cells of recordings from their MCAP

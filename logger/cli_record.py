@@ -57,6 +57,16 @@ def parse_duration(text: str) -> float:
     return float(m.group(1)) * _SECONDS[m.group(2)]
 
 
+#: the summary-database options of `tlog record` and `tlog node recorder` (and the cell length of `tlog reindex`)
+RecordDbOption = Annotated[
+    Optional[str], typer.Option("--db", help="Summary database: a path or SQLAlchemy URL (default: OUT/tlog.sqlite).")
+]
+SummaryOption = Annotated[
+    bool, typer.Option("--summary/--no-summary", help="Write each pass's summary and map cells to the database.")
+]
+CellMOption = Annotated[float, typer.Option("--cell-m", help="Map cell length along a pass, m.", min=0.5)]
+
+
 def _signals(stop: threading.Event) -> Callable[[], None]:
     """SIGTERM and Ctrl-C set ``stop``; returns the restorer."""
     old_term = signal.signal(signal.SIGTERM, lambda *_: stop.set())
@@ -139,13 +149,9 @@ def record(
     listen: Annotated[Optional[list[str]], typer.Option(help="Zenoh endpoint to listen on.")] = None,
     connect: Annotated[Optional[list[str]], typer.Option(help="Zenoh endpoint to connect to.")] = None,
     info: Annotated[bool, typer.Option(help="Print `tlog info` of the files at the end.")] = True,
-    db: Annotated[
-        Optional[str], typer.Option(help="Summary database: a path or SQLAlchemy URL (default: OUT/tlog.sqlite).")
-    ] = None,
-    write_summary: Annotated[
-        bool, typer.Option("--summary/--no-summary", help="Write each pass's summary and map cells to the database.")
-    ] = True,
-    cell_m: Annotated[float, typer.Option("--cell-m", help="Map cell length along a pass, m.", min=0.5)] = 5.0,
+    db: RecordDbOption = None,
+    write_summary: SummaryOption = True,
+    cell_m: CellMOption = 5.0,
 ) -> None:
     """Record every sample into MCAP with the operator display. The sources are
     --source, else those the configuration has [inputs.NAME] tables for; with no
@@ -542,13 +548,9 @@ def node_recorder(
     field: Annotated[str, typer.Option(help="Field name, into the metadata.")] = "",
     operator: Annotated[str, typer.Option(help="Operator, into the metadata.")] = "",
     ready_file: Annotated[Optional[Path], typer.Option(help="Write this file once subscribed.")] = None,
-    db: Annotated[
-        Optional[str], typer.Option(help="Summary database: a path or SQLAlchemy URL (default: OUT/tlog.sqlite).")
-    ] = None,
-    write_summary: Annotated[
-        bool, typer.Option("--summary/--no-summary", help="Write each pass's summary and map cells to the database.")
-    ] = True,
-    cell_m: Annotated[float, typer.Option("--cell-m", help="Map cell length along a pass, m.", min=0.5)] = 5.0,
+    db: RecordDbOption = None,
+    write_summary: SummaryOption = True,
+    cell_m: CellMOption = 5.0,
 ) -> None:
     """The recorder alone: records tlog/<tractor>/** from the bus until SIGTERM,
     Ctrl-C or --duration, with receipt times from the UTC wall clock."""

@@ -74,6 +74,12 @@ class PassFeed:
         name = key[len(self._chain_prefix) : -len(bus.CHAIN_DATA) - 1]
         return name if name in schemas.CHAIN_TYPES else None
 
+    def route(self, key: str) -> tuple[type[Any] | None, bool]:
+        """For a key it wants: the type to decode (None: the sequence number is
+        enough) and whether its sequence numbers count lost samples (the chains')."""
+        cls = self.decode_needed(key)
+        return cls, cls is None or (key != self.derived_key and not key.startswith(self._event_prefix))
+
     def decode_needed(self, key: str) -> type[Any] | None:
         """The message type to decode for ``key`` (None: the sequence number is enough)."""
         if key == self.derived_key:
@@ -189,6 +195,7 @@ class PassLog:
         self.publish: Callable[[pb.Event], None] | None = None
         self._event_seq = 0
         self.feed = PassFeed(tractor, params, block_samples)
+        self._routes: dict[str, tuple[type[Any] | None, bool]] = {}
         self.metadata = dict(metadata)
         self.on_pass = on_pass
         self.stats = PassLogStats()
@@ -220,12 +227,14 @@ class PassLog:
         if self._spans and self._spans[-1].first_log_ns is None:
             self._spans[-1].first_log_ns = log_ns
         f = self.feed
-        cls = f.decode_needed(key)
+        rt = self._routes.get(key)
+        if rt is None:
+            rt = self._routes[key] = f.route(key)
+        cls, counts_seq = rt
+        if counts_seq:
+            f.sequence(key, seq, log_ns)
         if cls is None:
-            f.sequence(key, seq, log_ns)
             return
-        if key != f.derived_key and not key.startswith(f._event_prefix):
-            f.sequence(key, seq, log_ns)
         if msg is None:
             msg = cls.FromString(payload)
         results = f.message(key, msg, log_ns)
@@ -507,9 +516,7 @@ class _Routes:
         f = self.feed
         if not f.wants(ch.topic):
             return False
-        cls = f.decode_needed(ch.topic)
-        seq = cls is None or (ch.topic != f.derived_key and not ch.topic.startswith(f._event_prefix))
-        self.route[ch.id] = (ch.topic, cls, seq)
+        self.route[ch.id] = (ch.topic, *f.route(ch.topic))
         return True
 
 
