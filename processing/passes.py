@@ -383,7 +383,7 @@ def _edges(t: np.ndarray, depth: np.ndarray, lo: int, hi: int, p: PassParams) ->
     n = t.size
     if n < 3:
         return lo, hi
-    period = float(np.median(np.diff(t[max(0, lo - 50) : min(n, hi + 2)]))) if n > 1 else 1e7
+    period = float(np.median(np.diff(t[max(0, lo - 50) : min(n, hi + 2)])))
     bl = max(1, round(p.edge_baseline_s * 1e9 / max(period, 1.0)))
     fall = p.edge_rate_mm_s * bl * period / 1e9  # mm over the baseline
     k = lo
