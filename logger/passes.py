@@ -422,7 +422,7 @@ def _reindex_session(
 
         try:
             i = 0
-            for cid, seq, lt, data in scan_raw(path, rep, routes):
+            for cid, seq, lt, _pt, data in scan_raw(path, rep, routes):
                 i += 1
                 if first is None:
                     first = span.first_log_ns = lt

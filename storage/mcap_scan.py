@@ -87,8 +87,8 @@ def scan(path: str | os.PathLike[str], report: ScanReport | None = None) -> Gene
     return _scan(path, report, None)
 
 
-#: (channel id, sequence, log time ns, data) of a message
-RawMessage = tuple[int, int, int, bytes]
+#: (channel id, sequence, log time ns, publish time ns, data) of a message
+RawMessage = tuple[int, int, int, int, bytes]
 
 
 def scan_raw(
@@ -157,7 +157,7 @@ def _scan_data(
                 if keep is None:
                     yield m
                 elif _kept(m.channel_id, rep, keep, kept):
-                    yield (m.channel_id, m.sequence, m.log_time_ns, m.data)
+                    yield (m.channel_id, m.sequence, m.log_time_ns, m.publish_time_ns, m.data)
             elif op == Opcode.SCHEMA:
                 s = _body(Schema, body)
                 rep.schemas[s.id] = s
@@ -192,28 +192,8 @@ def _message(buf: bytes, off: int) -> ScannedMessage:
 
 def _chunk(body: bytes, rep: ScanReport) -> list[ScannedMessage] | None:
     """A whole chunk's messages, or None (``rep.stopped`` says why)."""
-    raw = _chunk_bytes(body, rep)
-    if raw is None:
-        return None
-    out: list[ScannedMessage] = []
-    pos, n = 0, len(raw)
-    while pos + 9 <= n:
-        op, length = _REC.unpack_from(raw, pos)
-        b0 = pos + 9
-        pos = b0 + length
-        if pos > n:
-            rep.stopped = "a record inside runs past the chunk"
-            return None
-        if op == Opcode.MESSAGE:
-            cid, seq, lt, pt = _MSG_BODY.unpack_from(raw, b0)
-            out.append(ScannedMessage(cid, seq, lt, pt, raw[b0 + 22 : pos]))
-        elif op == Opcode.SCHEMA:
-            s = _body(Schema, raw[b0:pos])
-            rep.schemas[s.id] = s
-        elif op == Opcode.CHANNEL:
-            c = _body(Channel, raw[b0:pos])
-            rep.channels[c.id] = c
-    return out
+    msgs = _chunk_raw(body, rep, None, {})
+    return None if msgs is None else [ScannedMessage(*m) for m in msgs]
 
 
 def _chunk_bytes(body: bytes, rep: ScanReport) -> bytes | None:
@@ -259,9 +239,10 @@ def _kept(cid: int, rep: ScanReport, keep: Callable[[Channel], bool], kept: dict
 
 
 def _chunk_raw(
-    body: bytes, rep: ScanReport, keep: Callable[[Channel], bool], kept: dict[int, bool]
+    body: bytes, rep: ScanReport, keep: Callable[[Channel], bool] | None, kept: dict[int, bool]
 ) -> list[RawMessage] | None:
-    """A chunk's messages of kept channels as tuples, or None (``rep.stopped`` says why)."""
+    """A chunk's messages (of the channels ``keep`` accepts; all without it) as
+    tuples, or None (``rep.stopped`` says why)."""
     raw = _chunk_bytes(body, rep)
     if raw is None:
         return None
@@ -278,19 +259,21 @@ def _chunk_raw(
             return None
         if op == Opcode.MESSAGE:
             total += 1
-            cid, seq, lt, _pt = unpack_msg(raw, b0)
-            k = kept.get(cid)
-            if k is None:
-                k = _kept(cid, rep, keep, kept)
-            if k:
-                out.append((cid, seq, lt, raw[b0 + 22 : pos]))
+            cid, seq, lt, pt = unpack_msg(raw, b0)
+            if keep is not None:
+                k = kept.get(cid)
+                if k is None:
+                    k = _kept(cid, rep, keep, kept)
+                if not k:
+                    continue
+            out.append((cid, seq, lt, pt, raw[b0 + 22 : pos]))
         elif op == Opcode.SCHEMA:
             s = _body(Schema, raw[b0:pos])
             rep.schemas[s.id] = s
         elif op == Opcode.CHANNEL:
             c = _body(Channel, raw[b0:pos])
             rep.channels[c.id] = c
-    rep.messages += total - len(out)  # the kept ones are counted by the caller's loop
+    rep.messages += total - len(out)  # the ones returned are counted by the caller's loop
     return out
 
 
