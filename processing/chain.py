@@ -92,6 +92,8 @@ class ModelParams:
     lever: float
     engine_kw: float
     width_m: float
+    free_body: bool = True  #: weight transfer by r x F (False: the study's Eq 3.12)
+    rolling_factor: float = 1.0 / 3.0  #: rolling radius change per mm of tyre deflection
 
     @classmethod
     def from_config(cls, c: Config) -> ModelParams:
@@ -120,6 +122,8 @@ class ModelParams:
             imp.depth_wheel_lever_mm,
             t.engine_power_kw,
             imp.width_m,
+            getattr(t, "weight_transfer", "free-body") == "free-body",
+            float(getattr(t, "rolling_radius_factor", 1.0 / 3.0)),
         )
 
 
@@ -213,10 +217,14 @@ def _evaluate(ch: Any, p: ModelParams, m: Any) -> Any:
     fy3 = flr * m.sin(ab)
     fx = fx1 + fx2 + fx3
     fy = fy1 + fy2 + fy3
-    # lift-arm correction of h3/l3 as published (processing.forces.lift_arm_corrected_h3_l3_mm)
-    h3 = p.h3 - gamma * _C355
-    l3 = p.l3 - gamma * _S355
-    dzf = (fx1 * p.h1 - fx2 * p.h2 - fx3 * h3 + fy1 * p.l1 - fy2 * p.l2 - fy3 * l3) / p.wheelbase
+    if p.free_body:
+        # r x F of every link force about the rear contact (processing.forces.free_body_weight_transfer_kn)
+        dzf = -(p.h1 * fx1 + p.l1 * fy1 + p.h2 * fx2 + p.l2 * fy2 + p.h3 * fx3 + p.l3 * fy3) / p.wheelbase
+    else:
+        # Eq 3.12 with its lift-arm correction of h3/l3 (processing.forces.published_weight_transfer_kn)
+        h3 = p.h3 - gamma * _C355
+        l3 = p.l3 - gamma * _S355
+        dzf = (fx1 * p.h1 - fx2 * p.h2 - fx3 * h3 + fy1 * p.l1 - fy2 * p.l2 - fy3 * l3) / p.wheelbase
     dzr = fy - dzf
     d_fah = p.fah_static - ch.fah_mm
     d_rah = p.rah_static - ch.rah_mm
@@ -227,8 +235,9 @@ def _evaluate(ch: Any, p: ModelParams, m: Any) -> Any:
     iid = polyval(p.iid, a)
     iid_pred = iid + (p.tine_a * sin_p - p.tine_b * (1.0 - cos_p)) + 0.5 * sink
     aid_corr = ch.aid_mm + p.lever * sin_p
-    r_f = p.r_front - dzf / p.k_front_axle_kn_mm
-    r_r = p.r_rear - dzr / p.k_rear_axle_kn_mm
+    # rolling radius: a fraction of the tyres' extra deflection (processing.tyres.dynamic_radius_mm)
+    r_f = p.r_front - p.rolling_factor * dzf / p.k_front_axle_kn_mm
+    r_r = p.r_rear - p.rolling_factor * dzr / p.k_rear_axle_kn_mm
     v = ch.sog_m_s
     slip_f = m.axle_slip(v, ch.fos_rad_s, ch.fns_rad_s, r_f)
     slip_r = m.axle_slip(v, ch.ros_rad_s, ch.rns_rad_s, r_r)

@@ -2,13 +2,24 @@
 
 Forces in kN, lengths in mm, angles in degrees. Sign convention: a link force
 is positive in tension (pulling the tractor backwards); a top link pushing
-forwards reads negative.
+forwards reads negative. Components act on the tractor: x rearwards, y
+downwards.
+
+Weight transfer, two ways (``weight_transfer`` in the configuration):
+
+- ``free-body`` (the default): the moment r x F of every link force about
+  the rear tyre contact, from the attachment coordinates (h above the
+  ground, l behind the contact). A force (Fx, Fy) at (l, h) lifts the front
+  by h Fx + l Fy, so dZF = -sum(h_i Fx_i + l_i Fy_i) / Lwb, every link alike.
+- ``published``: the study's Eq 3.12, kept to reproduce its figures. Its
+  top-link terms have the opposite sense to the other links': with the
+  link in compression it unloads the front axle where the free body loads it.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Generic
+from typing import Generic, Literal
 
 from processing._num import N, cos_deg, sin_deg, tan_deg
 from processing.kinematics import MF8480, LinkageFit, linkage_angles_deg
@@ -51,6 +62,9 @@ class TractorGeometry:
 
 
 MF8480_GEOMETRY = TractorGeometry()
+
+WeightTransfer = Literal["free-body", "published"]
+WEIGHT_TRANSFER_METHODS: tuple[str, ...] = ("free-body", "published")
 
 
 def resolve_forces(
@@ -95,14 +109,32 @@ def lift_arm_corrected_h3_l3_mm(gamma_deg: N, geometry: TractorGeometry) -> tupl
     return (geometry.h3_mm - gamma_deg * c355, geometry.l3_mm - gamma_deg * s355)
 
 
-def weight_transfer_kn(
-    forces: LinkForces[N],
-    alpha_deg: N,
-    geometry: TractorGeometry = MF8480_GEOMETRY,
-    fit: LinkageFit = MF8480,
+def link_moment_kn_mm(forces: LinkForces[N], geometry: TractorGeometry = MF8480_GEOMETRY) -> N:
+    """Moment of the link forces on the tractor about the rear tyre contact
+    (kN mm), positive when it lifts the front: sum of h_i Fx_i + l_i Fy_i."""
+    g = geometry
+    return (
+        g.h1_mm * forces.fx1_kn
+        + g.l1_mm * forces.fy1_kn
+        + g.h2_mm * forces.fx2_kn
+        + g.l2_mm * forces.fy2_kn
+        + g.h3_mm * forces.fx3_kn
+        + g.l3_mm * forces.fy3_kn
+    )
+
+
+def free_body_weight_transfer_kn(forces: LinkForces[N], geometry: TractorGeometry = MF8480_GEOMETRY) -> tuple[N, N]:
+    """Load change on the front and rear axle (dZF, dZR), kN, from the moments
+    r x F of every link force about the rear tyre contact; dZF + dZR = Fy."""
+    dzf = -link_moment_kn_mm(forces, geometry) / geometry.wheelbase_mm
+    return dzf, forces.fy_kn - dzf
+
+
+def published_weight_transfer_kn(
+    forces: LinkForces[N], alpha_deg: N, geometry: TractorGeometry = MF8480_GEOMETRY, fit: LinkageFit = MF8480
 ) -> tuple[N, N]:
-    """Load change on the front and rear axle (dZF, dZR), kN, by moments about
-    the rear tyre contact. dZF + dZR = Fy by construction."""
+    """The study's Eq 3.12 (dZF, dZR), kN, with its lift-arm correction of
+    h3 and l3; dZF + dZR = Fy by construction."""
     _beta, gamma, _theta = linkage_angles_deg(alpha_deg, fit)
     h3, l3 = lift_arm_corrected_h3_l3_mm(gamma, geometry)
     g = geometry
@@ -116,3 +148,19 @@ def weight_transfer_kn(
     ) / g.wheelbase_mm
     dzr = forces.fy_kn - dzf
     return dzf, dzr
+
+
+def weight_transfer_kn(
+    forces: LinkForces[N],
+    alpha_deg: N,
+    geometry: TractorGeometry = MF8480_GEOMETRY,
+    fit: LinkageFit = MF8480,
+    method: str = "free-body",
+) -> tuple[N, N]:
+    """Load change on the front and rear axle (dZF, dZR), kN, by ``method``
+    (``free-body`` or ``published``). dZF + dZR = Fy either way."""
+    if method == "published":
+        return published_weight_transfer_kn(forces, alpha_deg, geometry, fit)
+    if method == "free-body":
+        return free_body_weight_transfer_kn(forces, geometry)
+    raise ValueError(f"unknown weight transfer {method!r} (use {' or '.join(WEIGHT_TRANSFER_METHODS)})")

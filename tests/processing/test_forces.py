@@ -11,18 +11,78 @@ from hypothesis import strategies as st
 
 from processing import attitude, tyres
 from processing.chain import Channels, ModelParams, evaluate
-from processing.forces import MF8480_GEOMETRY, lift_arm_corrected_h3_l3_mm, resolve_forces, weight_transfer_kn
+from processing.forces import (
+    MF8480_GEOMETRY,
+    LinkForces,
+    TractorGeometry,
+    lift_arm_corrected_h3_l3_mm,
+    resolve_forces,
+    weight_transfer_kn,
+)
 from processing.kinematics import linkage_angles_deg, quasi_static_depth_mm
 
 force = st.floats(min_value=-100.0, max_value=100.0)
 angle = st.floats(min_value=-20.0, max_value=25.0)
 
 
-@given(ftl=force, llp=force, rlp=force, llr=force, rlr=force, alpha=angle)
-def test_weight_transfer_sums_to_the_vertical_force(ftl, llp, rlp, llr, rlr, alpha) -> None:  # type: ignore[no-untyped-def]
+@given(ftl=force, llp=force, rlp=force, llr=force, rlr=force, alpha=angle, method=st.sampled_from(["free-body", "published"]))
+def test_weight_transfer_sums_to_the_vertical_force(ftl, llp, rlp, llr, rlr, alpha, method) -> None:  # type: ignore[no-untyped-def]
     f = resolve_forces(ftl, llp, rlp, llr, rlr, alpha, lift_rod_lean_deg=7.5)
-    dzf, dzr = weight_transfer_kn(f, alpha)
+    dzf, dzr = weight_transfer_kn(f, alpha, method=method)
     assert dzf + dzr == pytest.approx(f.fy_kn, abs=1e-9)
+
+
+def _only(**kw: float) -> LinkForces[float]:
+    base = dict.fromkeys(("fx1_kn", "fy1_kn", "fx2_kn", "fy2_kn", "fx3_kn", "fy3_kn"), 0.0)
+    return LinkForces(**{**base, **kw})
+
+
+L_WB = 3071.31
+
+
+def test_free_body_horizontal_pull_at_the_lower_links() -> None:
+    # 30 kN pulling backwards at h2 = 601 mm: moment 30 x 601 about the rear contact lifts the front
+    dzf, dzr = weight_transfer_kn(_only(fx2_kn=30.0), 13.0)
+    assert dzf == pytest.approx(-30.0 * 601.0 / L_WB)  # -5.871 kN
+    assert dzr == pytest.approx(+30.0 * 601.0 / L_WB)  # what the front loses the rear gains (Fy = 0)
+
+
+def test_free_body_vertical_load_behind_the_rear_axle() -> None:
+    # 10 kN down, 1000 mm behind the rear contact: the rear axle carries it and levers the front up
+    g = TractorGeometry(l2_mm=1000.0)
+    dzf, dzr = weight_transfer_kn(_only(fy2_kn=10.0), 13.0, g)
+    assert dzf == pytest.approx(-10.0 * 1000.0 / L_WB)  # -3.256 kN
+    assert dzr == pytest.approx(10.0 + 10.0 * 1000.0 / L_WB)  # 13.256 kN
+    # the preset's lower-link pivot, 217 mm behind
+    assert weight_transfer_kn(_only(fy2_kn=10.0), 13.0)[0] == pytest.approx(-0.7065, abs=1e-4)
+
+
+def test_free_body_top_link_alone_in_compression() -> None:
+    # the top link pushing the tractor forwards (-20 kN, horizontal) at h1 = 1224 mm loads the front
+    dzf, dzr = weight_transfer_kn(_only(fx1_kn=-20.0), 13.0)
+    assert dzf == pytest.approx(20.0 * 1224.0 / L_WB)  # +7.971 kN
+    assert dzr == pytest.approx(-dzf)
+    # and along its real line at 13 deg: the upward component (fy < 0) adds l1 x 20 sin(theta)
+    f = resolve_forces(-20.0, 0.0, 0.0, 0.0, 0.0, 13.0)
+    th = np.radians(linkage_angles_deg(13.0)[2])
+    assert weight_transfer_kn(f, 13.0)[0] == pytest.approx(20.0 * (1224.0 * np.cos(th) + 448.0 * np.sin(th)) / L_WB)
+    # the published Eq 3.12 gives the top link the opposite sense: it unloads the front
+    assert weight_transfer_kn(_only(fx1_kn=-20.0), 13.0, method="published")[0] == pytest.approx(-dzf)
+
+
+def test_free_body_superposition() -> None:
+    parts = [_only(fx2_kn=30.0), _only(fy2_kn=10.0), _only(fx1_kn=-20.0)]
+    together = _only(fx2_kn=30.0, fy2_kn=10.0, fx1_kn=-20.0)
+    dzf_sum = sum(weight_transfer_kn(p, 13.0)[0] for p in parts)
+    dzr_sum = sum(weight_transfer_kn(p, 13.0)[1] for p in parts)
+    dzf, dzr = weight_transfer_kn(together, 13.0)
+    assert dzf == pytest.approx(dzf_sum) and dzr == pytest.approx(dzr_sum)
+    assert dzf == pytest.approx((-30.0 * 601.0 - 10.0 * 217.0 + 20.0 * 1224.0) / L_WB)
+
+
+def test_unknown_weight_transfer_is_an_error() -> None:
+    with pytest.raises(ValueError, match="free-body or published"):
+        weight_transfer_kn(_only(fx2_kn=1.0), 13.0, method="guess")
 
 
 def test_resolution_by_hand() -> None:
@@ -39,14 +99,6 @@ def test_resolution_by_hand() -> None:
     h3, l3 = lift_arm_corrected_h3_l3_mm(gamma, MF8480_GEOMETRY)
     assert h3 == pytest.approx(1334 - gamma * np.cos(rad(355)))
     assert l3 == pytest.approx(608 - gamma * np.sin(rad(355)))
-
-
-def test_pulling_unloads_the_front_axle() -> None:
-    # a deep tine: top link pushing, lower links pulling, as in the study's draught plots
-    f = resolve_forces(-40.0, 35.0, 35.0, 1.0, 1.0, 13.3, lift_rod_lean_deg=7.5)
-    dzf, dzr = weight_transfer_kn(f, 13.3)
-    assert f.fx_kn > 25
-    assert dzf < -15 and dzr > 0
 
 
 def _channels(rng: np.random.Generator, n: int) -> Channels[np.ndarray]:  # type: ignore[type-arg]
@@ -72,7 +124,9 @@ def _channels(rng: np.random.Generator, n: int) -> Channels[np.ndarray]:  # type
     )
 
 
-def test_chain_equals_the_module_functions(preset) -> None:  # type: ignore[no-untyped-def]
+@pytest.mark.parametrize("method", ["free-body", "published"])
+def test_chain_equals_the_module_functions(preset, method: str) -> None:  # type: ignore[no-untyped-def]
+    preset = dataclasses.replace(preset, tractor=dataclasses.replace(preset.tractor, weight_transfer=method))
     rng = np.random.default_rng(1)
     ch = _channels(rng, 50)
     p = ModelParams.from_config(preset)
@@ -81,12 +135,14 @@ def test_chain_equals_the_module_functions(preset) -> None:  # type: ignore[no-u
     f = resolve_forces(
         ch.ftl_kn, ch.llp_kn, ch.rlp_kn, ch.llr_kn, ch.rlr_kn, ch.alpha_deg, lift_rod_lean_deg=t.lift_rod_lean_deg
     )
-    dzf, dzr = weight_transfer_kn(f, ch.alpha_deg, t.geometry, preset.fit)
+    dzf, dzr = weight_transfer_kn(f, ch.alpha_deg, t.geometry, preset.fit, method=t.weight_transfer)
     d_fah, d_rah = t.fah_static_mm - ch.fah_mm, t.rah_static_mm - ch.rah_mm
     pitch = attitude.pitch_deg(d_fah, d_rah, t.wheelbase_mm)
     sink = attitude.sinkage_mm(d_fah, d_rah)
     pred = attitude.predicted_depth_mm(quasi_static_depth_mm(ch.alpha_deg), pitch, sink, preset)
-    r_f = tyres.dynamic_radius_mm(t.front_static_radius_mm, dzf, t.front_tyre_stiffness_n_mm)
+    r_f = tyres.dynamic_radius_mm(
+        t.front_static_radius_mm, dzf, t.front_tyre_stiffness_n_mm, factor=t.rolling_radius_factor
+    )
     assert np.allclose(d.fx_kn, f.fx_kn) and np.allclose(d.fy_kn, f.fy_kn)
     assert np.allclose(d.dzf_kn, dzf) and np.allclose(d.dzr_kn, dzr)
     assert np.allclose(d.pitch_deg, pitch) and np.allclose(d.sinkage_mm, sink)

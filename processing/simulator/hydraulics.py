@@ -1,0 +1,228 @@
+"""The simulated hitch: hydraulics that move the lower-link angle towards a
+target, and who sets the target: the tractor's own position, draught or
+mixed control, or tlog's valve command.
+
+The hydraulics answer a target after a dead time of their direction
+(lifting or lowering) and move at that direction's rate (see
+:class:`HydraulicsSpec`). tlog's voltage steps take effect through the
+lowering calibration when the voltage rises and through the raising one when
+it falls, after that direction's dead time; steps add up, so the order in
+which they take effect does not matter.
+"""
+
+from __future__ import annotations
+
+import math
+from bisect import insort
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from processing._num import FloatArray
+from processing.simulator.specs import DT_S, SimSpec
+
+if TYPE_CHECKING:
+    from processing.config import Config
+
+#: the drop into work ends once the hitch is this close to its target (mm)
+DROP_DONE_MM = 5.0
+
+
+@dataclass
+class _Cmd:
+    t_ns: int
+    value: float
+
+
+class Hitch:
+    """Hydraulics and hitch control, advanced chunk by chunk."""
+
+    def __init__(self, config: Config, spec: SimSpec) -> None:
+        self.config = config
+        self.spec = spec
+        hyd, hitch = spec.hydraulics, spec.hitch
+        self.slope = config.linkage.iid_mm[1]  # mm of depth per degree
+        self.alpha = hyd.raised_alpha_deg
+        self.dropping = False
+        self._was_lowered = False
+        self._targets: list[_Cmd] = [_Cmd(-(10**12), hyd.raised_alpha_deg)]
+        #: pending valve events (effective t_ns, kind 0 off / 1 absolute / 2 increment, value deg)
+        self._valve: list[tuple[int, int, float]] = []
+        self._valve_last: float | None = None
+        self._valve_target = math.nan
+        self._f_filt = 0.0
+        self._f_slow = math.nan
+        self._in_work_s = 0.0
+        self._work_target = hitch.dial if hitch.mode != "draught" else self._alpha_for(400.0)
+
+    def _alpha_for(self, depth_mm: float) -> float:
+        c = self.config.linkage.iid_mm
+        return (depth_mm - c[0]) / c[1]
+
+    # tlog's valve -----------------------------------------------------------
+
+    def valve_command(self, t_ns: int, volts: float, active: bool) -> None:
+        """tlog's valve command issued at ``t_ns`` (sim time)."""
+        if self.spec.hitch.mode != "tlog":
+            return  # the tractor's own control has the valve
+        hyd, v = self.spec.hydraulics, self.config.valve
+        t_ns = int(t_ns)
+        prev = self._valve_last
+        if not active or not math.isfinite(volts):
+            if prev is not None:
+                insort(self._valve, (t_ns + int(hyd.lift_delay_s * 1e9), 0, math.nan))
+            self._valve_last = None
+            return
+        if prev is None:
+            a = (volts - v.lower_v[0]) / v.lower_v[1]
+            insort(self._valve, (t_ns + int(hyd.lower_delay_s * 1e9), 1, a))
+        else:
+            dv = volts - prev
+            if dv > 0:
+                insort(self._valve, (t_ns + int(hyd.lower_delay_s * 1e9), 2, dv / v.lower_v[1]))
+            elif dv < 0:
+                insort(self._valve, (t_ns + int(hyd.lift_delay_s * 1e9), 2, dv / v.raise_v[1]))
+        self._valve_last = volts
+
+    # the hydraulics ---------------------------------------------------------
+
+    def move(self, t_ns: np.ndarray, lowered: np.ndarray) -> tuple[FloatArray, np.ndarray]:
+        """The lower-link angle (deg) over a chunk, and where tlog's valve drove it."""
+        hyd = self.spec.hydraulics
+        n = t_ns.size
+        dl, dr = int(hyd.lower_delay_s * 1e9), int(hyd.lift_delay_s * 1e9)
+        tt = np.array([c.t_ns for c in self._targets], dtype=np.int64)
+        tv = np.array([c.value for c in self._targets])
+        tl_arr = tv[np.maximum(np.searchsorted(tt, t_ns - dl, side="right") - 1, 0)].tolist()
+        tr_arr = tv[np.maximum(np.searchsorted(tt, t_ns - dr, side="right") - 1, 0)].tolist()
+        active = np.zeros(n, dtype=bool)
+        out: list[float] = [0.0] * n
+        a, slope, gain = self.alpha, self.slope, hyd.gain_per_s
+        # rates in degrees per sample
+        k_dt = DT_S / slope
+        lift, lower = hyd.lift_rate_mm_s * k_dt, hyd.lower_rate_mm_s * k_dt
+        drop, up = hyd.drop_rate_mm_s * k_dt, hyd.raise_rate_mm_s * k_dt
+        g = gain * DT_S
+        done = DROP_DONE_MM / slope
+        vt = self._valve_target
+        events = self._valve
+        ptr = 0
+        dropping, was = self.dropping, self._was_lowered
+        tk_list = t_ns.tolist()
+        low = lowered.tolist()
+        for k in range(n):
+            tk = tk_list[k]
+            while ptr < len(events) and events[ptr][0] <= tk:
+                _t, kind, val = events[ptr]
+                ptr += 1
+                if kind == 0:
+                    vt = math.nan
+                elif kind == 1:
+                    vt = val
+                elif vt == vt:
+                    vt += val
+            lk = low[k]
+            if lk and not was:
+                dropping = True
+            was = lk
+            if vt == vt and lk:  # tlog drives the valve; the operator's lift switch overrides it
+                tgt = vt
+                active[k] = True
+            else:
+                tgt_l, tgt_r = tl_arr[k], tr_arr[k]
+                tgt = tgt_l if tgt_l > a + 1e-4 else tgt_r if tgt_r < a - 1e-4 else a
+            e = tgt - a
+            if e > 0.0:
+                step = g * e
+                cap = drop if dropping else lower
+                a += step if step < cap else cap
+                if dropping and tgt - a < done:
+                    dropping = False
+            elif e < 0.0:
+                step = g * e
+                cap = lift if lk else up
+                a += step if step > -cap else -cap
+                dropping = False
+            out[k] = a
+        del events[:ptr]
+        self._valve_target = vt
+        self.alpha, self.dropping, self._was_lowered = a, dropping, was
+        return np.array(out), active
+
+    # the tractor's own control ----------------------------------------------
+
+    def control(self, t_ns: np.ndarray, lowered: np.ndarray, pins_kn: FloatArray) -> None:
+        """The tractor's own hitch control over a chunk, every 10 ms: new
+        targets into the history the hydraulics read with their dead times."""
+        hitch, hyd = self.spec.hitch, self.spec.hydraulics
+        a_f = math.exp(-DT_S / hitch.draught_filter_s)
+        f_filt = _lowpass(pins_kn, self._f_filt, a_f)
+        self._f_filt = float(f_filt[-1])
+        alpha_max = self.config.linkage.alpha_max_deg
+        targets = self._targets
+        for k in range(9, t_ns.size, 10):
+            if not lowered[k]:
+                target = hyd.raised_alpha_deg
+                self._f_slow, self._in_work_s = math.nan, 0.0
+            elif hitch.mode == "draught":
+                # the error relative to the set draught: the loop answers percentages
+                e = (float(f_filt[k]) - hitch.dial) / max(abs(hitch.dial), 1.0)
+                if abs(e) > hitch.deadband:
+                    e -= math.copysign(hitch.deadband, e)
+                    self._work_target -= hitch.draught_gain_deg_s * e * 0.01
+                    self._work_target = min(max(self._work_target, -5.0), alpha_max)
+                target = self._work_target
+            elif hitch.mode == "mixed":
+                # deviations from the pass's running mean draught (the mean of the pass so far, then
+                # over the last mix_window_s)
+                ff = float(f_filt[k])
+                self._in_work_s += 0.01
+                if not math.isfinite(self._f_slow):
+                    self._f_slow = ff
+                self._f_slow += (ff - self._f_slow) * 0.01 / min(hitch.mix_window_s, max(self._in_work_s, 0.5))
+                target = hitch.dial - hitch.mix_gain_deg * (ff - self._f_slow) / max(abs(self._f_slow), 1.0)
+            else:  # position, and tlog's fallback when it is not driving
+                target = hitch.dial
+            if target != targets[-1].value:
+                targets.append(_Cmd(int(t_ns[k]), target))
+        # keep what the longer dead time may still read
+        keep = int(t_ns[-1]) - 2 * int(max(hyd.lift_delay_s, hyd.lower_delay_s) * 1e9)
+        i = 0
+        while i + 1 < len(targets) and targets[i + 1].t_ns <= keep:
+            i += 1
+        if i:
+            del targets[:i]
+
+
+def _lowpass(u: FloatArray, y_prev: float, a: float) -> FloatArray:
+    """y_k = a y_{k-1} + (1 - a) u_k over an array: a first-order lag."""
+    return ar1((1.0 - a) * u, y_prev, a)
+
+
+def ar1(e: FloatArray, y_prev: float, a: float) -> FloatArray:
+    """y_k = a y_{k-1} + e_k, vectorised (in pieces of 256 samples, so that
+    a^k stays far from underflow)."""
+    n = e.size
+    if a < 0.5:  # a lag far shorter than a sample: a^k would underflow
+        out = np.empty(n)
+        y = y_prev
+        for i, v in enumerate(e.tolist()):
+            y = a * y + v
+            out[i] = y
+        return out
+    if n > 256:
+        out = np.empty(n)
+        for lo in range(0, n, 256):
+            out[lo : lo + 256] = ar1(e[lo : lo + 256], y_prev, a)
+            y_prev = float(out[min(lo + 256, n) - 1])
+        return out
+    p = a ** np.arange(1, n + 1)
+    return p * (y_prev + np.cumsum(e / p))  # type: ignore[no-any-return]
+
+
+def lowpass(u: FloatArray, y_prev: float, tau_s: float) -> FloatArray:
+    """A first-order lag of time constant ``tau_s`` over a chunk of 1 kHz samples."""
+    if tau_s <= 2e-4:
+        return u.copy()
+    return _lowpass(u, y_prev, math.exp(-DT_S / tau_s))

@@ -1,0 +1,159 @@
+"""The simulated field's own physics: soil forces on the tine, the free body
+of implement and tractor, tyres, traction and fuel.
+
+Written here, independently of tlog's force resolution and weight-transfer
+models: the axle loads come from the moments of the external forces (soil,
+implement weight, depth wheel) about the rear tyre contact, and the link
+forces from the implement's equilibrium along the three links' lines of
+action. The linkage geometry (attachment coordinates, the fitted link
+angles, the lift rods' lean) is an instrument fact shared with tlog.
+
+Sign conventions: x rearwards, y downwards for forces on the tractor; a
+moment is positive when it lifts the front axle (h Fx + l Fy for a force at
+height h and l behind the rear contact). Forces kN, lengths mm.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from processing._num import FloatArray, polyval
+from processing.simulator.specs import EngineSpec, SoilSpec
+
+if TYPE_CHECKING:
+    from processing.config import Config
+
+
+def speed_factor(speed_m_s: float, work_speed_m_s: float, soil: SoilSpec) -> float:
+    """ASABE D497's speed term (A + C S^2), S km/h, relative to the work speed."""
+    s, s0 = speed_m_s * 3.6, work_speed_m_s * 3.6
+    return (soil.asabe_a + soil.asabe_c * s * s) / (soil.asabe_a + soil.asabe_c * s0 * s0)
+
+
+def draught_kn(
+    depth_mm: FloatArray, k_soil: FloatArray, speed: float, fast: FloatArray, chatter_kn: FloatArray, soil: SoilSpec
+) -> FloatArray:
+    """Draught on the tine (kN): the soil's depth law times its resistance, the
+    speed term and the fluctuations; the chatter grows in with depth."""
+    d = np.maximum(depth_mm, 0.0)
+    law = soil.draught_ref_kn * k_soil * (d / soil.ref_depth_mm) ** soil.depth_exponent * speed * (1.0 + fast)
+    grow = np.clip(d / soil.chatter_depth_mm, 0.0, 1.0)
+    return law + chatter_kn * grow  # type: ignore[no-any-return]
+
+
+@dataclass(frozen=True)
+class Geometry:
+    """Where the forces act, from the configuration (mm, behind/above the rear contact)."""
+
+    h: tuple[float, float, float]
+    l: tuple[float, float, float]
+    wheelbase_mm: float
+    tip_behind_mm: float  #: the tine tip behind the rear contact
+    lever_mm: float  #: the depth wheel ahead of the tip
+    cos_lean: float
+    beta: tuple[float, ...]
+    theta: tuple[float, ...]
+
+    @classmethod
+    def from_config(cls, c: Config) -> Geometry:
+        t, imp = c.tractor, c.implement
+        return cls(
+            (t.h1_mm, t.h2_mm, t.h3_mm),
+            (t.l1_mm, t.l2_mm, t.l3_mm),
+            t.wheelbase_mm,
+            imp.tine_a_mm - 0.5 * t.wheelbase_mm,
+            imp.depth_wheel_lever_mm,
+            math.cos(math.radians(t.lift_rod_lean_deg)),
+            c.linkage.beta_deg,
+            c.linkage.theta_deg,
+        )
+
+
+@dataclass
+class Loads:
+    """The implement's external loads carried by the tractor, per sample."""
+
+    fx_kn: FloatArray  #: draught: the soil's horizontal force
+    fy_kn: FloatArray  #: vertical force through the links (soil suction + weight - depth wheel)
+    moment_kn_mm: FloatArray  #: their moment about the rear contact (lifting the front)
+
+
+def implement_loads(fx_kn: FloatArray, depth_mm: FloatArray, g: Geometry, soil: SoilSpec) -> Loads:
+    """The soil force (acting at the centre of pressure, below the ground),
+    the implement's weight and the depth wheel's reaction, reduced to what
+    the links must carry."""
+    d = np.maximum(depth_mm, 0.0)
+    v = soil.vertical_ratio * np.maximum(fx_kn, 0.0)
+    wheel = soil.depth_wheel_load_kn * np.clip(depth_mm / 50.0, 0.0, 1.0)
+    w = soil.implement_weight_kn
+    tip = g.tip_behind_mm
+    z_cp = d * (1.0 - soil.pressure_centre_fraction)  # below the ground
+    moment = -fx_kn * z_cp + v * tip + w * (tip - soil.cg_ahead_of_tip_mm) - wheel * (tip - g.lever_mm)
+    return Loads(fx_kn, v + w - wheel, moment)
+
+
+def axle_load_changes_kn(loads: Loads, g: Geometry) -> tuple[FloatArray, FloatArray]:
+    """(front, rear) axle load change, kN: moments about the rear contact, then
+    the vertical balance."""
+    dzf = -loads.moment_kn_mm / g.wheelbase_mm
+    return dzf, loads.fy_kn - dzf
+
+
+def link_tensions_kn(loads: Loads, alpha_deg: FloatArray, g: Geometry) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """(top link, lower links, lift rods in the longitudinal plane) tensions
+    that hold the implement: the three links' lines of action carry the
+    loads' horizontal and vertical sums and their moment (Cramer's rule)."""
+    beta = polyval(g.beta, alpha_deg)
+    th = np.radians(polyval(g.theta, alpha_deg))
+    a = np.radians(alpha_deg)
+    ab = np.radians(alpha_deg + beta)
+    cols = []
+    for ang, h, ll in ((th, g.h[0], g.l[0]), (a, g.h[1], g.l[1]), (ab, g.h[2], g.l[2])):
+        c, s = np.cos(ang), np.sin(ang)
+        cols.append((c, s, h * c + ll * s))
+    rhs = (loads.fx_kn, loads.fy_kn, loads.moment_kn_mm)
+
+    def det(m: list[tuple[FloatArray, FloatArray, FloatArray]]) -> FloatArray:
+        (a1, a2, a3), (b1, b2, b3), (c1, c2, c3) = m
+        return a1 * (b2 * c3 - b3 * c2) - b1 * (a2 * c3 - a3 * c2) + c1 * (a2 * b3 - a3 * b2)  # type: ignore[no-any-return]
+
+    d0 = det(cols)
+    out = []
+    for i in range(3):
+        m = list(cols)
+        m[i] = rhs
+        out.append(det(m) / d0)
+    return out[0], out[1], out[2]
+
+
+def rolling_radius_mm(static_mm: float, deflection_mm: FloatArray, factor: float) -> FloatArray:
+    """A loaded tyre's rolling radius: it changes by ``factor`` of the extra deflection."""
+    return static_mm - factor * deflection_mm
+
+
+def rear_slip(pull_kn: FloatArray, weight_kn: FloatArray) -> FloatArray:
+    """Rear-wheel slip from the gross pull-to-weight ratio (the simulated soil's traction)."""
+    return 0.02 + 0.28 * pull_kn / weight_kn  # type: ignore[no-any-return]
+
+
+def sfc_l_kwh(x: FloatArray, e: EngineSpec) -> FloatArray:
+    """ASABE D497.7 specific fuel consumption of a diesel (L/kWh) at load ratio
+    X (engine power / rated), at the reduced engine speed ``work_rpm``:
+    (0.22 + 0.096 / X) [1 - (N - 1)(0.45 X - 0.877)], N = work / rated speed."""
+    x = np.clip(x, 0.03, 1.0)
+    n = e.work_rpm / e.rated_rpm
+    return (0.22 + 0.096 / x) * (1.0 - (n - 1.0) * (0.45 * x - 0.877))  # type: ignore[no-any-return]
+
+
+def engine_power_kw(gross_pull_kn: FloatArray, wheel_speed_m_s: float, e: EngineSpec) -> FloatArray:
+    """Engine power (kW): the wheels' power through the driveline, plus auxiliaries."""
+    return np.maximum(gross_pull_kn, 0.0) * wheel_speed_m_s / e.driveline_efficiency + e.auxiliary_kw  # type: ignore[no-any-return]
+
+
+def fuel_l_h(engine_kw: FloatArray, e: EngineSpec) -> FloatArray:
+    """Fuel rate (L/h) of the engine at that power."""
+    return sfc_l_kwh(engine_kw / e.rated_kw, e) * engine_kw  # type: ignore[no-any-return]

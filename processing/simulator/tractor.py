@@ -1,0 +1,290 @@
+"""The simulated tractor in its field, advanced chunk by chunk of 1 kHz
+samples: the ground truth tlog is tested on.
+
+Each chunk: the route gives position and speed; the hitch moves the lower
+links; the tine's depth follows from the linkage, the tractor's pitch and
+sinkage on its tyres and the surface; the soil's draught from that depth;
+the free body of implement and tractor gives the link forces and the axle
+loads, and those the tyres' deflection and the pitch (two passes settle the
+coupling); then traction, wheel speeds, engine power and fuel; last the
+tractor's own hitch control sets its next targets.
+
+The IID error (the study's predicted depth reads about 27 mm deeper than
+its depth wheel at 400 mm, with twice the spread): the tine rides
+``compliance_mm_kn`` per kN of draught shallower than the rigid linkage
+geometry says, it follows the linkage's movements through the soil with a
+lag that grows with depth, and the axle-height swing arms ride on clods.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from processing._num import FloatArray, polyval
+from processing.simulator import physics as ph
+from processing.simulator.field import FieldModel
+from processing.simulator.hydraulics import Hitch, ar1, lowpass
+from processing.simulator.route import Route
+from processing.simulator.specs import DT_NS, DT_S, SimSpec
+
+if TYPE_CHECKING:
+    from processing.config import Config
+
+#: the surface and soil are evaluated every this many samples and interpolated
+SURFACE_STEP = 10
+
+
+@dataclass
+class Truth:
+    """The true state over a chunk of 1 kHz samples (arrays of equal length).
+    ``alpha_deg``, ``aid_mm``, ``fah_mm``, ``rah_mm`` are what the linkage
+    potentiometer, the depth wheel and the swing arms are exposed to."""
+
+    t_ns: np.ndarray
+    x_m: FloatArray
+    y_m: FloatArray
+    heading_deg: FloatArray
+    pass_index: np.ndarray
+    along_m: FloatArray
+    lowered_cmd: np.ndarray
+    speed_m_s: FloatArray
+    alpha_deg: FloatArray
+    depth_mm: FloatArray
+    aid_mm: FloatArray
+    fx_kn: FloatArray
+    fy_kn: FloatArray
+    ftl_kn: FloatArray
+    llp_kn: FloatArray
+    rlp_kn: FloatArray
+    llr_kn: FloatArray
+    rlr_kn: FloatArray
+    dzf_kn: FloatArray
+    dzr_kn: FloatArray
+    fah_mm: FloatArray
+    rah_mm: FloatArray
+    pitch_deg: FloatArray
+    omega_f_rad_s: FloatArray
+    omega_r_rad_s: FloatArray
+    slip_front: FloatArray
+    slip_rear: FloatArray
+    engine_kw: FloatArray
+    fuel_l_h: FloatArray
+    alt_m: FloatArray
+    soil_k: FloatArray
+    valve_active: np.ndarray
+
+
+class _Noise:
+    """The AR(1) processes of the run, each with its state."""
+
+    def __init__(self, rng: np.random.Generator) -> None:
+        self.rng = rng
+        self.state: dict[str, float] = {}
+
+    def ar(self, name: str, std: float, tau_s: float, n: int) -> FloatArray:
+        a = math.exp(-DT_S / tau_s)
+        y = ar1(self.rng.normal(0.0, std * math.sqrt(1.0 - a * a), n), self.state.get(name, 0.0), a)
+        self.state[name] = float(y[-1])
+        return y
+
+
+class TractorSim:
+    """The simulated tractor, advanced chunk by chunk."""
+
+    def __init__(self, config: Config, spec: SimSpec) -> None:
+        self.config = config
+        self.spec = spec
+        root = np.random.default_rng(spec.seed)
+        field_rng, noise_rng = root.spawn(2)
+        self.route = Route(spec.field)
+        self.field = FieldModel(spec, field_rng)
+        self.geometry = ph.Geometry.from_config(config)
+        self.hitch = Hitch(config, spec)
+        self._noise = _Noise(noise_rng)
+        t, ty = config.tractor, spec.tyres
+        self._wb = t.wheelbase_mm
+        self._k_f = 2 * ty.front_stiffness_n_mm / 1000.0  # kN/mm per axle
+        self._k_r = 2 * ty.rear_stiffness_n_mm / 1000.0
+        self.t_ns = 0
+        self.dist_m = 0.0
+        self._defl = (0.0, 0.0)  # front, rear extra tyre deflection (mm), lagged
+        self._load = (0.0, 0.0)
+        self._follow = math.nan  # the tine's depth relative to the wheels, as it follows the linkage
+        self._fx_slow = 0.0
+        self._fx_prev = 0.0
+        self._fy_prev = spec.soil.implement_weight_kn
+        self.width_m = config.implement.width_m
+        self.finished = False
+
+    @property
+    def alpha(self) -> float:
+        """The lower-link angle now (deg)."""
+        return self.hitch.alpha
+
+    def valve_command(self, t_ns: int, volts: float, active: bool) -> None:
+        """tlog's valve command issued at ``t_ns`` (sim time)."""
+        self.hitch.valve_command(t_ns, volts, active)
+
+    def _slip_from(self, fx: FloatArray | float, fy: FloatArray | float) -> FloatArray:
+        t = self.config.tractor
+        w = t.front_static_load_kn + t.rear_static_load_kn + np.asarray(fy)
+        return ph.rear_slip(np.asarray(fx) + self.spec.soil.rolling_resistance * w, w)
+
+    def _surface(self, x: FloatArray, y: FloatArray, hd: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """(the surface under the tine against the line through the wheel
+        contacts, the surface here, the soil's resistance at the tine), sampled
+        every SURFACE_STEP samples and interpolated."""
+        n = x.size
+        idx = np.unique(np.append(np.arange(0, n, SURFACE_STEP), n - 1))
+        xs, ys, c, s_ = x[idx], y[idx], np.cos(hd[idx]), np.sin(hd[idx])
+        half = self._wb / 2000.0
+        tine_m = self.config.implement.tine_a_mm / 1000.0
+        m = idx.size
+        z = self.field.height_mm(
+            np.concatenate((xs + half * c, xs - half * c, xs - tine_m * c, xs)),
+            np.concatenate((ys + half * s_, ys - half * s_, ys - tine_m * s_, ys)),
+        )
+        zf, zr, zt, zh = z[:m], z[m : 2 * m], z[2 * m : 3 * m], z[3 * m :]
+        geo = zr + (zr - zf) / (2 * half) * (tine_m - half) - zt
+        k = self.field.resistance(xs - tine_m * c, ys - tine_m * s_)
+        full = np.arange(n)
+        return np.interp(full, idx, geo), np.interp(full, idx, zh), np.interp(full, idx, k)
+
+    def advance(self, n: int) -> Truth:
+        """Advance ``n`` 1 kHz samples and return the true state over them."""
+        spec, cfg = self.spec, self.config
+        f, soil, surf, ty = spec.field, spec.soil, spec.surface, spec.tyres
+        t, imp = cfg.tractor, cfg.implement
+        t_ns = self.t_ns + np.arange(1, n + 1, dtype=np.int64) * DT_NS
+
+        # --- the route (speed from the previous chunk's slip)
+        _x, _y, _hd, pidx0, _al = self.route.at(np.array([self.dist_m]))
+        in_pass = pidx0[0] >= 0
+        # the driver holds the ground speed (the study's 5 km/h nominal), the wheels turning faster with slip
+        v_target = f.work_speed_m_s if in_pass else f.turn_speed_m_s
+        slip_prev = float(self._slip_from(self._fx_prev, self._fy_prev))
+        v_t = v_target / (1.0 - slip_prev)
+        v_g_scalar = v_target
+        dist = self.dist_m + v_g_scalar * DT_S * np.arange(1, n + 1)
+        x, y, hd, pidx, along = self.route.at(dist)
+        lowered = pidx >= 0
+        for pi_, at_m, length in f.obstacles:
+            lowered &= ~((pidx == pi_) & (along >= at_m) & (along < at_m + length))
+        if dist[-1] >= self.route.length_m:
+            self.finished = True
+
+        # --- the hitch moves the lower links
+        alpha, active = self.hitch.move(t_ns, lowered)
+
+        # --- the field under the tractor and the noise processes
+        geo, z_here, k_soil = self._surface(x, y, hd)
+        nz = self._noise
+        fast = nz.ar("fast", soil.fast_std, soil.fast_tau_s, n)
+        chatter = nz.ar("chatter", soil.chatter_kn, soil.chatter_tau_s, n)
+        side = nz.ar("side", 0.03, 1.0, n)
+        bounce = surf.bounce_mm + surf.hop_mm_kn * max(self._fx_slow, 0.0)
+        bf = nz.ar("bounce_f", bounce, surf.bounce_tau_s, n)
+        br = nz.ar("bounce_r", bounce, surf.bounce_tau_s, n)
+        rough = nz.ar("wheel", surf.depth_wheel_rough_mm, 0.1, n)
+        arm_f = nz.ar("arm_f", surf.swing_arm_rough_mm, surf.swing_arm_tau_s, n)
+        arm_r = nz.ar("arm_r", surf.swing_arm_rough_mm, surf.swing_arm_tau_s, n)
+        speed = ph.speed_factor(v_g_scalar, f.work_speed_m_s, soil)
+
+        # --- depth, forces, loads and attitude: two passes settle the coupling
+        iid = polyval(cfg.linkage.iid_mm, alpha)
+        g = self.geometry
+        load_f = np.full(n, self._load[0])
+        load_r = np.full(n, self._load[1])
+        fx_slow = np.full(n, self._fx_slow)
+        if not math.isfinite(self._follow):
+            self._follow = float(iid[0])
+        for _ in range(2):
+            defl_f = lowpass(load_f / self._k_f, self._defl[0], ty.lag_s)
+            defl_r = lowpass(load_r / self._k_r, self._defl[1], ty.lag_s)
+            drop_f = defl_f + ty.front_rut_mm_kn * np.maximum(load_f, 0.0) + bf
+            drop_r = defl_r + ty.rear_rut_mm_kn * np.maximum(load_r, 0.0) + br
+            sin_p = (drop_r - drop_f) / self._wb
+            cos_p = np.sqrt(1.0 - sin_p * sin_p)
+            rigid = iid + imp.tine_a_mm * sin_p - imp.tine_b_mm * (1.0 - cos_p) + 0.5 * (drop_f + drop_r)
+            lag = soil.follow_lag_s * min(max(self._follow, 0.0) / 400.0, 1.5)
+            follow = lowpass(rigid, self._follow, lag)
+            depth = follow - soil.compliance_mm_kn * np.maximum(fx_slow, 0.0) + geo
+            fx = ph.draught_kn(depth, k_soil, speed, fast, chatter, soil)
+            loads = ph.implement_loads(fx, depth, g, soil)
+            dzf, dzr = ph.axle_load_changes_kn(loads, g)
+            load_f, load_r = dzf, dzr
+            fx_slow = lowpass(fx, self._fx_slow, 0.3)
+        self._defl = (float(defl_f[-1]), float(defl_r[-1]))
+        self._load = (float(dzf[-1]), float(dzr[-1]))
+        self._follow = float(follow[-1])
+        self._fx_slow = float(fx_slow[-1])
+        t_top, t_low, t_rod = ph.link_tensions_kn(loads, alpha, g)
+        fx2 = t_low * np.cos(np.radians(alpha))
+        llp, rlp = fx2 * (0.5 + side), fx2 * (0.5 - side)
+        llr = rlr = 0.5 * t_rod / g.cos_lean
+        pitch = np.degrees(np.arcsin(sin_p))
+        fah = t.fah_static_mm - drop_f + arm_f
+        rah = t.rah_static_mm - drop_r + arm_r
+        # out of the ground the depth wheel hangs on its stop
+        aid = np.maximum(depth - imp.depth_wheel_lever_mm * sin_p + rough, -30.0)
+
+        # --- traction, wheel speeds, engine and fuel
+        w_tot = t.front_static_load_kn + t.rear_static_load_kn + loads.fy_kn
+        rr = soil.rolling_resistance * w_tot
+        slip_r = ph.rear_slip(fx + rr, w_tot)
+        slip_f = slip_r - 0.015
+        v_g = v_t * (1.0 - slip_r)
+        r_f = ph.rolling_radius_mm(t.front_static_radius_mm, defl_f, ty.rolling_radius_factor)
+        r_r = ph.rolling_radius_mm(t.rear_static_radius_mm, defl_r, ty.rolling_radius_factor)
+        om_r = v_t / (r_r / 1000.0)
+        om_f = v_g / ((1.0 - slip_f) * r_f / 1000.0)
+        p_engine = ph.engine_power_kw(fx + rr, v_t, spec.engine)
+        fuel = ph.fuel_l_h(p_engine, spec.engine)
+
+        # the distance actually covered this chunk follows the ground speed
+        self.dist_m = float(self.dist_m + np.sum(v_g) * DT_S)
+        self._fx_prev, self._fy_prev = float(fx[-1]), float(loads.fy_kn[-1])
+
+        # --- the tractor's own hitch control sets its next targets
+        self.hitch.control(t_ns, lowered, fx2)
+        self.t_ns = int(t_ns[-1])
+
+        alt = f.origin_alt_m + f.antenna_height_m + z_here / 1000.0
+        return Truth(
+            t_ns=t_ns,
+            x_m=x,
+            y_m=y,
+            heading_deg=np.degrees(hd),
+            pass_index=pidx,
+            along_m=along,
+            lowered_cmd=lowered,
+            speed_m_s=v_g,
+            alpha_deg=alpha,
+            depth_mm=depth,
+            aid_mm=aid,
+            fx_kn=fx,
+            fy_kn=loads.fy_kn,
+            ftl_kn=t_top,
+            llp_kn=llp,
+            rlp_kn=rlp,
+            llr_kn=llr,
+            rlr_kn=rlr,
+            dzf_kn=dzf,
+            dzr_kn=dzr,
+            fah_mm=fah,
+            rah_mm=rah,
+            pitch_deg=pitch,
+            omega_f_rad_s=om_f,
+            omega_r_rad_s=om_r,
+            slip_front=slip_f,
+            slip_rear=slip_r,
+            engine_kw=p_engine,
+            fuel_l_h=fuel,
+            alt_m=alt,
+            soil_k=k_soil,
+            valve_active=active,
+        )
