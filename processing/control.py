@@ -145,6 +145,9 @@ def control_step(law: ControlLaw, state: ControlState, inp: ControlInputs) -> tu
         return out, ControlState(state.correction_v, state.correction_deg, held, True, state.wait_s)
     corr_v, corr_deg = state.correction_v, state.correction_deg
     wait = max(state.wait_s - inp.dt_s, 0.0) if inp.new_value else state.wait_s
+    if state.holding:
+        # the linkage may have moved while the law held: wait for it afresh before judging the depth
+        wait = max(wait, law.settle_s)
     correcting = False
     if acting and inp.new_value and wait <= 0.0 and not (lo <= inp.depth_mm <= hi):
         slope = iid_slope_mm_deg(law.fit)

@@ -14,7 +14,11 @@ Fail-safe: a flagged sample on any linkage channel (pins, links,
 potentiometers), a linkage chain that stops delivering, or a depth wheel that
 disagrees with the prediction by more than ``PLAUSIBLE_MM`` raises a fault and
 makes the law hold its last good command until the input has been good for
-``CLEAR_NS``. Faults of display-only chains (encoders, fuel, GNSS)
+``CLEAR_NS``. After a fault that stops the law clears, the law holds on
+until its smoothing windows hold samples from after the clearing alone (a
+moving average still full of a lifted depth wheel's readings would be taken
+for a shallow implement and answered by lowering it), and then waits for the
+linkage afresh before it corrects. Faults of display-only chains (encoders, fuel, GNSS)
 are raised and cleared as events but do not stop depth control: holding the
 linkage because the GNSS lost its fix would be the wrong call.
 """
@@ -151,6 +155,10 @@ class ControllerCore:
         self._win_d = _Window(round(self.window / self.step))
         self._win_p = _Window(round(self.window / self.step))
         self._win_f = _Window(round(self.ff_window / self.step))
+        #: the law acts again only from this sample time: the latest law fault's clearing plus the longest window
+        self._law_ready_ns = 0
+        self._depth_window_ns = self.window * pots.period_ns
+        self._ff_window_ns = self.ff_window * pots.period_ns if c.feedforward else 0
         self._n_seen = 0
         self._steps = 0
         self.faults: dict[str, _Fault] = {}
@@ -279,6 +287,8 @@ class ControllerCore:
                 and f.seen_ns - f.last_bad_ns >= CLEAR_NS
             ):
                 out.events.append(EventOut(t_ns, "fault_cleared", name, f.bits, text=", ".join(flag_names(f.bits))))
+                if self.stops_control(name):
+                    self._law_ready_ns = max(self._law_ready_ns, t_ns + self.flush_ns(name))
                 f.bits = 0
 
     @staticmethod
@@ -287,6 +297,14 @@ class ControllerCore:
         if CHANNELS.get(name) in LAW_CHAINS:
             return True
         return name.split("_")[0] in ("PINS", "LINKS", "POTS", "AID")
+
+    def flush_ns(self, name: str) -> int:
+        """How long after a law fault of this name clears its bad samples can
+        still sit in the law's windows (ns): the depth window, and the longer
+        feed-forward window where the fault was on an input of the pitch
+        prediction (linkage position, axle heights)."""
+        ff_input = name in ("ELP", "FAH", "RAH") or name.startswith("POTS")
+        return max(self._depth_window_ns, self._ff_window_ns if ff_input else 0)
 
     def law_fault(self, t_ns: int | None = None) -> bool:
         """True while any fault that stops depth control is active (at ``t_ns``)."""
@@ -357,7 +375,8 @@ class ControllerCore:
         self._steps += 1
         self._update_lowered(t_ns, pred_s, out)
         self._clear_due(out, t_ns)
-        fault = self.law_fault(t_ns)
+        # a window still holding samples from before a law fault cleared is not yet a measurement
+        fault = self.law_fault(t_ns) or t_ns < self._law_ready_ns
         inp = ControlInputs(
             depth_s,
             self.set_depth_mm,

@@ -117,3 +117,25 @@ def test_never_acts_on_a_flagged_input(law, warm, flagged_depth, mode, ff) -> No
 def test_nan_depth_holds_even_unflagged(law: ControlLaw) -> None:
     out, _ = control_step(law, ControlState(), ControlInputs(math.nan, 400.0, "depth", True, True, False))
     assert out.holding
+
+
+def test_after_a_hold_the_law_waits_for_the_linkage_afresh(law: ControlLaw) -> None:
+    """Coming out of a hold, a depth far outside the band is not corrected at
+    once: the linkage may have moved while the law held."""
+    _, held = control_step(
+        law,
+        ControlState(),
+        ControlInputs(depth_mm=400.0, set_depth_mm=400.0, work_mode="depth", enabled=True, lowered=True, fault=True),
+    )
+    assert held.holding
+    shallow = ControlInputs(
+        depth_mm=300.0, set_depth_mm=400.0, work_mode="depth", enabled=True, lowered=True, fault=False, dt_s=0.01
+    )
+    out, st = control_step(law, held, shallow)
+    assert not out.correcting and not out.holding
+    steps = 0
+    while not out.correcting:
+        out, st = control_step(law, st, shallow)
+        steps += 1
+        assert steps < 1000
+    assert steps * 0.01 == pytest.approx(law.settle_s, abs=0.015)

@@ -61,7 +61,12 @@ def test_linkage_fault_holds_and_recovers(preset, kind: str, channel: str) -> No
     during = [c for c in cmds if t_raise + 0.3 < c.t_ns / 1e9 < start + dur]
     assert during and all(c.holding for c in during)
     assert len({round(c.command_v, 9) for c in during}) == 1  # the last good command, held
-    after = [c for c in cmds if c.t_ns / 1e9 > t_clear + 0.3]
+    # the law holds on until its smoothing windows hold samples from after the clearing alone
+    window_s = ControllerCore(preset).flush_ns(channel) / 1e9
+    assert window_s == (3.0 if channel == "ELP" else 0.5)  # the feed-forward window, or the depth window
+    flushing = [c for c in cmds if t_clear + 0.05 < c.t_ns / 1e9 < t_clear + window_s - 0.05]
+    assert flushing and all(c.holding for c in flushing)
+    after = [c for c in cmds if c.t_ns / 1e9 > t_clear + window_s + 0.3]
     assert after and not any(c.holding for c in after)
     before = [c for c in cmds if 20 < c.t_ns / 1e9 < start - 0.3]
     assert before and not any(c.holding for c in before)

@@ -1,0 +1,64 @@
+"""Fail-safe after a fault clears: on the simulated field, every injected fault
+kind, alone and overlapping, at several times in a pass, never drives the
+implement deeper than the same run without faults does (issue 18: a lifted
+depth wheel's readings left in the smoothing window once drove the tine
+125 mm past the set depth)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from processing.closedloop import run
+from processing.control import band_mm
+from processing.kinematics import alpha_for_depth_deg
+from processing.simulator import FAULT_KINDS, Fault, FieldSpec, HitchSpec, SimSpec
+
+END_S = 110.0
+#: each kind alone, then overlapping ones; depth_wheel_lift at three times of the pass
+FAULTS = (
+    *(Fault(kind, 15.0 + 12.0 * i, 4.0) for i, kind in enumerate(FAULT_KINDS)),  # type: ignore[arg-type]
+    Fault("depth_wheel_lift", 80.0, 4.0),
+    Fault("pin_open", 81.0, 3.0),
+    Fault("pot_stuck", 94.0, 5.0),
+    Fault("depth_wheel_lift", 95.0, 2.0),
+    Fault("encoder_dropout", 95.0, 6.0),
+)
+AFTER_S = 6.0  #: how long after a fault clears its consequences are looked for
+
+
+def _true_depth(config, faults: tuple[Fault, ...]) -> tuple[np.ndarray, np.ndarray]:  # type: ignore[no-untyped-def]
+    dial = alpha_for_depth_deg(config.control.set_depth_mm, config.fit)
+    hitch = HitchSpec(mode="tlog", dial=dial)
+    spec = SimSpec(seed=5, field=FieldSpec(passes=2, length_m=200.0), faults=faults, hitch=hitch)
+    t, d = [], []
+    for step in run(config, spec, True, until=lambda tr: tr.t_ns[-1] >= END_S * 1e9, derived=False):
+        t.append(step.truth.t_ns)
+        d.append(step.truth.depth_mm)
+    return np.concatenate(t) / 1e9, np.concatenate(d)
+
+
+@pytest.fixture(scope="module")
+def runs(preset):  # type: ignore[no-untyped-def]
+    assert {f.kind for f in FAULTS} == set(FAULT_KINDS)
+    t, clean = _true_depth(preset, ())
+    t_f, faulty = _true_depth(preset, FAULTS)
+    assert t.size == t_f.size
+    return t, clean, faulty
+
+
+def test_no_fault_drives_the_tine_past_the_deepest_point_of_the_clean_run(runs) -> None:  # type: ignore[no-untyped-def]
+    t, clean, faulty = runs
+    assert faulty.max() <= clean.max() + 20.0, f"{faulty.max():.0f} mm at {t[np.argmax(faulty)]:.1f} s"
+
+
+@pytest.mark.parametrize("fault", FAULTS, ids=lambda f: f"{f.kind}@{f.start_s:g}")
+def test_no_fault_takes_the_depth_beyond_the_band(preset, runs, fault: Fault) -> None:  # type: ignore[no-untyped-def]
+    """Beyond the band's deep edge, the run with faults goes no further than the
+    clean run does over the same time (10 mm for the drift of a held command)."""
+    t, clean, faulty = runs
+    _, deep = band_mm(preset.control.work_mode, preset.control.set_depth_mm)
+    w = (t >= fault.start_s) & (t < fault.start_s + fault.duration_s + AFTER_S)
+    past_clean = max(0.0, float(clean[w].max()) - deep)
+    past_faulty = max(0.0, float(faulty[w].max()) - deep)
+    assert past_faulty <= past_clean + 10.0, f"{past_faulty:.0f} mm past the band, clean {past_clean:.0f} mm"
