@@ -22,6 +22,7 @@ EVENT_KINDS = {
     "mode_changed": pb.MODE_CHANGED,
     "settings_changed": pb.SETTINGS_CHANGED,
     "rejected_input": pb.REJECTED_INPUT,
+    "source_restarted": pb.SOURCE_RESTARTED,
 }
 EVENT_NAMES = {v: k for k, v in EVENT_KINDS.items()}
 _NO_COUNTS = np.zeros(0, dtype=np.int64)

@@ -57,6 +57,8 @@ class BoardFrame:
     counters: npt.NDArray[np.uint32]  # (C, S)
     supply_v: float = math.nan
     excitation_v: float = math.nan
+    #: set by the parser: the sequence number or board time went back (the board restarted before this frame)
+    restarted: bool = False
 
     @property
     def n_samples(self) -> int:
@@ -98,9 +100,18 @@ class FrameParser:
     as lost frames."""
 
     counts: dict[str, int] = field(
-        default_factory=lambda: {"frames": 0, "crc_errors": 0, "bad_headers": 0, "garbage_bytes": 0, "lost_frames": 0}
+        default_factory=lambda: {
+            "frames": 0,
+            "crc_errors": 0,
+            "bad_headers": 0,
+            "garbage_bytes": 0,
+            "lost_frames": 0,
+            "duplicate_frames": 0,
+            "restarts": 0,
+        }
     )
     last_seq: int | None = None
+    last_t0_ns: int | None = None
     _buf: bytearray = field(default_factory=bytearray)
 
     def feed(self, data: bytes) -> list[BoardFrame]:
@@ -136,15 +147,22 @@ class FrameParser:
             adc = np.frombuffer(buf, dtype="<i4", count=a * s, offset=p0).reshape(a, s).astype(np.int32)
             cnt = np.frombuffer(buf, dtype="<u4", count=c * s, offset=p0 + 4 * a * s).reshape(c, s).astype(np.uint32)
             supply, exc = struct.unpack_from("<ff", buf, p0 + 4 * (a + c) * s)
+            pos = end
+            if self.last_seq is not None and seq == self.last_seq and t0 == self.last_t0_ns:
+                self.counts["duplicate_frames"] += 1  # sent twice: its samples are already out
+                continue
+            restart = False
             if self.last_seq is not None and seq != (self.last_seq + 1) & 0xFFFFFFFF:
                 missed = (seq - self.last_seq - 1) & 0xFFFFFFFF
                 if missed < 1 << 31:
                     self.counts["lost_frames"] += missed
                 else:  # the sequence went back: the board restarted
-                    self.counts["restarts"] = self.counts.get("restarts", 0) + 1
-            self.last_seq = seq
-            out.append(BoardFrame(seq, t0, period, adc, cnt, supply, exc))
+                    restart = True
+            if self.last_t0_ns is not None and t0 < self.last_t0_ns:
+                restart = True  # board time went back
+            self.counts["restarts"] += restart
+            self.last_seq, self.last_t0_ns = seq, t0
+            out.append(BoardFrame(seq, t0, period, adc, cnt, supply, exc, restarted=restart))
             self.counts["frames"] += 1
-            pos = end
         del buf[:pos]
         return out

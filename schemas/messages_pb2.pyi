@@ -17,6 +17,7 @@ class EventKind(int, metaclass=_enum_type_wrapper.EnumTypeWrapper):
     MODE_CHANGED: _ClassVar[EventKind]
     SETTINGS_CHANGED: _ClassVar[EventKind]
     REJECTED_INPUT: _ClassVar[EventKind]
+    SOURCE_RESTARTED: _ClassVar[EventKind]
 EVENT_KIND_UNSPECIFIED: EventKind
 PASS_STARTED: EventKind
 PASS_ENDED: EventKind
@@ -25,6 +26,7 @@ FAULT_CLEARED: EventKind
 MODE_CHANGED: EventKind
 SETTINGS_CHANGED: EventKind
 REJECTED_INPUT: EventKind
+SOURCE_RESTARTED: EventKind
 
 class BlockHeader(_message.Message):
     __slots__ = ("tractor", "seq", "t0_ns", "period_ns", "n_samples", "source")

@@ -38,7 +38,15 @@ def test_round_trip_in_pieces() -> None:
     for g, f in zip(got, frames, strict=True):
         assert np.array_equal(g.adc, f.adc) and np.array_equal(g.counters, f.counters)
     assert got[3].supply_v == 10.0 and got[3].excitation_v == 9.5 and got[3].t0_ns == 30_000_000
-    assert p.counts == {"frames": 20, "crc_errors": 0, "bad_headers": 0, "garbage_bytes": 0, "lost_frames": 0}
+    assert p.counts == {
+        "frames": 20,
+        "crc_errors": 0,
+        "bad_headers": 0,
+        "garbage_bytes": 0,
+        "lost_frames": 0,
+        "duplicate_frames": 0,
+        "restarts": 0,
+    }
 
 
 def test_garbage_corruption_and_loss_are_counted_and_the_rest_kept() -> None:
