@@ -55,14 +55,47 @@ class ManualClock:
         return True
 
 
+#: the process's anchor of monotonic time to UTC, taken once at start: (utc ns, monotonic ns)
+_ANCHOR = (time.time_ns(), time.monotonic_ns())
+STEP_NS = 500_000_000  #: a system clock this far from the anchored time has been stepped (NTP slews less)
+
+
 class UtcClock:
-    """Wall-clock UTC, ns since the Unix epoch: a recording's receipt times."""
+    """UTC in ns since the Unix epoch, for a recording's receipt times: the
+    monotonic clock anchored to the system's UTC once, at the process's start
+    (or at ``anchor``). A step of the system clock (an NTP correction, a GNSS
+    time fix on a tractor without a real-time clock) leaves these times
+    steady, so file splitting, durations and pass times do not jump;
+    :meth:`clock_step_ns` tells that one happened and by how much.
+    ``monotonic_ns`` and ``utc_ns`` are injectable for tests."""
+
+    def __init__(
+        self,
+        monotonic_ns: Callable[[], int] = time.monotonic_ns,
+        utc_ns: Callable[[], int] = time.time_ns,
+        anchor: tuple[int, int] | None = None,
+    ) -> None:
+        self._mono, self._utc = monotonic_ns, utc_ns
+        if anchor is None:
+            anchor = _ANCHOR if monotonic_ns is time.monotonic_ns else (utc_ns(), monotonic_ns())
+        self._utc0, self._mono0 = anchor
+        self._reported_ns = utc_ns() - self.now_ns()  # what the system clock was already off by
 
     def now_ns(self) -> int:
-        return time.time_ns()
+        return self._utc0 + (self._mono() - self._mono0)
 
     def sleep_until_ns(self, t_ns: int, stop: threading.Event | None = None) -> bool:
-        return WallClock().sleep_until_ns(time.monotonic_ns() + (t_ns - time.time_ns()), stop)
+        return WallClock().sleep_until_ns(time.monotonic_ns() + (t_ns - self.now_ns()), stop)
+
+    def clock_step_ns(self) -> int:
+        """How far the system clock has stepped since the last call (ns,
+        positive forwards), or 0 when it moved by less than ``STEP_NS``."""
+        off = self._utc() - self.now_ns()
+        step = off - self._reported_ns
+        if abs(step) < STEP_NS:
+            return 0
+        self._reported_ns = off
+        return step
 
 
 class FollowClock:

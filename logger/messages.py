@@ -23,6 +23,7 @@ EVENT_KINDS = {
     "settings_changed": pb.SETTINGS_CHANGED,
     "rejected_input": pb.REJECTED_INPUT,
     "source_restarted": pb.SOURCE_RESTARTED,
+    "clock_stepped": pb.CLOCK_STEPPED,
 }
 EVENT_NAMES = {v: k for k, v in EVENT_KINDS.items()}
 _NO_COUNTS = np.zeros(0, dtype=np.int64)

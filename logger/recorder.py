@@ -35,6 +35,7 @@ from storage.mcap_io import META_ACCOUNTING, META_RECORDING, McapWriter
 from storage.recording import DiskSpaceLow, SplitMcapSink
 
 log = logging.getLogger("tlog.recorder")
+CLOCK_CHECK_S = 1.0  #: how often the recorder looks for a step of the system clock
 M = TypeVar("M", bound=Message)
 
 REJECTED = "_rejected"
@@ -315,6 +316,7 @@ class RecorderNode:
         self.stopped = threading.Event()
         self.reason = ""
         self.max_batch = 0
+        self._clock_steps = 0
         self._thread = threading.Thread(target=self._run, name="tlog-recorder", daemon=True)
 
     def start(self) -> RecorderNode:
@@ -339,12 +341,30 @@ class RecorderNode:
                 if rec.sink.stop_reason is not None:
                     raise DiskSpaceLow(rec.sink.stop_reason)
 
+    def _check_clock(self) -> None:
+        """A step of the system clock, as an event in the recording (``event/clock``)."""
+        step = getattr(self.clock, "clock_step_ns", None)
+        d = step() if step is not None else 0
+        if not d:
+            return
+        now = self.clock.now_ns()
+        text = f"system clock stepped {d / 1e9:+.3f} s; log times keep to the monotonic clock"
+        ev = pb.Event(tractor=self.recorder.tractor, seq=self._clock_steps, t_ns=now, kind=pb.CLOCK_STEPPED,
+                      channel="CLOCK", text=text)
+        self._clock_steps += 1
+        self.recorder.ingest(bus.event_key(self.recorder.tractor, "clock"), schemas.encode(ev), now)
+        log.warning("%s", text)
+
     def _run(self) -> None:
         rec = self.recorder
+        checked = 0.0
         try:
             while not self.stop_requested.is_set():
                 n = self._drain()
                 self.max_batch = max(self.max_batch, n)
+                if time.monotonic() - checked >= CLOCK_CHECK_S:
+                    checked = time.monotonic()
+                    self._check_clock()
                 rec.sink.tick(self.clock.now_ns())
                 if rec.sink.stop_reason is not None:
                     raise DiskSpaceLow(rec.sink.stop_reason)

@@ -18,6 +18,7 @@ class EventKind(int, metaclass=_enum_type_wrapper.EnumTypeWrapper):
     SETTINGS_CHANGED: _ClassVar[EventKind]
     REJECTED_INPUT: _ClassVar[EventKind]
     SOURCE_RESTARTED: _ClassVar[EventKind]
+    CLOCK_STEPPED: _ClassVar[EventKind]
 EVENT_KIND_UNSPECIFIED: EventKind
 PASS_STARTED: EventKind
 PASS_ENDED: EventKind
@@ -27,6 +28,7 @@ MODE_CHANGED: EventKind
 SETTINGS_CHANGED: EventKind
 REJECTED_INPUT: EventKind
 SOURCE_RESTARTED: EventKind
+CLOCK_STEPPED: EventKind
 
 class BlockHeader(_message.Message):
     __slots__ = ("tractor", "seq", "t0_ns", "period_ns", "n_samples", "source")
