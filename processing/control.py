@@ -1,21 +1,26 @@
 """The linkage depth control law as a pure step, and the work-mode bands.
 
 The published law: the set depth becomes a lower-link angle (inverse of
-IID(alpha)) and that a valve voltage through the lowering calibration; outside
-the work mode's band the smoothed depth error becomes an angle change and that
-a voltage correction through the raising or lowering calibration, by its
-sign; the command is clamped to the valve's range. It acts only while enabled
-and lowered, and on a flagged input it holds the last good command.
+IID(alpha)) and that a valve voltage through the lowering calibration; the
+correction is taken from the set depth and the measured depth (error = set
+depth - AID) and made only while the smoothed depth is outside the work
+mode's band, so the law corrects toward the set depth, never toward the
+middle of the band; the angle change becomes a voltage correction through the
+raising or lowering calibration, by its sign; the command is clamped to the
+valve's range. It acts only while enabled and lowered, and on a flagged input
+it holds the last good command.
 
-The hydraulics answer after 0.39-0.48 s and move the implement about 31 mm/s,
-so a correction is made once (``correction_fraction`` of the error towards
-the middle of the band) and the law then waits ``settle_s`` plus the travel
-time before it judges the depth again. Correcting on every 10 ms value instead
-integrates the error faster than the linkage can answer and makes the loop
-oscillate.
+Beyond the published law, and sound for a hydraulic linkage: the hydraulics
+answer after 0.39-0.48 s and lift far faster than they lower (about 31 and
+2.6 mm/s in Appendix E's worksheet), so a correction is made once
+(``correction_fraction`` of the error) and the law then waits ``settle_s``
+plus the travel time in that direction (``lift_speed_mm_s`` or
+``lower_speed_mm_s``) before it judges the depth again. Correcting on every
+10 ms value instead integrates the error faster than the linkage can answer,
+and makes the loop oscillate.
 
-Beyond the published law (DESIGN.md allows it) the pitch- and sinkage-
-predicted depth change can be cancelled by feed-forward.
+Also beyond it (DESIGN.md allows it): the pitch- and sinkage-predicted depth
+change can be cancelled by feed-forward.
 """
 
 from __future__ import annotations
@@ -43,9 +48,9 @@ def band_mm(work_mode: str, set_depth_mm: float) -> tuple[float, float]:
 
 
 def band_target_mm(work_mode: str, set_depth_mm: float) -> float:
-    """Where a correction aims: the middle of the band (mm)."""
-    lo, hi = band_mm(work_mode, set_depth_mm)
-    return 0.5 * (lo + hi)
+    """Where a correction aims (mm): the set depth, whatever the band."""
+    band_mm(work_mode, set_depth_mm)  # an unknown mode is an error here too
+    return set_depth_mm
 
 
 @dataclass(frozen=True)
@@ -59,7 +64,8 @@ class ControlLaw:
     fit: LinkageFit
     correction_fraction: float
     settle_s: float
-    linkage_speed_mm_s: float
+    lift_speed_mm_s: float
+    lower_speed_mm_s: float
     feedforward: bool
 
     @classmethod
@@ -73,13 +79,20 @@ class ControlLaw:
             config.fit,
             c.correction_fraction,
             c.settle_s,
-            c.linkage_speed_mm_s,
+            float(getattr(c, "lift_speed_mm_s", 31.0)),  # TODO(layout merge): configuration keys
+            float(getattr(c, "lower_speed_mm_s", 2.6)),
             c.feedforward,
         )
 
     def clamp(self, v: float) -> float:
         """Clamp a voltage to the valve's operating range."""
         return min(max(v, self.v_min), self.v_max)
+
+    def travel_s(self, d_alpha_deg: float) -> float:
+        """How long the linkage takes to move the implement by an angle change
+        (s): lowering (+alpha) and lifting at their own speeds."""
+        mm = abs(d_alpha_deg) * iid_slope_mm_deg(self.fit)
+        return mm / (self.lower_speed_mm_s if d_alpha_deg > 0.0 else self.lift_speed_mm_s)
 
     def delta_v(self, alpha_from_deg: float, d_alpha_deg: float) -> float:
         """Voltage change for an angle change: lowering (deeper, +alpha) through
@@ -151,11 +164,11 @@ def control_step(law: ControlLaw, state: ControlState, inp: ControlInputs) -> tu
     correcting = False
     if acting and inp.new_value and wait <= 0.0 and not (lo <= inp.depth_mm <= hi):
         slope = iid_slope_mm_deg(law.fit)
-        err = inp.depth_mm - 0.5 * (lo + hi)
-        d_alpha = -err / slope * law.correction_fraction
+        err = inp.set_depth_mm - inp.depth_mm  # positive: too shallow, lower (deeper is +alpha)
+        d_alpha = err / slope * law.correction_fraction
         corr_v += law.delta_v(alpha_set + corr_deg, d_alpha)
         corr_deg += d_alpha
-        wait = law.settle_s + abs(err) * law.correction_fraction / law.linkage_speed_mm_s
+        wait = law.settle_s + law.travel_s(d_alpha)
         # anti-windup: the accumulated correction may not push past the valve range
         if v_set + corr_v > law.v_max or v_set + corr_v < law.v_min:
             corr_v = law.clamp(v_set + corr_v) - v_set

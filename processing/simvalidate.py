@@ -146,7 +146,9 @@ def run_windows(config: Config, spec: SimSpec) -> dict[str, float]:
     ws = WindowStats(config)
     while not sim.finished:
         ws.add(sim.advance(250))
-    return ws.figures()
+    fig = ws.figures()
+    fig["sim_s"] = sim.t_ns / 1e9
+    return fig
 
 
 def initial_dial(config: Config, mode: HitchMode, depth_mm: float, spec: SimSpec) -> float:
@@ -172,8 +174,10 @@ def search_dial(
     leaves the bracket. The best run's dial and figures."""
     tried: list[tuple[float, float, dict[str, float]]] = []
     x = x0
+    sim_s = 0.0
     for _ in range(max_runs):
         fig = run_windows(config, with_hitch(spec, mode, x))
+        sim_s += fig["sim_s"]
         val = target(fig)
         if not math.isfinite(val):
             val = -math.inf
@@ -182,7 +186,7 @@ def search_dial(
             break
         x = next_dial(tried, goal, mode, config.linkage.iid_mm[1])
     best = min(tried, key=lambda r: abs(r[1] - goal))
-    return best[0], best[2]
+    return best[0], {**best[2], "search_sim_s": sim_s}
 
 
 def next_dial(tried: list[tuple[float, float, Any]], goal: float, mode: HitchMode, mm_per_deg: float) -> float:
@@ -221,7 +225,7 @@ def simulate_treatment(
     extra = {
         "dial": dial, "windows": fig["windows"], "dzf_mean_kn": fig["dzf_mean"], "dzr_mean_kn": fig["dzr_mean"],
         "published_dzf_mean_kn": fig["pub_dzf_mean"], "published_dzr_mean_kn": fig["pub_dzr_mean"],
-        "fy_mean_kn": fig["fy_mean"],
+        "fy_mean_kn": fig["fy_mean"], "sim_s": fig["search_sim_s"],
     }  # fmt: skip
     return {
         "treatment": tr.number,

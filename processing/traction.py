@@ -36,6 +36,12 @@ def engine_power_kw(torque_nm: float, speed_rpm: float) -> float:
     return torque_nm * speed_rpm * 2.0 * math.pi / 60.0 / 1000.0
 
 
+def eec1_engine_power_kw(speed_rpm: N, actual_torque_pct: N, reference_torque_nm: float) -> N:
+    """Engine power (kW) from J1939 EEC1: engine speed (rpm) and actual engine
+    percent torque, a percentage of the engine's reference torque (N m)."""
+    return actual_torque_pct / 100.0 * reference_torque_nm * speed_rpm * (2.0 * math.pi / 60_000.0)
+
+
 def unused_power_kw(dbp_kw: N, wheel_power_kw: float) -> N:
     """Power the wheels could still deliver (kW, never negative): an upper bound,
     since rolling resistance and slip take their share before the drawbar."""
@@ -61,8 +67,9 @@ def extra_tines(unused_kw: N, per_tine_kw: N) -> N:
 
 
 def speed_for_power_m_s(power_kw: N, draught_kn: N) -> N:
-    """Speed (m/s) at which a draught (kN) takes a given power (kW); draught is
-    taken as independent of speed (the square law has no speed term)."""
+    """Speed (m/s) at which a draught (kN) that does not change with speed
+    takes a given power (kW). Advice uses :func:`processing.advice.advise`,
+    where draught rises with speed and tractive efficiency falls with slip."""
     if is_scalar(draught_kn):
         d = float(draught_kn)
         return float(power_kw) / d if d > 1e-6 else math.nan  # type: ignore[return-value]

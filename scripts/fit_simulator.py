@@ -26,6 +26,7 @@ from processing.simvalidate import ROLES, simulate_treatment, treatment
 #: (section, parameter, treatment, figure, the study's value of it, lower bound, upper bound)
 PLAN: list[tuple[str, str, int, str, float, float, float]] = [
     ("surface", "short_mm", 2, "aid_std_mm", treatment(2).study["aid_std_mm"], 1.0, 80.0),
+    ("soil", "follow_lag_s", 4, "aid_std_mm", treatment(4).study["aid_std_mm"], 0.0, 3.0),
     ("soil", "draught_ref_kn", 4, "fx_mean_kn", treatment(4).study["fx_mean_kn"], 10.0, 80.0),
     ("soil", "depth_exponent", 1, "fx_mean_kn", treatment(1).study["fx_mean_kn"], 1.5, 4.0),
     ("soil", "fast_std", 4, "fx_std_kn", treatment(4).study["fx_std_kn"], 0.0, 0.4),

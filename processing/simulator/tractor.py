@@ -113,7 +113,8 @@ class TractorSim:
         self.dist_m = 0.0
         self._defl = (0.0, 0.0)  # front, rear extra tyre deflection (mm), lagged
         self._load = (0.0, 0.0)
-        self._follow = math.nan  # the tine's depth relative to the wheels, as it follows the linkage
+        self._follow = math.nan  # the tine tip's height (mm), as it follows the tractor
+        self._depth_prev = 0.0
         self._fx_slow = 0.0
         self._fx_prev = 0.0
         self._fy_prev = spec.soil.implement_weight_kn
@@ -134,10 +135,13 @@ class TractorSim:
         w = t.front_static_load_kn + t.rear_static_load_kn + np.asarray(fy)
         return ph.rear_slip(np.asarray(fx) + self.spec.soil.rolling_resistance * w, w)
 
-    def _surface(self, x: FloatArray, y: FloatArray, hd: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """(the surface under the tine against the line through the wheel
-        contacts, the surface here, the soil's resistance at the tine), sampled
-        every SURFACE_STEP samples and interpolated."""
+    def _surface(
+        self, x: FloatArray, y: FloatArray, hd: FloatArray
+    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """(the height of the line through the wheel contacts at the tine, the
+        ground's height at the tine, the ground's height here, the soil's
+        resistance at the tine), mm, sampled every SURFACE_STEP samples and
+        interpolated."""
         n = x.size
         idx = np.unique(np.append(np.arange(0, n, SURFACE_STEP), n - 1))
         xs, ys, c, s_ = x[idx], y[idx], np.cos(hd[idx]), np.sin(hd[idx])
@@ -149,10 +153,10 @@ class TractorSim:
             np.concatenate((ys + half * s_, ys - half * s_, ys - tine_m * s_, ys)),
         )
         zf, zr, zt, zh = z[:m], z[m : 2 * m], z[2 * m : 3 * m], z[3 * m :]
-        geo = zr + (zr - zf) / (2 * half) * (tine_m - half) - zt
+        line = zr + (zr - zf) / (2 * half) * (tine_m - half)
         k = self.field.resistance(xs - tine_m * c, ys - tine_m * s_)
         full = np.arange(n)
-        return np.interp(full, idx, geo), np.interp(full, idx, zh), np.interp(full, idx, k)
+        return tuple(np.interp(full, idx, v) for v in (line, zt, zh, k))  # type: ignore[return-value]
 
     def advance(self, n: int) -> Truth:
         """Advance ``n`` 1 kHz samples and return the true state over them."""
@@ -181,7 +185,7 @@ class TractorSim:
         alpha, active = self.hitch.move(t_ns, lowered)
 
         # --- the field under the tractor and the noise processes
-        geo, z_here, k_soil = self._surface(x, y, hd)
+        z_line, z_tine, z_here, k_soil = self._surface(x, y, hd)
         nz = self._noise
         fast = nz.ar("fast", soil.fast_std, soil.fast_tau_s, n)
         chatter = nz.ar("chatter", soil.chatter_kn, soil.chatter_tau_s, n)
@@ -200,8 +204,7 @@ class TractorSim:
         load_f = np.full(n, self._load[0])
         load_r = np.full(n, self._load[1])
         fx_slow = np.full(n, self._fx_slow)
-        if not math.isfinite(self._follow):
-            self._follow = float(iid[0])
+        first = not math.isfinite(self._follow)
         for _ in range(2):
             defl_f = lowpass(load_f / self._k_f, self._defl[0], ty.lag_s)
             defl_r = lowpass(load_r / self._k_r, self._defl[1], ty.lag_s)
@@ -209,10 +212,15 @@ class TractorSim:
             drop_r = defl_r + ty.rear_rut_mm_kn * np.maximum(load_r, 0.0) + br
             sin_p = (drop_r - drop_f) / self._wb
             cos_p = np.sqrt(1.0 - sin_p * sin_p)
+            # the tip's height where the tractor holds it: below the line through its wheel contacts
             rigid = iid + imp.tine_a_mm * sin_p - imp.tine_b_mm * (1.0 - cos_p) + 0.5 * (drop_f + drop_r)
-            lag = soil.follow_lag_s * min(max(self._follow, 0.0) / 400.0, 1.5)
-            follow = lowpass(rigid, self._follow, lag)
-            depth = follow - soil.compliance_mm_kn * np.maximum(fx_slow, 0.0) + geo
+            tip_cmd = z_line - rigid
+            if first:
+                self._follow, first = float(tip_cmd[0]), False
+            # a tine deep in the soil follows the tractor's movements with a lag
+            lag = soil.follow_lag_s * min(max(self._depth_prev, 0.0) / 400.0, 1.5)
+            tip = lowpass(tip_cmd, self._follow, lag)
+            depth = z_tine - tip - soil.compliance_mm_kn * np.maximum(fx_slow, 0.0)
             fx = ph.draught_kn(depth, k_soil, speed, fast, chatter, soil)
             loads = ph.implement_loads(fx, depth, g, soil)
             dzf, dzr = ph.axle_load_changes_kn(loads, g)
@@ -220,7 +228,8 @@ class TractorSim:
             fx_slow = lowpass(fx, self._fx_slow, 0.3)
         self._defl = (float(defl_f[-1]), float(defl_r[-1]))
         self._load = (float(dzf[-1]), float(dzr[-1]))
-        self._follow = float(follow[-1])
+        self._follow = float(tip[-1])
+        self._depth_prev = float(depth[-1])
         self._fx_slow = float(fx_slow[-1])
         t_top, t_low, t_rod = ph.link_tensions_kn(loads, alpha, g)
         fx2 = t_low * np.cos(np.radians(alpha))
