@@ -59,16 +59,16 @@ class SoilSpec:
     soil's (the study's plots give 2.7-2.9), the speed term ASABE D497's for a
     narrow-point sub-soiler (A = 226, B = 0, C = 1.8)."""
 
-    draught_ref_kn: float = 38.8  # fitted: draught at ref_depth_mm in the field's mean soil
+    draught_ref_kn: float = 37.38  # fitted: draught at ref_depth_mm in the field's mean soil
     ref_depth_mm: float = 400.0
-    depth_exponent: float = 2.93  # fitted on treatments 1 and 4
+    depth_exponent: float = 2.88  # fitted on treatments 1 and 4
     asabe_a: float = 226.0
     asabe_c: float = 1.8
     smooth_std: float = 0.045
     patches_per_ha: float = 5.0
     patch_gain: float = 0.2
     patch_radius_m: float = 8.0
-    fast_std: float = 0.06  # fitted: relative fluctuation of draught (tine-soil failure)
+    fast_std: float = 0.0  # fitted: relative fluctuation of draught (tine-soil failure)
     fast_tau_s: float = 0.12
     chatter_kn: float = 3.2  # fitted: additive draught fluctuation (tine vibration), kN std
     chatter_tau_s: float = 0.03
@@ -76,16 +76,16 @@ class SoilSpec:
     #: the soil's vertical force on the tine (downward suction) per kN of draught
     vertical_ratio: float = 0.17
     #: centre of pressure of the soil force, as a fraction of the working depth above the tip (fitted on dZF)
-    pressure_centre_fraction: float = 0.5
+    pressure_centre_fraction: float = 0.494
     implement_weight_kn: float = 9.0
     #: in work the depth wheel carries this much of the implement's weight
     depth_wheel_load_kn: float = 5.0
     #: the implement's centre of gravity ahead of the tine tip, mm
     cg_ahead_of_tip_mm: float = 300.0
     #: tine and linkage compliance: the tip rides this far shallower per kN of draught
-    compliance_mm_kn: float = 0.75
+    compliance_mm_kn: float = 0.76
     #: the tine follows the linkage through the soil with this lag at 400 mm (scaled by depth)
-    follow_lag_s: float = 0.35
+    follow_lag_s: float = 0.384
     rolling_resistance: float = 0.05
 
 
@@ -95,10 +95,10 @@ class SurfaceSpec:
 
     long_mm: float = 90.0
     mid_mm: float = 15.0
-    short_mm: float = 25.0  # fitted on treatment 2 (the depth-wheel spread in position control)
+    short_mm: float = 27.99  # fitted on treatment 2 (the depth-wheel spread in position control)
     bounce_mm: float = 1.2
     #: power hop: the tyres' bounce grows with the pull (mm std per kN of draught)
-    hop_mm_kn: float = 0.4  # fitted on treatment 4's IID spread
+    hop_mm_kn: float = 0.56  # fitted on treatment 4's IID spread
     bounce_tau_s: float = 0.05
     depth_wheel_rough_mm: float = 4.0
     #: the axle-height swing arms ride on clods: their own roughness, mm std
@@ -149,10 +149,10 @@ class HitchSpec:
     dial: float = 13.0
     draught_filter_s: float = 0.3
     #: draught control: the target angle moves this fast (deg/s) per unit of relative draught error
-    draught_gain_deg_s: float = 2.0  # fitted on treatments 1 and 4
+    draught_gain_deg_s: float = 6.0  # fitted on treatments 1 and 4 (a compromise: see simvalidate)
     deadband: float = 0.03  # relative draught error ignored
     #: mixed control: the angle answers relative draught deviations from their running mean (deg per unit)
-    mix_gain_deg: float = 2.0  # fitted on treatment 6
+    mix_gain_deg: float = 0.245  # fitted on treatment 6
     mix_window_s: float = 20.0
 
 

@@ -91,6 +91,14 @@ class _Noise:
         self.state[name] = float(y[-1])
         return y
 
+    def smooth(self, name: str, std: float, tau_s: float, n: int) -> FloatArray:
+        """A smooth process: AR(1) noise through a second lag of the same time
+        constant (its rate of change stays physical at 1 kHz)."""
+        x = self.ar(name + ".in", std * math.sqrt(2.0), tau_s, n)
+        y = lowpass(x, self.state.get(name, 0.0), tau_s)
+        self.state[name] = float(y[-1])
+        return y
+
 
 class TractorSim:
     """The simulated tractor, advanced chunk by chunk."""
@@ -191,11 +199,11 @@ class TractorSim:
         chatter = nz.ar("chatter", soil.chatter_kn, soil.chatter_tau_s, n)
         side = nz.ar("side", 0.03, 1.0, n)
         bounce = surf.bounce_mm + surf.hop_mm_kn * max(self._fx_slow, 0.0)
-        bf = nz.ar("bounce_f", bounce, surf.bounce_tau_s, n)
-        br = nz.ar("bounce_r", bounce, surf.bounce_tau_s, n)
+        bf = nz.smooth("bounce_f", bounce, surf.bounce_tau_s, n)
+        br = nz.smooth("bounce_r", bounce, surf.bounce_tau_s, n)
         rough = nz.ar("wheel", surf.depth_wheel_rough_mm, 0.1, n)
-        arm_f = nz.ar("arm_f", surf.swing_arm_rough_mm, surf.swing_arm_tau_s, n)
-        arm_r = nz.ar("arm_r", surf.swing_arm_rough_mm, surf.swing_arm_tau_s, n)
+        arm_f = nz.smooth("arm_f", surf.swing_arm_rough_mm, surf.swing_arm_tau_s, n)
+        arm_r = nz.smooth("arm_r", surf.swing_arm_rough_mm, surf.swing_arm_tau_s, n)
         speed = ph.speed_factor(v_g_scalar, f.work_speed_m_s, soil)
 
         # --- depth, forces, loads and attitude: two passes settle the coupling

@@ -64,7 +64,7 @@ def test_the_simulator_runs_with_tlogs_models_broken(preset, monkeypatch) -> Non
 
 @pytest.fixture(scope="module")
 def draught_run(preset):  # type: ignore[no-untyped-def]
-    sim = TractorSim(preset, SimSpec(seed=2, field=FieldSpec(passes=1, length_m=60), hitch=HitchSpec("draught", 60.0)))
+    sim = TractorSim(preset, SimSpec(seed=2, field=FieldSpec(passes=1, length_m=60), hitch=HitchSpec("position", 14.0)))
     out = []
     while not sim.finished:
         out.append(sim.advance(250))

@@ -1,5 +1,5 @@
-"""The simulated tractor: layout, determinism, injected faults, and its
-calibration to the study's field data (Appendix C)."""
+"""The simulated tractor: layout, determinism and injected faults (its
+calibration to the study's field data: test_simvalidate)."""
 
 from __future__ import annotations
 
@@ -9,7 +9,6 @@ import pytest
 from processing import validity as v
 from processing.blocks import ChainCalibrator
 from processing.closedloop import calibrators, to_block
-from processing.compare import calibrate_dial
 from processing.simrig import SimRig
 from processing.simulator import Fault, FieldSpec, HitchSpec, Route, SimSpec
 
@@ -112,25 +111,3 @@ def test_injected_faults_are_flagged(preset, kind: str, channel: str, bit: int) 
     inside, outside = _flags_during(preset, kind, channel)
     assert inside & bit, (kind, inside)
     assert not outside & bit, (kind, outside)
-
-
-@pytest.fixture(scope="module")
-def draught_400(preset):  # type: ignore[no-untyped-def]
-    return calibrate_dial(preset, SimSpec(seed=1, field=FieldSpec(passes=2)), "draught", 400.0).as_dict()
-
-
-def test_calibrated_to_appendix_c_at_400_mm(draught_400) -> None:  # type: ignore[no-untyped-def]
-    d = draught_400
-    assert abs(d["depth_mean_mm"] - 400.0) <= 5.0  # the dial was set so
-    assert d["draught_mean_kn"] == pytest.approx(36.0, rel=0.15)
-    assert d["draught_std_kn"] == pytest.approx(5.8, rel=0.35)
-
-
-def test_depth_wheel_spread_at_400_mm(draught_400) -> None:  # type: ignore[no-untyped-def]
-    assert draught_400["aid_std_mm"] == pytest.approx(18.0, rel=0.35)
-
-
-def test_calibrated_to_appendix_c_at_200_mm(preset) -> None:  # type: ignore[no-untyped-def]
-    d = calibrate_dial(preset, SimSpec(seed=1, field=FieldSpec(passes=2)), "draught", 200.0).as_dict()
-    assert abs(d["depth_mean_mm"] - 200.0) <= 5.0
-    assert d["draught_mean_kn"] == pytest.approx(8.0, rel=0.25)
