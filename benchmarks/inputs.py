@@ -23,14 +23,14 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import parse, report
 
-from logger.board_emulator import frames
-from logger.can_capture import CaptureReport, read_capture
-from logger.cli_inputs import j1939_decoder
-from logger.sources.board import BoardSplitter, default_layout
+from logger.offline.can_capture import CaptureReport, read_capture
+from logger.runtime.board_emulator import frames
+from logger.runtime.sources.board import BoardSplitter, default_layout
 from processing.board import FrameParser
 from processing.config import load_preset
 from processing.nmea import NmeaDecoder, sentence
 from processing.simulator import FieldSpec, SimSpec
+from schemas.codec import j1939_decoder
 
 SHARED = Path(__file__).resolve().parents[2] / "shared" / "data"
 
@@ -49,7 +49,7 @@ def main() -> None:
         with open(cap, newline="") as fh:
             can_frames = list(read_capture(fh, "polycan", CaptureReport()))
     else:  # a user's clone without ../shared: synthetic EEC1/LFE frames
-        from logger.can_capture import CaptureFrame
+        from logger.offline.can_capture import CaptureFrame
 
         can_frames = [
             CaptureFrame(i, i, 0x0CF00400 if i % 2 else 0x18FEF200, True, bytes(range(8))) for i in range(10000)

@@ -35,14 +35,14 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import parse, report
 
 import schemas
-from logger import bus
-from logger.messages import block_to_msg
+from logger.runtime import bus
 from processing.closedloop import calibrators, to_block
 from processing.config import load_preset
 from processing.kinematics import alpha_for_depth_deg
 from processing.simrig import SimRig
 from processing.simulator import FieldSpec, HitchSpec, SimSpec
 from schemas import pb
+from schemas.codec import block_to_msg
 
 TRACTOR = "bench"
 #: pause between round trips, the same for the bare round trip and the control path: both wake from idle

@@ -69,7 +69,18 @@ def control_step_us(steps: int) -> float:
         v = smooth.push(d.aid_corr_mm)
         depth = smooth.value
         _out, state = control_step(
-            law, state, ControlInputs(depth, 400.0, "depth", True, True, False, new_value=v is not None, dt_s=0.01)
+            law,
+            state,
+            ControlInputs(
+                depth_mm=depth,
+                set_depth_mm=400.0,
+                work_mode="depth",
+                enabled=True,
+                lowered=True,
+                fault=False,
+                new_value=v is not None,
+                dt_s=0.01,
+            ),
         )
     return (time.perf_counter() - t) / steps * 1e6
 

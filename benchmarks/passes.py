@@ -32,10 +32,10 @@ import numpy as np
 from _common import parse, report
 from typer.testing import CliRunner
 
+from logger.agronomy.reindex import reindex
 from logger.cli import app
-from logger.passes import reindex
-from logger.record import RecordOptions
-from logger.simfile import write_simulated_recording
+from logger.offline.simfile import write_simulated_recording
+from logger.runtime.record import RecordOptions
 from processing.config import load_preset
 from processing.geo import to_wgs84
 from processing.passes import Cell, PassSummary

@@ -4,7 +4,7 @@
 
 The messages are a simulated session's own (every chain in 10-sample
 blocks, fuel, GNSS, valve commands, derived state, events), made by
-``logger.simfile`` and written by the recorder into an MCAP file first.
+``logger.offline.simfile`` and written by the recorder into an MCAP file first.
 
 Figures:
 - ingest_sustained_msg_s: the highest offered rate, rising step by step, at
@@ -38,13 +38,15 @@ from pathlib import Path
 
 import psutil
 
+import schemas
+
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import parse, report
 
-from logger import bus
-from logger.record import RecordOptions
-from logger.recorder import Recorder, RecorderNode
-from logger.simfile import write_simulated_recording
+from logger.offline.simfile import write_simulated_recording
+from logger.runtime import bus
+from logger.runtime.record import RecordOptions
+from logger.runtime.recorder import Recorder, RecorderNode
 from processing.config import load_preset
 from processing.simulator import FieldSpec, SimSpec
 from storage.mcap_io import McapWriter, WriterOptions
@@ -120,7 +122,10 @@ def raw_writer_rates(msgs: list[tuple[str, bytes, int]]) -> tuple[float, float]:
         w.finish()
 
     def ours() -> None:
-        with tempfile.TemporaryDirectory() as d, McapWriter(Path(d) / "x.mcap", fsync=False) as w:
+        with (
+            tempfile.TemporaryDirectory() as d,
+            McapWriter(Path(d) / "x.mcap", fsync=False, schema_for=schemas.schema_for) as w,
+        ):
             for k, p, t in msgs:
                 w.write(k, "tlog.v1.DraughtPins", p, t, t)
 
@@ -135,10 +140,10 @@ def raw_writer_rates(msgs: list[tuple[str, bytes, int]]) -> tuple[float, float]:
 def ingest_ramp(path: Path, rates: list[float], seconds: float, work: Path) -> tuple[float, list[dict[str, float]]]:
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     s = bus.open_session(bus.BusConfig(listen=(endpoint,)))
-    sink = SplitMcapSink(work / "ingest", "bench", WriterOptions(fsync=True))
+    sink = SplitMcapSink(work / "ingest", "bench", WriterOptions(fsync=True, schema_for=schemas.schema_for))
     rec = Recorder(TRACTOR, sink)
     sink.open(time.time_ns())
-    from logger.clock import UtcClock
+    from logger.runtime.clock import UtcClock
 
     node = RecorderNode(s, rec, UtcClock()).start()
     child = subprocess.Popen(
@@ -282,7 +287,7 @@ def main() -> None:
         cfg,
         SimSpec(seed=1, field=FieldSpec(passes=24)),  # 24 passes of 200 m: over an hour of work
         dur,
-        RecordOptions(work / "session", writer=WriterOptions(), min_free_bytes=0),
+        RecordOptions(work / "session", writer=WriterOptions(schema_for=schemas.schema_for), min_free_bytes=0),
         TRACTOR,
         messages=count,
     )

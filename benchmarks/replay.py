@@ -3,7 +3,7 @@
     .venv/bin/python benchmarks/replay.py [--json] [--quick]
 
 The recording is a simulated hour at 1 kHz (one minute with --quick) made
-by ``logger.simfile`` (every chain in 10-sample blocks, controller outputs).
+by ``logger.offline.simfile`` (every chain in 10-sample blocks, controller outputs).
 
 Figures:
 - verify_x_real_time: `tlog verify`'s work (every sensor message decoded and
@@ -33,12 +33,12 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import parse, report
 
-from logger import bus
-from logger.clock import WallClock
-from logger.record import RecordOptions
-from logger.replay import Replayer, ReplayOptions
-from logger.simfile import write_simulated_recording
-from logger.verify import compare, recompute, recording_config
+from logger.offline.replay import Replayer, ReplayOptions
+from logger.offline.simfile import write_simulated_recording
+from logger.offline.verify import compare, recompute, recording_config
+from logger.runtime import bus
+from logger.runtime.clock import WallClock
+from logger.runtime.record import RecordOptions
 from processing.config import load_preset
 from processing.simulator import FieldSpec, SimSpec
 from storage.mcap_io import WriterOptions
@@ -72,7 +72,7 @@ print(n, flush=True)
 
 VIEW_CHILD = r"""
 import resource, sys, threading, time
-from logger.view import write_rrd
+from logger.offline.view import write_rrd
 anon = [0]
 def watch():
     while True:

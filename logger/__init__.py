@@ -1,4 +1,6 @@
-"""tlog's runtime: sources, publishers, controller, recorder and the CLI."""
+"""tlog's logger: the live runtime (``runtime/``), the offline tools
+(``offline/``), the agronomists' side (``agronomy/``) and the ``tlog`` command
+(``cli/``)."""
 
 from processing import __version__
 

@@ -1,5 +1,6 @@
-"""Blocks of samples as the publishers make them and the controller takes them,
-and the per-chain calibrator that turns raw readings into them.
+"""Raw blocks as the sources deliver them, blocks of samples as the publishers
+make them and the controller takes them, and the per-chain calibrator that
+turns the one into the other.
 
 A block holds, per channel, the raw codes (ADC codes or a running pulse
 counter), the scale to the raw reading (volts or pulses), the calibrated value
@@ -59,6 +60,24 @@ class GnssData:
     track_deg: float = math.nan
     flags: int = 0
     nmea: list[str] = field(default_factory=list)
+
+
+@dataclass
+class RawBlock:
+    """What a chain's hardware delivers (every source's ``read`` returns these):
+    raw codes per channel for n samples, or one GNSS fix."""
+
+    chain: str
+    t0_ns: int
+    period_ns: int
+    counts: dict[str, np.ndarray]
+    supply_v: float = math.nan
+    excitation_v: float = math.nan
+    gnss: GnssData | None = None
+
+    @property
+    def n(self) -> int:
+        return 1 if self.gnss is not None else len(next(iter(self.counts.values()))) if self.counts else 0
 
 
 @dataclass

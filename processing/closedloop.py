@@ -9,10 +9,10 @@ from __future__ import annotations
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, replace
 
-from processing.blocks import ChainBlock, ChainCalibrator
+from processing.blocks import ChainBlock, ChainCalibrator, RawBlock
 from processing.config import Config
 from processing.controller import ControllerCore, Outputs
-from processing.simrig import RawBlock, SimRig
+from processing.simrig import SimRig
 from processing.simulator import SimSpec, Truth
 
 

@@ -104,7 +104,7 @@ class ControlState:
     wait_s: float = 0.0
 
 
-@dataclass(slots=True)
+@dataclass(slots=True, kw_only=True)
 class ControlInputs:
     """One step's inputs. ``depth_mm`` is the smoothed depth; ``new_value``
     says whether a new smoothed value arrived since the last step (corrections

@@ -8,6 +8,8 @@ import math
 from dataclasses import dataclass, field
 from functools import reduce
 
+from processing.errors import TlogError
+
 
 def checksum(body: str) -> str:
     """The two-digit hex XOR checksum of the text between '$' and '*'."""
@@ -81,7 +83,7 @@ KNOT_M_S = 1852.0 / 3600.0
 _DAY_NS = 86_400 * 1_000_000_000
 
 
-class NmeaError(ValueError):
+class NmeaError(TlogError, ValueError):
     """A line that is not a usable NMEA sentence; ``kind`` says why for the counts."""
 
     def __init__(self, kind: str, why: str) -> None:

@@ -5,12 +5,11 @@ wraps it; tests and ``sim compare`` drive it directly."""
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from processing.blocks import GnssData, chain_channels, volts_to_codes
+from processing.blocks import GnssData, RawBlock, chain_channels, volts_to_codes
 from processing.config import Config
 from processing.nmea import format_gga, format_vtg
 from processing.simulator import BASE_RATE_HZ, GnssModel, SensorModel, SimSpec, TractorSim, Truth
@@ -18,23 +17,6 @@ from processing.validity import NOT_AVAILABLE
 
 #: 2026-06-01 06:00 UTC: the simulated receiver's clock at sim time 0
 UTC_EPOCH_NS = 1_780_293_600 * 1_000_000_000
-
-
-@dataclass
-class RawBlock:
-    """What a chain's hardware delivers: codes per channel for n samples."""
-
-    chain: str
-    t0_ns: int
-    period_ns: int
-    counts: dict[str, np.ndarray]
-    supply_v: float = math.nan
-    excitation_v: float = math.nan
-    gnss: GnssData | None = None
-
-    @property
-    def n(self) -> int:
-        return 1 if self.gnss is not None else len(next(iter(self.counts.values()))) if self.counts else 0
 
 
 @dataclass

@@ -7,6 +7,7 @@ An MCAP file carries :func:`file_descriptor_set` as each channel's schema.
 
 from __future__ import annotations
 
+import functools
 from typing import TypeVar
 
 import numpy as np
@@ -15,6 +16,7 @@ from google.protobuf import descriptor_pb2
 from google.protobuf.message import DecodeError as _PbDecodeError
 from google.protobuf.message import Message
 
+from processing.errors import TlogError
 from schemas import messages_pb2 as pb
 
 SCHEMA_VERSION = 1
@@ -73,7 +75,7 @@ CHANNEL_FIELDS: dict[str, tuple[str, str]] = {
 }
 
 
-class DecodeError(ValueError):
+class DecodeError(TlogError, ValueError):
     """A payload that is not a valid message of the expected type."""
 
 
@@ -113,6 +115,17 @@ def file_descriptor_set() -> bytes:
     fdp = fds.file.add()
     pb.DESCRIPTOR.CopyToProto(fdp)
     return fds.SerializeToString()
+
+
+@functools.cache
+def _fds() -> bytes:
+    return file_descriptor_set()
+
+
+def schema_for(type_name: str) -> tuple[str, bytes] | None:
+    """The schema an MCAP writer embeds for a message type: tlog.v1 types get
+    tlog's FileDescriptorSet (protobuf); other types none."""
+    return (ENCODING, _fds()) if type_name.startswith(PACKAGE + ".") else None
 
 
 def fill_channel(

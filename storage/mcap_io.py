@@ -1,6 +1,9 @@
 """MCAP files of tlog messages: a fast chunked writer that embeds the schemas
 and bounds what is only in memory, and readers that decode with only what the
-file carries.
+file carries. One module past 400 lines on purpose: the writer is one class
+whose chunk packing, message indexes, summary section and flush/fsync rules
+together make one valid file, and the readers beside it are the few lines
+that read back exactly what it writes.
 
 Why tlog writes its own chunks instead of calling ``mcap.writer.Writer``:
 that writer builds each message record through a dataclass and a byte
@@ -51,8 +54,6 @@ from mcap.records import (
     SummaryOffset,
 )
 
-import schemas
-
 PROFILE = "tlog"
 MAGIC = b"\x89MCAP0\r\n"
 CONFIG_ATTACHMENT = "tlog-config.toml"
@@ -64,6 +65,11 @@ META_ACCOUNTING = "tlog.accounting"
 _MSG = struct.Struct("<BQHIQQ")  # opcode, record length, channel id, sequence, log time, publish time
 _MSG_OVERHEAD = _MSG.size  # 31 bytes before the payload
 _CHUNK_HEAD = struct.Struct("<BQQQQI")  # opcode, length, start, end, uncompressed size, crc
+
+
+#: a message type's schema as MCAP embeds it, (encoding, data), or None; storage
+#: does not import the schemas package: its writer is handed ``schemas.schema_for``
+SchemaFor = Callable[[str], "tuple[str, bytes] | None"]
 
 
 class MessageSink(Protocol):
@@ -118,6 +124,7 @@ class McapWriter:
         fsync: bool = True,
         library: str = "tlog",
         after_chunk: Callable[[int], None] | None = None,
+        schema_for: SchemaFor | None = None,
     ) -> None:
         if compression not in ("zstd", ""):
             raise ValueError(f"compression {compression!r}: use 'zstd' or ''")
@@ -127,6 +134,7 @@ class McapWriter:
         self.compression = compression
         self.fsync = fsync
         self.after_chunk = after_chunk
+        self.schema_for = schema_for
         self._zstd = zstandard.ZstdCompressor(level=level) if compression == "zstd" else None
         self._fh: IO[bytes] = open(self.path, "wb")  # noqa: SIM115 - closed in close()
         self._file = _File(self._fh)
@@ -174,23 +182,20 @@ class McapWriter:
         type_name: str,
         metadata: dict[str, str] | None = None,
         schema: tuple[str, bytes] | None = None,
-        message_encoding: str = schemas.ENCODING,
+        message_encoding: str = "protobuf",
     ) -> int:
         """The channel id for a topic (key expression), registering it (and its
         schema) on first use. Both go to the file before any of its messages.
-        A tlog.v1 type gets tlog's schemas; ``schema`` = (encoding, data) keeps
-        another (a recovered file's own)."""
+        A type gets the schema ``schema_for`` gives it (tlog's messages: their
+        FileDescriptorSet, ``schemas.schema_for``); ``schema`` = (encoding, data)
+        keeps another (a recovered file's own); otherwise none."""
         ch = self._channels.get(topic)
         if ch is not None:
             return ch.cid
         sc = self._schemas.get(type_name)
         if sc is None:
-            if schema is not None:
-                enc, data = schema
-            elif type_name.startswith(schemas.PACKAGE + "."):
-                enc, data = schemas.ENCODING, schemas.file_descriptor_set()
-            else:
-                enc, data = "", b""
+            found = schema if schema is not None else self.schema_for(type_name) if self.schema_for else None
+            enc, data = found if found is not None else ("", b"")
             sc = Schema(id=len(self._schemas) + 1, data=data, encoding=enc, name=type_name)
             self._schemas[type_name] = sc
             self._record(sc)
@@ -497,3 +502,5 @@ class WriterOptions:
     #: zstd level 1: a third less CPU than 3 for 7 % more bytes (benchmarks/recorder.py)
     level: int = 1
     fsync: bool = True
+    #: the schemas to embed (``schemas.schema_for`` for tlog's messages)
+    schema_for: SchemaFor | None = None

@@ -1,6 +1,9 @@
 """Reading MCAP files record by record, leniently: what a file cut off
 mid-write (a power cut, ``kill -9``) still holds, its recovery into a
-complete file, and ``tlog info``'s description of a file.
+complete file, and ``tlog info``'s description of a file. One module past 400
+lines on purpose: recovery and the description of an unfinished file are
+the scanner's own record walk, not separate readers; they share its rules
+for what counts as a whole chunk.
 
 The scanner reads the data section in order. Schemas, channels, attachments
 and metadata are taken as they come; a chunk is kept when it is whole and its
@@ -26,6 +29,7 @@ from mcap.opcode import Opcode
 from mcap.reader import make_reader
 from mcap.records import Attachment, Channel, Metadata, Schema
 
+from processing.errors import TlogError
 from storage.mcap_io import MAGIC, META_ACCOUNTING, McapWriter
 
 _REC = struct.Struct("<BQ")
@@ -33,7 +37,7 @@ _MSG_BODY = struct.Struct("<HIQQ")
 _CHUNK_FIXED = struct.Struct("<QQQI")
 
 
-class NotMcapError(ValueError):
+class NotMcapError(TlogError, ValueError):
     """The file is not an MCAP file at all."""
 
 

@@ -15,6 +15,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
+from processing.errors import TlogError
 from storage.mcap_io import McapWriter, WriterOptions
 
 _NEVER = 1 << 62
@@ -104,6 +105,7 @@ class SplitMcapSink:
             level=o.level,
             fsync=o.fsync,
             after_chunk=self._after_chunk,
+            schema_for=o.schema_for,
         )
         self.writer = w
         self.files.append(path)
@@ -159,5 +161,5 @@ class SplitMcapSink:
         self._finish()
 
 
-class DiskSpaceLow(RuntimeError):
+class DiskSpaceLow(TlogError, RuntimeError):
     """The free-space guard stopped the recording."""

@@ -1,5 +1,7 @@
 """The per-pass summary database (SQLAlchemy 2 Core): fields, recordings
-(one row per MCAP file), passes and map cells.
+(one row per MCAP file), passes and map cells. One module past 400 lines on
+purpose: the tables, the idempotent writes and the queries are one schema
+and change together (a column added is added to all three, and to a migration).
 
 Any SQLAlchemy URL works; a plain path is a SQLite file. SQLite runs in WAL
 mode (readers browse while the recorder writes), with foreign keys on and
@@ -47,6 +49,7 @@ from sqlalchemy import (
 )
 from sqlalchemy.engine import Connection
 
+from processing.errors import TlogError
 from processing.passes import Cell, PassResult, PassSummary
 
 DEFAULT_DB_NAME = "tlog.sqlite"
@@ -140,7 +143,7 @@ SUMMARY_COLUMNS = tuple(PassSummary.__dataclass_fields__)
 CELL_COLUMNS = tuple("cell_index" if n == "index" else n for n in Cell.__dataclass_fields__)
 
 
-class DatabaseError(RuntimeError):
+class DatabaseError(TlogError, RuntimeError):
     """The summary database cannot be opened or written; says which and why."""
 
 

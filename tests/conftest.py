@@ -157,8 +157,9 @@ def sim_season(tmp_path_factory, preset):  # type: ignore[no-untyped-def]
     SQLite, split into files of 200 s: (folder, files, database, spec)."""
     from types import SimpleNamespace
 
-    from logger.record import RecordOptions
-    from logger.simfile import write_simulated_recording
+    from logger.agronomy.feed import open_summary_log
+    from logger.offline.simfile import write_simulated_recording
+    from logger.runtime.record import RecordOptions
     from processing.simulator import FieldSpec, SimSpec, SoilSpec
     from storage.mcap_io import WriterOptions
     from storage.recording import SplitPolicy
@@ -178,6 +179,7 @@ def sim_season(tmp_path_factory, preset):  # type: ignore[no-untyped-def]
         min_free_bytes=0,
         field_name="long-acre",
         db=str(db),
+        summary_log=open_summary_log,
     )
     summary = write_simulated_recording(preset, spec, 900.0, opts)
     assert not summary.error and not summary.db_error

@@ -26,7 +26,11 @@ def test_bands() -> None:
 
 
 def test_set_depth_through_the_lowering_calibration(law: ControlLaw) -> None:
-    out, _ = control_step(law, ControlState(), ControlInputs(400.0, 400.0, "depth", True, True, False))
+    out, _ = control_step(
+        law,
+        ControlState(),
+        ControlInputs(depth_mm=400.0, set_depth_mm=400.0, work_mode="depth", enabled=True, lowered=True, fault=False),
+    )
     a = alpha_for_depth_deg(400.0)
     assert out.command_v == pytest.approx(5.0 + 0.16 * a)
     assert out.active and not out.correcting and not out.holding
@@ -34,23 +38,51 @@ def test_set_depth_through_the_lowering_calibration(law: ControlLaw) -> None:
 
 def test_too_deep_raises_through_the_raising_calibration(law: ControlLaw) -> None:
     st0 = ControlState()
-    out, st1 = control_step(law, st0, ControlInputs(450.0, 400.0, "depth", True, True, False, dt_s=0.01))
+    out, st1 = control_step(
+        law,
+        st0,
+        ControlInputs(
+            depth_mm=450.0, set_depth_mm=400.0, work_mode="depth", enabled=True, lowered=True, fault=False, dt_s=0.01
+        ),
+    )
     assert out.correcting
     a = alpha_for_depth_deg(400.0)
     d_alpha = -(450.0 - 400.0) / 17.49792047 * 0.7  # 70 % of the error at once
     assert st1.correction_v == pytest.approx(0.15 * d_alpha)  # raising slope
     assert st1.correction_deg == pytest.approx(d_alpha)
-    out2, st2 = control_step(law, ControlState(), ControlInputs(340.0, 400.0, "depth", True, True, False))
+    out2, st2 = control_step(
+        law,
+        ControlState(),
+        ControlInputs(depth_mm=340.0, set_depth_mm=400.0, work_mode="depth", enabled=True, lowered=True, fault=False),
+    )
     assert st2.correction_v > 0 and out2.command_v > 5.0 + 0.16 * a  # lowering
 
 
 def test_waits_for_the_linkage_before_correcting_again(law: ControlLaw) -> None:
-    _, s = control_step(law, ControlState(), ControlInputs(450.0, 400.0, "depth", True, True, False, dt_s=0.01))
+    _, s = control_step(
+        law,
+        ControlState(),
+        ControlInputs(
+            depth_mm=450.0, set_depth_mm=400.0, work_mode="depth", enabled=True, lowered=True, fault=False, dt_s=0.01
+        ),
+    )
     wait = 0.6 + 50 * 0.7 / 31.0  # dead time and travel
     assert s.wait_s == pytest.approx(wait)
     steps = 0
     while True:
-        out, s2 = control_step(law, s, ControlInputs(450.0, 400.0, "depth", True, True, False, dt_s=0.01))
+        out, s2 = control_step(
+            law,
+            s,
+            ControlInputs(
+                depth_mm=450.0,
+                set_depth_mm=400.0,
+                work_mode="depth",
+                enabled=True,
+                lowered=True,
+                fault=False,
+                dt_s=0.01,
+            ),
+        )
         steps += 1
         if out.correcting:
             break
@@ -61,24 +93,50 @@ def test_waits_for_the_linkage_before_correcting_again(law: ControlLaw) -> None:
 
 def test_inside_the_band_no_correction(law: ControlLaw) -> None:
     # fuel mode: 20 % shallower is inside, deeper than set is not
-    _, s = control_step(law, ControlState(), ControlInputs(330.0, 400.0, "fuel", True, True, False))
+    _, s = control_step(
+        law,
+        ControlState(),
+        ControlInputs(depth_mm=330.0, set_depth_mm=400.0, work_mode="fuel", enabled=True, lowered=True, fault=False),
+    )
     assert s.correction_v == 0.0
-    out, s = control_step(law, ControlState(), ControlInputs(405.0, 400.0, "fuel", True, True, False))
+    out, s = control_step(
+        law,
+        ControlState(),
+        ControlInputs(depth_mm=405.0, set_depth_mm=400.0, work_mode="fuel", enabled=True, lowered=True, fault=False),
+    )
     assert out.correcting and s.correction_v < 0
 
 
 def test_only_acts_enabled_and_lowered(law: ControlLaw) -> None:
     for enabled, lowered in ((False, True), (True, False)):
-        out, s = control_step(law, ControlState(), ControlInputs(500.0, 400.0, "depth", enabled, lowered, False))
+        out, s = control_step(
+            law,
+            ControlState(),
+            ControlInputs(
+                depth_mm=500.0, set_depth_mm=400.0, work_mode="depth", enabled=enabled, lowered=lowered, fault=False
+            ),
+        )
         assert not out.active and not out.correcting and s.correction_v == 0.0
 
 
 def test_fault_holds_the_last_good_command(law: ControlLaw) -> None:
-    out, s = control_step(law, ControlState(), ControlInputs(450.0, 400.0, "depth", True, True, False))
-    held, s2 = control_step(law, s, ControlInputs(100.0, 400.0, "depth", True, True, True))
+    out, s = control_step(
+        law,
+        ControlState(),
+        ControlInputs(depth_mm=450.0, set_depth_mm=400.0, work_mode="depth", enabled=True, lowered=True, fault=False),
+    )
+    held, s2 = control_step(
+        law,
+        s,
+        ControlInputs(depth_mm=100.0, set_depth_mm=400.0, work_mode="depth", enabled=True, lowered=True, fault=True),
+    )
     assert held.holding and held.command_v == out.command_v
     assert s2.correction_v == s.correction_v
-    back, _ = control_step(law, s2, ControlInputs(400.0, 400.0, "depth", True, True, False))
+    back, _ = control_step(
+        law,
+        s2,
+        ControlInputs(depth_mm=400.0, set_depth_mm=400.0, work_mode="depth", enabled=True, lowered=True, fault=False),
+    )
     assert not back.holding
 
 
@@ -95,7 +153,19 @@ def test_fault_holds_the_last_good_command(law: ControlLaw) -> None:
 def test_never_leaves_the_valve_range(law, depth, set_depth, mode, enabled, lowered, fault, ff, steps) -> None:  # type: ignore[no-untyped-def]
     s = ControlState()
     for _ in range(steps):
-        out, s = control_step(law, s, ControlInputs(depth, set_depth, mode, enabled, lowered, fault, feedforward_mm=ff))
+        out, s = control_step(
+            law,
+            s,
+            ControlInputs(
+                depth_mm=depth,
+                set_depth_mm=set_depth,
+                work_mode=mode,
+                enabled=enabled,
+                lowered=lowered,
+                fault=fault,
+                feedforward_mm=ff,
+            ),
+        )
         assert law.v_min <= out.command_v <= law.v_max
 
 
@@ -106,14 +176,36 @@ def test_never_leaves_the_valve_range(law, depth, set_depth, mode, enabled, lowe
     ff=st.floats(min_value=-100.0, max_value=100.0),
 )
 def test_never_acts_on_a_flagged_input(law, warm, flagged_depth, mode, ff) -> None:  # type: ignore[no-untyped-def]
-    out, s = control_step(law, ControlState(), ControlInputs(warm, 400.0, mode, True, True, False))
+    out, s = control_step(
+        law,
+        ControlState(),
+        ControlInputs(depth_mm=warm, set_depth_mm=400.0, work_mode=mode, enabled=True, lowered=True, fault=False),
+    )
     for _ in range(5):
-        held, s2 = control_step(law, s, ControlInputs(flagged_depth, 400.0, mode, True, True, True, feedforward_mm=ff))
+        held, s2 = control_step(
+            law,
+            s,
+            ControlInputs(
+                depth_mm=flagged_depth,
+                set_depth_mm=400.0,
+                work_mode=mode,
+                enabled=True,
+                lowered=True,
+                fault=True,
+                feedforward_mm=ff,
+            ),
+        )
         assert held.command_v == out.command_v
         assert (s2.correction_v, s2.correction_deg) == (s.correction_v, s.correction_deg)
         s = s2
 
 
 def test_nan_depth_holds_even_unflagged(law: ControlLaw) -> None:
-    out, _ = control_step(law, ControlState(), ControlInputs(math.nan, 400.0, "depth", True, True, False))
+    out, _ = control_step(
+        law,
+        ControlState(),
+        ControlInputs(
+            depth_mm=math.nan, set_depth_mm=400.0, work_mode="depth", enabled=True, lowered=True, fault=False
+        ),
+    )
     assert out.holding

@@ -43,7 +43,7 @@ def compare_with_gpsd(fixes_after_line: list, reports: list[tuple[str, list[dict
             assert fix.mode == r["mode"], line
             assert fix.status == r.get("status", 1), line
             if "time" in r:
-                from logger.cli_inputs import _iso
+                from logger.offline.gnss_import import _iso
 
                 assert _iso(fix.time_utc_ns) == r["time"], line
     return n

@@ -114,7 +114,7 @@ def test_mcap_decodes_from_the_embedded_schema_without_tlog(tmp_path: Path) -> N
     m = pb.DraughtPins(supply_v=10.0)
     m.header.tractor, m.header.seq = "mf8480", 7
     schemas.fill_channel(m.left, "LLP", "kN", "V", 1e-4, 0.0, [50000, 50010], [36.5, 36.9], [0, 2])
-    with McapWriter(path) as w:
+    with McapWriter(path, schema_for=schemas.schema_for) as w:
         w.write("tlog/mf8480/pins", "tlog.v1.DraughtPins", schemas.encode(m), 10, 5)
     # a fresh interpreter that cannot import any tlog package decodes it with mcap alone
     script = textwrap.dedent(

@@ -14,7 +14,7 @@ from storage.mcap_io import McapWriter, read_attachment, read_decoded, read_mess
 
 def test_write_read_attach(tmp_path: Path) -> None:
     p = tmp_path / "a.mcap"
-    with McapWriter(p) as w:
+    with McapWriter(p, schema_for=schemas.schema_for) as w:
         for i in range(5):
             e = pb.Event(t_ns=i, seq=i, kind=pb.MODE_CHANGED, work_mode="fuel")
             w.write("tlog/t/event/mode", "tlog.v1.Event", schemas.encode(e), 100 + i, i)
@@ -30,7 +30,7 @@ def test_write_read_attach(tmp_path: Path) -> None:
 
 def test_file_is_finished_when_the_body_raises(tmp_path: Path) -> None:
     p = tmp_path / "b.mcap"
-    with pytest.raises(RuntimeError), McapWriter(p) as w:
+    with pytest.raises(RuntimeError), McapWriter(p, schema_for=schemas.schema_for) as w:
         w.write("k", "tlog.v1.Event", schemas.encode(pb.Event(seq=1)), 1, 1)
         raise RuntimeError("boom")
     with open(p, "rb") as fh:
@@ -50,7 +50,7 @@ def test_official_reader_reads_every_message_and_index(tmp_path: Path) -> None:
     """Many chunks, two channels: the mcap package's reader finds every message
     by the summary and by the message indexes, with its sequence and times."""
     p = tmp_path / "c.mcap"
-    with McapWriter(p, chunk_size=4096, fsync=False) as w:
+    with McapWriter(p, chunk_size=4096, fsync=False, schema_for=schemas.schema_for) as w:
         for i in range(3000):
             w.write("tlog/t/pots/data", "tlog.v1.Potentiometers", _pots(i, i * 10), 1000 + i, i * 10, i)
             if i % 7 == 0:
@@ -74,7 +74,7 @@ def test_official_reader_reads_every_message_and_index(tmp_path: Path) -> None:
 def test_chunk_is_written_once_its_oldest_message_is_old(tmp_path: Path) -> None:
     """Nothing waits in memory longer than the flush interval: tick writes it."""
     p = tmp_path / "d.mcap"
-    w = McapWriter(p, chunk_size=1 << 30, flush_interval_ns=500, fsync=False)
+    w = McapWriter(p, chunk_size=1 << 30, flush_interval_ns=500, fsync=False, schema_for=schemas.schema_for)
     w.write("tlog/t/event/x", "tlog.v1.Event", schemas.encode(pb.Event(seq=1)), 1000, 1)
     size0 = p.stat().st_size
     w.tick(1400)

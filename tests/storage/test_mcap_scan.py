@@ -17,7 +17,7 @@ from storage.mcap_scan import NotMcapError, ScanReport, describe, recover, scan
 
 
 def _write(p: Path, n: int = 4000, chunk: int = 8192) -> None:
-    with McapWriter(p, chunk_size=chunk, fsync=False) as w:
+    with McapWriter(p, chunk_size=chunk, fsync=False, schema_for=schemas.schema_for) as w:
         w.attach("tlog-config.toml", "application/toml", b"[tractor]\n", 5)
         w.metadata("tlog.recording", {"tractor": "t"})
         for i in range(n):

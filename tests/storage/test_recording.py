@@ -39,7 +39,7 @@ def _all(files: list[Path]) -> list[tuple[str, int, int, bytes]]:
     "policy", [SplitPolicy(size_bytes=200_000), SplitPolicy(duration_ns=700_000_000), SplitPolicy(100_000, 10**9)]
 )
 def test_split_files_union_equals_the_unsplit_recording(tmp_path: Path, policy: SplitPolicy) -> None:
-    opts = WriterOptions(chunk_size=32_768, fsync=False)
+    opts = WriterOptions(chunk_size=32_768, fsync=False, schema_for=schemas.schema_for)
     one = SplitMcapSink(tmp_path / "one", "rec", opts)
     many = SplitMcapSink(tmp_path / "many", "rec", opts, policy)
     for sink in (one, many):
@@ -74,7 +74,11 @@ def test_guard_stops_below_min_free_with_the_file_finished(tmp_path: Path) -> No
         return left[0]
 
     sink = SplitMcapSink(
-        tmp_path, "rec", WriterOptions(chunk_size=16_384, fsync=False), min_free_bytes=5_000_000, free=free
+        tmp_path,
+        "rec",
+        WriterOptions(chunk_size=16_384, fsync=False, schema_for=schemas.schema_for),
+        min_free_bytes=5_000_000,
+        free=free,
     )
     sink.open(T0)
     accepted = 0
@@ -102,7 +106,12 @@ def small_fs(tmp_path: Path) -> Iterator[Path]:
 
 
 def test_guard_on_a_small_filesystem_never_fills_it(small_fs: Path) -> None:
-    sink = SplitMcapSink(small_fs, "rec", WriterOptions(chunk_size=256 * 1024, fsync=True), min_free_bytes=8 << 20)
+    sink = SplitMcapSink(
+        small_fs,
+        "rec",
+        WriterOptions(chunk_size=256 * 1024, fsync=True, schema_for=schemas.schema_for),
+        min_free_bytes=8 << 20,
+    )
     sink.open(T0)
     n = 0
     with pytest.raises(DiskSpaceLow):
@@ -125,7 +134,7 @@ def test_writer_raises_on_a_full_disk_and_recover_keeps_the_rest(small_fs: Path)
     from storage.mcap_scan import recover
 
     p = small_fs / "full.mcap"
-    w = McapWriter(p, chunk_size=256 * 1024, fsync=False)
+    w = McapWriter(p, chunk_size=256 * 1024, fsync=False, schema_for=schemas.schema_for)
     with pytest.raises(OSError):
         for i in range(10**6):
             w.write("tlog/t/x", "tlog.v1.Rejected", schemas.encode(pb.Rejected(payload=os.urandom(2000))), i, i, i)

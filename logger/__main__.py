@@ -1,5 +1,0 @@
-"""python -m logger: the tlog command."""
-
-from logger.cli import run
-
-run()

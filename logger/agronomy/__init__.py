@@ -1,0 +1,1 @@
+"""The agronomists' side: the live pass feed, reindex, maps and their exports."""

@@ -1,0 +1,152 @@
+"""What the command groups share: loading the configuration, the simulated
+tractor's options, sizes and durations, the recording options, signals."""
+
+from __future__ import annotations
+
+import dataclasses
+import re
+import signal
+import threading
+from collections.abc import Callable
+from pathlib import Path
+from typing import Annotated, Any, Optional
+
+import typer
+
+from logger.runtime.configfile import load_config_file
+from processing.config import WORK_MODES, Config, load_preset
+from processing.kinematics import alpha_for_depth_deg
+from processing.simulator import FAULT_KINDS, Fault, SoilSpec
+from storage.mcap_io import WriterOptions
+from storage.recording import SplitPolicy
+
+#: a command that ran and failed (a file it could not read, a recording that stopped on an error)
+EXIT_FAILED = 1
+#: unusable input (a configuration, an option, a file that is not tlog's): any TlogError
+EXIT_USAGE = 2
+EXIT_CONFIG = EXIT_USAGE
+
+ConfigOption = Annotated[Optional[Path], typer.Option(help="Tractor configuration (default: preset mf8480).")]
+
+
+def load_config(config: Path | None) -> Config:
+    """A file's configuration, or the preset mf8480's (a ConfigError reaches the app's handler: exit 2)."""
+    return load_config_file(config) if config is not None else load_preset("mf8480")
+
+
+def parse_fault(text: str) -> Fault:
+    """kind@start+duration, seconds of simulated time: pin_open@30+5"""
+    m = re.fullmatch(r"([a-z_]+)@([0-9.]+)\+([0-9.]+)", text)
+    if not m or m.group(1) not in FAULT_KINDS:
+        raise typer.BadParameter(f"{text!r}: use KIND@START+DURATION with KIND one of {', '.join(FAULT_KINDS)}")
+    return Fault(m.group(1), float(m.group(2)), float(m.group(3)))  # type: ignore[arg-type]
+
+
+def with_control(cfg: Config, mode: str | None, set_depth: float | None) -> Config:
+    ctl = cfg.control
+    if mode is not None:
+        if mode not in WORK_MODES:
+            typer.echo(f"unknown work mode {mode!r}: use {', '.join(WORK_MODES)}", err=True)
+            raise typer.Exit(EXIT_CONFIG)
+        ctl = dataclasses.replace(ctl, work_mode=mode)  # type: ignore[arg-type]
+    if set_depth is not None:
+        ctl = dataclasses.replace(ctl, set_depth_mm=set_depth)
+    return dataclasses.replace(cfg, control=ctl)
+
+
+def default_dial(cfg: Config, hitch: str, set_depth: float) -> float:
+    if hitch == "draught":
+        return 1.6 * SoilSpec().draught_400_kn * (set_depth / 400.0) ** 2
+    a = alpha_for_depth_deg(set_depth, cfg.fit)
+    return a if hitch == "tlog" else a - 2.0
+
+
+_UNITS = {
+    "": 1,
+    "b": 1,
+    "k": 1000,
+    "kb": 1000,
+    "m": 1000**2,
+    "mb": 1000**2,
+    "g": 1000**3,
+    "gb": 1000**3,
+    "t": 1000**4,
+    "tb": 1000**4,
+    "kib": 2**10,
+    "mib": 2**20,
+    "gib": 2**30,
+    "tib": 2**40,
+}
+_SECONDS = {"": 1, "s": 1, "m": 60, "min": 60, "h": 3600}
+
+
+def parse_size(text: str) -> int:
+    """'1GiB', '500MB', '1048576' -> bytes."""
+    m = re.fullmatch(r"\s*([0-9]*\.?[0-9]+)\s*([a-zA-Z]*)\s*", text)
+    if not m or m.group(2).lower() not in _UNITS:
+        raise typer.BadParameter(f"{text!r}: a size such as 500MB, 1GiB or 1048576 (bytes)")
+    return int(float(m.group(1)) * _UNITS[m.group(2).lower()])
+
+
+def parse_duration(text: str) -> float:
+    """'10m', '1h', '90s', '90' -> seconds."""
+    m = re.fullmatch(r"\s*([0-9]*\.?[0-9]+)\s*([a-z]*)\s*", text)
+    if not m or m.group(2) not in _SECONDS:
+        raise typer.BadParameter(f"{text!r}: a duration such as 90, 90s, 10m or 1h")
+    return float(m.group(1)) * _SECONDS[m.group(2)]
+
+
+#: the summary-database options of `tlog record` and `tlog node recorder` (and the cell length of `tlog reindex`)
+RecordDbOption = Annotated[
+    Optional[str], typer.Option("--db", help="Summary database: a path or SQLAlchemy URL (default: OUT/tlog.sqlite).")
+]
+SummaryOption = Annotated[
+    bool, typer.Option("--summary/--no-summary", help="Write each pass's summary and map cells to the database.")
+]
+CellMOption = Annotated[float, typer.Option("--cell-m", help="Map cell length along a pass, m.", min=0.5)]
+
+
+def stop_on_signals(stop: threading.Event) -> Callable[[], None]:
+    """SIGTERM and Ctrl-C set ``stop``; returns the restorer."""
+    old_term = signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    old_int = signal.signal(signal.SIGINT, lambda *_: stop.set())
+
+    def restore() -> None:
+        signal.signal(signal.SIGTERM, old_term)
+        signal.signal(signal.SIGINT, old_int)
+
+    return restore
+
+
+def record_options(
+    out: Path,
+    split_size: str | None,
+    split_duration: str | None,
+    min_free: str,
+    flush_interval: float,
+    fsync: bool,
+    field: str,
+    operator: str,
+    db: str | None = None,
+    summary: bool = True,
+    cell_m: float = 5.0,
+) -> Any:
+    """The recording options of `tlog record` and `tlog node recorder` from their flags."""
+    from logger.agronomy.feed import open_summary_log
+    from logger.runtime.record import RecordOptions
+    from storage.summary_db import DEFAULT_DB_NAME
+
+    return RecordOptions(
+        out,
+        SplitPolicy(
+            parse_size(split_size) if split_size else 0,
+            int(parse_duration(split_duration) * 1e9) if split_duration else 0,
+        ),
+        parse_size(min_free),
+        WriterOptions(flush_interval_ns=int(flush_interval * 1e9), fsync=fsync),
+        field,
+        operator,
+        db=(db or str(out / DEFAULT_DB_NAME)) if summary else None,
+        cell_m=cell_m,
+        summary_log=open_summary_log,
+    )

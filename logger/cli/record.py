@@ -1,0 +1,334 @@
+"""``tlog record``: the simulated tractor or the hardware sources, the
+controller and the recorder, with the operator display or log lines."""
+
+from __future__ import annotations
+
+import contextlib
+import re
+import threading
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Annotated, Any, Optional
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from logger.cli.common import (
+    EXIT_FAILED,
+    EXIT_USAGE,
+    CellMOption,
+    ConfigOption,
+    RecordDbOption,
+    SummaryOption,
+    default_dial,
+    load_config,
+    parse_fault,
+    record_options,
+    stop_on_signals,
+    with_control,
+)
+from logger.cli.info import print_info
+from processing.simulator import FieldSpec, HitchSpec, SimSpec
+
+app = typer.Typer()
+
+
+@app.command("record")
+def record(
+    out: Annotated[Path, typer.Option(help="Folder for the recording's files.")] = Path("recordings"),
+    source: Annotated[
+        Optional[list[str]],
+        typer.Option(help="Where the samples come from, repeatable (sim, board, nmea, can; `tlog sources`)."),
+    ] = None,
+    source_option: Annotated[
+        Optional[list[str]],
+        typer.Option("--source-option", help="SOURCE.KEY=VALUE for a source (over its [inputs.SOURCE] table)."),
+    ] = None,
+    config: ConfigOption = None,
+    duration: Annotated[
+        Optional[float], typer.Option(help="Seconds to record (recording time; default: until stopped).")
+    ] = None,
+    split_size: Annotated[Optional[str], typer.Option(help="Start a new file after this size (e.g. 500MB).")] = None,
+    split_duration: Annotated[Optional[str], typer.Option(help="Start a new file after this long (e.g. 10m).")] = None,
+    min_free: Annotated[str, typer.Option(help="Stop, file finished, below this free space.")] = "1GiB",
+    field: Annotated[str, typer.Option(help="Field name, into the file's metadata.")] = "",
+    operator: Annotated[str, typer.Option(help="Operator, into the file's metadata.")] = "",
+    no_display: Annotated[bool, typer.Option("--no-display", help="Plain log lines (for a service).")] = False,
+    log_every: Annotated[float, typer.Option(help="Seconds between log lines without the display.")] = 10.0,
+    seed: Annotated[int, typer.Option(help="Simulated tractor: seed.")] = 1,
+    speed: Annotated[float, typer.Option(help="Simulated tractor: simulated time per wall-clock time.")] = 1.0,
+    passes: Annotated[int, typer.Option(help="Simulated tractor: passes in the field.")] = 12,
+    length: Annotated[float, typer.Option(help="Simulated tractor: pass length, m.")] = 200.0,
+    hitch: Annotated[
+        str,
+        typer.Option(help="Simulated tractor: who drives the hitch: tlog (its valve), position, draught, mixed."),
+    ] = "tlog",
+    mode: Annotated[Optional[str], typer.Option(help="Work mode at the start: work-rate, fuel or depth.")] = None,
+    set_depth: Annotated[Optional[float], typer.Option("--set-depth", help="Set depth at the start, mm.")] = None,
+    fault: Annotated[Optional[list[str]], typer.Option(help="Simulated tractor: inject KIND@START+DURATION.")] = None,
+    flush_interval: Annotated[float, typer.Option(help="Seconds a message may wait in memory.")] = 0.5,
+    fsync: Annotated[bool, typer.Option(help="fdatasync the file every flush interval (power cuts).")] = True,
+    listen: Annotated[Optional[list[str]], typer.Option(help="Zenoh endpoint to listen on.")] = None,
+    connect: Annotated[Optional[list[str]], typer.Option(help="Zenoh endpoint to connect to.")] = None,
+    info: Annotated[bool, typer.Option(help="Print `tlog info` of the files at the end.")] = True,
+    db: RecordDbOption = None,
+    write_summary: SummaryOption = True,
+    cell_m: CellMOption = 5.0,
+) -> None:
+    """Record every sample into MCAP with the operator display. The sources are
+    --source, else those the configuration has [inputs.NAME] tables for; with no
+    hardware configured, the simulated tractor (publishers, controller, valve
+    and recorder all started here). Stops cleanly on Ctrl-C, SIGTERM, q or --duration."""
+    from logger.runtime.bus import BusConfig
+    from logger.runtime.clock import FollowClock
+    from logger.runtime.record import RecordSession
+    from logger.runtime.session import LiveSim
+    from processing.simrig import UTC_EPOCH_NS
+
+    cfg = with_control(load_config(config), mode, set_depth)
+    # the sources: --source, else those the configuration has [inputs] for, else the simulated tractor
+    names = source or list(cfg.inputs) or ["sim"]
+    if names != ["sim"] and "sim" in names:
+        typer.echo("the simulated tractor delivers every chain: it cannot be mixed with other sources", err=True)
+        raise typer.Exit(EXIT_USAGE)
+    faults = tuple(parse_fault(f) for f in (fault or []))
+    if hitch not in ("position", "draught", "mixed", "tlog"):
+        raise typer.BadParameter(f"--hitch {hitch!r}: use tlog, position, draught or mixed", param_hint="--hitch")
+    spec = SimSpec(
+        seed=seed,
+        field=FieldSpec(passes=passes, length_m=length),
+        faults=faults,
+        hitch=HitchSpec(mode=hitch, dial=default_dial(cfg, hitch, cfg.control.set_depth_mm)),  # type: ignore[arg-type]
+    )
+    opts = record_options(
+        out, split_size, split_duration, min_free, flush_interval, fsync, field, operator, db, write_summary, cell_m
+    )
+    if names != ["sim"]:
+        _record_hardware(
+            cfg,
+            names,
+            _source_options(source_option or []),
+            opts,
+            duration,
+            no_display,
+            log_every,
+            BusConfig(tuple(listen or ()), tuple(connect or ())),
+            info,
+        )
+        return
+    stop = threading.Event()
+    restore = stop_on_signals(stop)
+    console = Console()
+    err = Console(stderr=True)
+    try:
+        with LiveSim(cfg, spec, speed=speed, bus_config=BusConfig(tuple(listen or ()), tuple(connect or ()))) as live:
+            sim = live.source
+            clock = FollowClock(UTC_EPOCH_NS, lambda: sim.sim_t_ns)
+            try:
+                rs = RecordSession(
+                    live.sessions[0],
+                    cfg,
+                    live.tractor,
+                    opts,
+                    clock,
+                    "sim",
+                    {
+                        "sim_seed": str(seed),
+                        "sim_speed": f"{speed:g}",
+                        "sim_field": f"{passes} x {length:g} m",
+                        "sim_hitch": hitch,
+                    },
+                )
+            except (RuntimeError, OSError) as exc:
+                err.print(f"tlog record: {exc}")
+                raise typer.Exit(EXIT_FAILED) from None
+            rs.start()
+            if duration is not None:
+                sim.duration_ns = int(duration * 1e9)
+            live.start()
+            assert live.sensors is not None
+            display = not no_display and console.is_terminal
+            _watch(live, rs, stop, console, display, log_every, live.sensors.finished.is_set)
+            live.sensors.close()
+            time.sleep(0.05)  # the controller's last outputs
+            summary = rs.stop()
+            sensor_error = live.sensors.error
+    finally:
+        restore()
+    print_summary(console, summary)
+    if info:
+        for f in summary.files:
+            print_info(console, f)
+    if summary.error or sensor_error is not None:
+        err.print(f"tlog record: {summary.error or repr(sensor_error)}")
+        raise typer.Exit(EXIT_FAILED)
+    if summary.stop_reason:
+        err.print(f"tlog record: {summary.stop_reason}")
+        raise typer.Exit(EXIT_FAILED)
+
+
+def _source_options(items: list[str]) -> dict[str, dict[str, Any]]:
+    """SOURCE.KEY=VALUE items -> {source: {key: value}} (numbers as numbers)."""
+    out: dict[str, dict[str, Any]] = {}
+    for it in items:
+        m = re.fullmatch(r"([a-z_]+)\.([a-z_]+)=(.*)", it)
+        if not m:
+            raise typer.BadParameter(f"--source-option {it!r}: use SOURCE.KEY=VALUE, e.g. can.interface=virtual")
+        v: Any = m.group(3)
+        with contextlib.suppress(ValueError):
+            v = int(v, 0)
+        out.setdefault(m.group(1), {})[m.group(2)] = v
+    return out
+
+
+def _record_hardware(
+    cfg: Any,
+    names: list[str],
+    cli_opts: dict[str, dict[str, Any]],
+    opts: Any,
+    duration: float | None,
+    no_display: bool,
+    log_every: float,
+    bc: Any,
+    info: bool,
+) -> None:
+    """`tlog record` on real inputs: receipt times from the UTC wall clock."""
+    from logger.runtime.clock import UtcClock
+    from logger.runtime.record import RecordSession
+    from logger.runtime.session import LiveSession, open_sources, tractor_id
+
+    sources = open_sources(cfg, names, cli_opts)  # a SourceError: the app's handler, exit 2
+    stop = threading.Event()
+    restore = stop_on_signals(stop)
+    console = Console()
+    tractor = tractor_id(cfg)
+    try:
+        with LiveSession(cfg, sources, bus_config=bc, tractor=tractor) as live:
+            try:
+                rs = RecordSession(live.sessions[0], cfg, tractor, opts, UtcClock(), "+".join(names))
+            except (RuntimeError, OSError) as exc:
+                typer.echo(f"tlog record: {exc}", err=True)
+                raise typer.Exit(EXIT_FAILED) from None
+            rs.start()
+            live.start()
+            t_end = time.monotonic() + duration if duration is not None else None
+
+            def finished() -> bool:
+                return live.finished() or (t_end is not None and time.monotonic() >= t_end)
+
+            _watch(live, rs, stop, console, not no_display and console.is_terminal, log_every, finished)
+            live.stop_sources()
+            time.sleep(0.05)
+            summary = rs.stop()
+            error = live.error
+    finally:
+        restore()
+    print_summary(console, summary)
+    if info:
+        for f in summary.files:
+            print_info(console, f)
+    if summary.error or error is not None or summary.stop_reason:
+        typer.echo(f"tlog record: {summary.error or summary.stop_reason or repr(error)}", err=True)
+        raise typer.Exit(EXIT_FAILED)
+
+
+def _health(rs: Any, meter: Any, t0: float) -> Any:
+    from logger.runtime.display import Health
+
+    tot = rs.recorder.totals()
+    w = rs.sink.writer
+    return Health(
+        rates_hz=meter.update(rs.recorder),
+        gaps=tot.gaps,
+        missing=tot.missing,
+        rejected=tot.rejected,
+        file_bytes=w.bytes_written if w is not None else 0,
+        free_bytes=rs.free_bytes(),
+        file_name=Path(w.path).name if w is not None else "",
+        elapsed_s=time.monotonic() - t0,
+    )
+
+
+def _print_pass_events(console: Console, recorder: Any, printed: int) -> int:
+    """Log lines for the passes the recorder started and ended since ``printed`` events; the new count."""
+    from logger.runtime.display import event_line
+
+    n = int(recorder.event_count)
+    new = list(recorder.events)[-(n - printed) :] if n > printed else []
+    for k, e in new:
+        if k.endswith("/event/recorder"):
+            console.print(event_line(k, e), highlight=False, soft_wrap=True)
+    return n
+
+
+def _watch(
+    live: Any,
+    rs: Any,
+    stop: threading.Event,
+    console: Console,
+    display: bool,
+    log_every: float,
+    finished: Callable[[], bool],
+) -> None:
+    """Until the source ends, the recorder stops, or ``stop``: the display or log lines."""
+    from logger.runtime.display import KeyReader, RateMeter, key_request, render, status_line
+    from logger.runtime.nodes import ControlRequests
+
+    meter = RateMeter()
+    t0 = time.monotonic()
+
+    def done() -> bool:
+        return stop.is_set() or finished() or rs.stopped
+
+    if not display:
+        next_log = t0 + log_every
+        printed = 0
+        while not done():
+            time.sleep(0.1)
+            printed = _print_pass_events(console, rs.recorder, printed)
+            if time.monotonic() >= next_log:
+                console.print(status_line(rs.recorder, _health(rs, meter, t0)), highlight=False)
+                next_log += log_every
+        return
+    from rich.live import Live
+
+    def on_key(k: str) -> None:
+        if k in ("q", "Q"):
+            stop.set()
+            return
+        req = key_request(k, rs.recorder)
+        if req is not None:
+            requests.put(origin="display", **req)
+
+    requests = ControlRequests(live.sessions[0], live.tractor)
+    keys = KeyReader(on_key).start() if KeyReader.available() else None
+    title = f"tlog record · {live.config.tractor.name} · {live.config.implement.name}"
+    try:
+        with Live(render(rs.recorder, _health(rs, meter, t0), title), console=console, refresh_per_second=4) as lv:
+            while not done():
+                time.sleep(0.25)
+                lv.update(render(rs.recorder, _health(rs, meter, t0), title))
+    finally:
+        if keys is not None:
+            keys.close()
+        requests.close()
+
+
+def print_summary(console: Console, summary: Any) -> None:
+    t = Table(title="recorded", title_justify="left")
+    t.add_column("key", no_wrap=True, min_width=max((len(k) for k in summary.counts), default=3))
+    for col in ("received", "written", "rejected", "gaps", "missing"):
+        t.add_column(col, justify="right")
+    for k, c in summary.counts.items():
+        t.add_row(k, str(c.received), str(c.written), str(c.rejected), str(c.gaps), str(c.missing))
+    tot = summary.totals
+    t.add_row("total", str(tot.received), str(tot.written), str(tot.rejected), str(tot.gaps), str(tot.missing))
+    console.print(t)
+    files = ", ".join(str(f) for f in summary.files)
+    console.print(f"{len(summary.files)} file(s), {summary.bytes_on_disk / 2**20:.2f} MiB: {files}", highlight=False)
+    if summary.db:
+        console.print(f"{summary.passes} pass(es), {summary.cells} map cells into {summary.db}", highlight=False)
+    if summary.db_error:
+        console.print(f"[red]{summary.db_error}[/red]", highlight=False)

@@ -1,0 +1,94 @@
+"""``tlog verify``: recordings fed back through the controller code."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+
+app = typer.Typer()
+
+
+@app.command("verify")
+def verify_cmd(
+    file: Annotated[Path, typer.Argument(help="A tlog recording.")],
+    set_: Annotated[
+        Optional[list[str]],
+        typer.Option("--set", help="What-if: KEY=VALUE of the control settings (work_mode, set_depth_mm, ...)."),
+    ] = None,
+    config: Annotated[
+        Optional[Path], typer.Option(help="Verify against this configuration instead of the file's own.")
+    ] = None,
+) -> None:
+    """Feed the recorded sensor messages into the controller code with the
+    configuration attached to the file and compare its valve commands and
+    derived state with those recorded: exit 0 when they agree, 1 with the
+    first divergence when they do not. With --set: what the controller would
+    have done with other settings, and the pass figures the models predict."""
+    from logger.offline.verify import ABS_TOL, REL_TOL, VerifyError, verify, what_if
+    from logger.runtime.configfile import load_config_file
+    from processing.config import ConfigError
+
+    if not file.exists():
+        typer.echo(f"{file}: no such file", err=True)
+        raise typer.Exit(2)
+    t = time.perf_counter()
+    try:
+        if set_:
+            settings = {}
+            for item in set_:
+                k, eq, v = item.partition("=")
+                if not eq:
+                    raise VerifyError(f"--set {item!r}: use KEY=VALUE")
+                settings[k.strip()] = v.strip()
+            _what_if(file, settings, what_if)
+            return
+        cfg = load_config_file(config) if config is not None else None
+        rep = verify(file, cfg)
+    except (VerifyError, ConfigError) as exc:
+        typer.echo(str(exc), err=True)
+        raise typer.Exit(2) from None
+    wall = time.perf_counter() - t
+    run = rep.run
+    span = run.span_ns / 1e9
+    typer.echo(
+        f"{file}: {run.sensor_messages} sensor messages, {run.requests} control requests "
+        f"({span:.1f} s) through the controller in {wall:.1f} s ({span / max(wall, 1e-9):.0f}x real time)"
+    )
+    typer.echo(
+        f"  valve commands: {len(run.recorded_commands)} recorded, {len(run.commands)} recomputed; "
+        f"derived states: {len(run.recorded_derived)} recorded, {len(run.derived)} recomputed"
+    )
+    if run.problem:
+        typer.echo(f"  warning: {run.problem}", err=True)
+    tol = f"|difference| <= {ABS_TOL:g} + {REL_TOL:g} x |recorded|, times and flags exact"
+    if rep.ok:
+        typer.echo(f"  verified: all {rep.compared} agree ({tol})")
+        return
+    typer.echo(f"  DIVERGES: {rep.diverging} of {max(rep.compared, 1)} messages differ ({tol})")
+    typer.echo(f"  first: {rep.first}")
+    raise typer.Exit(1)
+
+
+def _what_if(file: Path, settings: dict[str, str], what_if) -> None:  # type: ignore[no-untyped-def]
+    base, new, rec, pred = what_if(file, settings)
+    changed = sum(1 for a, b in zip(base.commands, new.commands, strict=False) if a.command_v != b.command_v)
+    changed += abs(len(base.commands) - len(new.commands))
+    typer.echo(f"{file}: what if {', '.join(f'{k}={v}' for k, v in settings.items())}")
+    typer.echo(
+        f"  valve commands: {rec.commands} recorded, {pred.commands} with these settings "
+        f"({changed} of them at another voltage)"
+    )
+    typer.echo(
+        f"  corrections (steps that moved the valve): {rec.corrections} recorded, {pred.corrections} "
+        "with these settings"
+    )
+    typer.echo("  pass figures in work (recorded | PREDICTED with these settings):")
+    typer.echo(f"    share of distance in the band   {rec.band_share:8.3f} | {pred.band_share:8.3f}")
+    typer.echo(f"    mean draught, kN               {rec.draught_mean_kn:8.2f} | {pred.draught_mean_kn:8.2f}")
+    typer.echo(f"    drawbar energy, kWh            {rec.drawbar_energy_kwh:8.3f} | {pred.drawbar_energy_kwh:8.3f}")
+    typer.echo("  The commands are the controller's own on the recorded sensor data. The PREDICTED figures are")
+    typer.echo("  models, not measurements: the recorded depth moved by the change of the band's middle, the")
+    typer.echo("  draught scaled by the square law of depth, the energy its sum over the recorded distance.")

@@ -1,0 +1,309 @@
+"""Verification: a recording's sensor messages fed straight into the
+controller code (no bus, no wall clock, in the recorded order) with the
+configuration the file carries, and the valve commands and derived state it
+recomputes compared with those recorded. And what-if: the same sensor data
+through the controller with other settings.
+
+Tolerance: the recomputed outputs are encoded exactly as the live controller
+encodes them (float32 fields), so they are compared field by field with
+|recorded - recomputed| <= 1e-6 + 1e-6 * |recorded| (NaN equals NaN), times
+and flags exactly.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+from dataclasses import dataclass, field
+from typing import Any
+
+import schemas
+from processing.config import Config, ConfigError, as_plain, config_from_plain
+from processing.control import band_mm
+from processing.controller import ControllerCore
+from processing.errors import TlogError
+from schemas import pb
+from schemas.codec import command_to_msg, derived_to_msg, msg_to_block
+from storage.mcap_io import CONFIG_JSON_ATTACHMENT
+from storage.mcap_scan import NotMcapError, ScanReport, scan
+
+ABS_TOL = 1e-6
+REL_TOL = 1e-6
+_SKIP = {"tractor", "seq", "input_t_ns"}
+
+
+class VerifyError(TlogError, ValueError):
+    """A file that cannot be verified (not a tlog recording, no configuration)."""
+
+
+@dataclass(frozen=True)
+class Divergence:
+    t_ns: int
+    channel: str
+    field: str
+    recorded: Any
+    recomputed: Any
+
+    def __str__(self) -> str:
+        return (
+            f"t={self.t_ns / 1e9:.3f} s {self.channel}.{self.field}: recorded {self.recorded!r}, "
+            f"recomputed {self.recomputed!r}"
+        )
+
+
+@dataclass
+class Run:
+    """What the controller recomputed beside what was recorded."""
+
+    recorded_commands: list[pb.ValveCommand] = field(default_factory=list)
+    recorded_derived: list[pb.DerivedState] = field(default_factory=list)
+    commands: list[pb.ValveCommand] = field(default_factory=list)
+    derived: list[pb.DerivedState] = field(default_factory=list)
+    sensor_messages: int = 0
+    requests: int = 0
+    rejected: int = 0
+    span_ns: int = 0
+    problem: str = ""
+
+
+@dataclass
+class VerifyReport:
+    path: str
+    run: Run
+    compared: int
+    diverging: int
+    first: Divergence | None
+
+    @property
+    def ok(self) -> bool:
+        return self.diverging == 0
+
+
+def recording_config(path: str | os.PathLike[str]) -> Config:
+    """The configuration a tlog recording carries (``tlog-config.json``)."""
+    rep = ScanReport(os.fspath(path))
+    try:
+        for _ in scan(path, rep):
+            break
+    except NotMcapError as exc:
+        raise VerifyError(str(exc)) from None
+    # attachments precede the chunks in tlog's files; a full scan finds them otherwise
+    atts = {a.name: a for a in rep.attachments}
+    if CONFIG_JSON_ATTACHMENT not in atts:
+        for _ in scan(path, rep):
+            pass
+        atts = {a.name: a for a in rep.attachments}
+    if CONFIG_JSON_ATTACHMENT not in atts:
+        raise VerifyError(
+            f"{path}: no {CONFIG_JSON_ATTACHMENT} attached: not a tlog recording, nothing to verify against"
+        )
+    try:
+        return config_from_plain(
+            json.loads(atts[CONFIG_JSON_ATTACHMENT].data), source=f"{path}:{CONFIG_JSON_ATTACHMENT}"
+        )
+    except (ValueError, ConfigError) as exc:
+        raise VerifyError(f"{path}: the attached configuration does not load: {exc}") from None
+
+
+def recompute(path: str | os.PathLike[str], config: Config) -> Run:
+    """Feed the recorded chains and control requests into a fresh controller."""
+    run = Run()
+    core: ControllerCore | None = None
+    tractor = ""
+    rep = ScanReport(os.fspath(path))
+    t_first = t_last = None
+    for m in scan(path, rep):
+        ch = rep.channels.get(m.channel_id)
+        if ch is None:
+            continue
+        parts = ch.topic.split("/")
+        if len(parts) < 4 or parts[0] != "tlog":
+            continue
+        if core is None:
+            tractor = parts[1]
+            core = ControllerCore(config, tractor)
+        rest = parts[2:]
+        try:
+            if len(rest) == 2 and rest[1] == "data" and rest[0] in schemas.CHAIN_TYPES:
+                block = msg_to_block(rest[0], schemas.decode(schemas.CHAIN_TYPES[rest[0]], m.data), with_raw=False)
+                out = core.feed(block)
+                run.sensor_messages += 1
+                for c in out.commands:
+                    run.commands.append(command_to_msg(c, tractor, len(run.commands)))
+                for d in out.derived:
+                    run.derived.append(derived_to_msg(d, tractor, len(run.derived)))
+                t_first = block.t0_ns if t_first is None else t_first
+                t_last = block.t0_ns
+            elif rest == ["control", "request"]:
+                r = schemas.decode(pb.ControlRequest, m.data)
+                t = core.last_command.t_ns if core.last_command else 0
+                core.request(
+                    t,
+                    r.work_mode if r.HasField("work_mode") else None,
+                    r.set_depth_mm if r.HasField("set_depth_mm") else None,
+                    r.enabled if r.HasField("enabled") else None,
+                    r.origin,
+                )
+                run.requests += 1
+            elif rest == ["control", "valve"]:
+                run.recorded_commands.append(schemas.decode(pb.ValveCommand, m.data))
+            elif rest == ["derived", "state"]:
+                run.recorded_derived.append(schemas.decode(pb.DerivedState, m.data))
+        except schemas.DecodeError:
+            run.rejected += 1  # the live controller rejected it too
+    if rep.stopped or rep.damaged_chunks:
+        run.problem = rep.stopped or "; ".join(rep.damaged_chunks)
+    if t_first is not None and t_last is not None:
+        run.span_ns = t_last - t_first
+    return run
+
+
+def _close(a: float, b: float) -> bool:
+    if math.isnan(a) or math.isnan(b):
+        return math.isnan(a) and math.isnan(b)
+    return abs(a - b) <= ABS_TOL + REL_TOL * abs(a)
+
+
+def _diff(rec: Any, new: Any, channel: str) -> Divergence | None:
+    for f in rec.DESCRIPTOR.fields:
+        if f.name in _SKIP:
+            continue
+        a, b = getattr(rec, f.name), getattr(new, f.name)
+        if not isinstance(a, int | float | str | bytes):  # a repeated field
+            a, b = list(a), list(b)
+        if isinstance(a, float) and isinstance(b, float):
+            if not _close(a, b):
+                return Divergence(rec.t_ns, channel, f.name, a, b)
+        elif a != b:
+            return Divergence(rec.t_ns, channel, f.name, a, b)
+    return None
+
+
+def compare(run: Run) -> tuple[int, int, Divergence | None]:
+    """(messages compared, diverging, the first divergence in time)."""
+    compared = diverging = 0
+    firsts: list[Divergence] = []
+    for name, rec_list, new_list in (
+        ("control/valve", run.recorded_commands, run.commands),
+        ("derived/state", run.recorded_derived, run.derived),
+    ):
+        first = None
+        for rec, new in zip(rec_list, new_list, strict=False):
+            compared += 1
+            d = _diff(rec, new, name)
+            if d is not None:
+                diverging += 1
+                first = first or d
+        if len(rec_list) != len(new_list):
+            diverging += abs(len(rec_list) - len(new_list))
+            n = min(len(rec_list), len(new_list))
+            t = (rec_list[n] if len(rec_list) > n else new_list[n]).t_ns
+            first = first or Divergence(t, name, "count", len(rec_list), len(new_list))
+        if first is not None:
+            firsts.append(first)
+    return compared, diverging, min(firsts, key=lambda d: d.t_ns) if firsts else None
+
+
+def verify(path: str | os.PathLike[str], config: Config | None = None) -> VerifyReport:
+    """Recompute with the file's own configuration (or ``config``) and compare."""
+    cfg = config or recording_config(path)
+    run = recompute(path, cfg)
+    if not run.sensor_messages:
+        raise VerifyError(f"{path}: no sensor messages to feed the controller")
+    compared, diverging, first = compare(run)
+    return VerifyReport(os.fspath(path), run, compared, diverging, first)
+
+
+def with_settings(config: Config, settings: dict[str, str]) -> Config:
+    """``work_mode=fuel``, ``set_depth_mm=350``, ``control.correction_fraction=0.5`` ..."""
+    ctl = config.control
+    names = {f.name: f for f in dataclasses.fields(ctl)}
+    changes: dict[str, Any] = {}
+    for k, v in settings.items():
+        key = k.removeprefix("control.")
+        if key not in names:
+            raise VerifyError(f"--set {k}: no such control setting (settings: {', '.join(sorted(names))})")
+        cur = getattr(ctl, key)
+        try:
+            if isinstance(cur, bool):
+                if v.lower() not in ("true", "false", "1", "0", "on", "off"):
+                    raise ValueError(v)
+                changes[key] = v.lower() in ("true", "1", "on")
+            elif isinstance(cur, float | int) and not isinstance(cur, bool):
+                changes[key] = type(cur)(float(v))
+            else:
+                changes[key] = v
+        except ValueError:
+            raise VerifyError(f"--set {k}={v}: expected a {type(cur).__name__}") from None
+    data = as_plain(config)
+    data["control"] = as_plain(dataclasses.replace(ctl, **changes))
+    try:
+        return config_from_plain(data, source="what-if")  # validated like a file: ranges, modes
+    except ConfigError as exc:
+        raise VerifyError(str(exc)) from None
+
+
+@dataclass
+class Figures:
+    commands: int
+    band_share: float
+    draught_mean_kn: float
+    drawbar_energy_kwh: float
+    corrections: int = 0
+
+
+def pass_figures(
+    derived: list[pb.DerivedState], shift: list[float] | None = None, modes: list[tuple[str, float]] | None = None
+) -> Figures:
+    """Band share (by distance), mean draught and drawbar energy in work, from
+    derived states; with ``shift`` (mm per state) the depths are moved and the
+    draught scaled by the square law: a prediction."""
+    dist = in_band = 0.0
+    draught_x_dist = energy_kj = 0.0
+    prev_t = None
+    for i, d in enumerate(derived):
+        dt = (d.t_ns - prev_t) / 1e9 if prev_t is not None else 0.0
+        prev_t = d.t_ns
+        if not d.lowered or not math.isfinite(d.depth_mm) or not math.isfinite(d.speed_m_s) or d.depth_mm <= 50:
+            continue
+        depth = d.depth_mm + (shift[i] if shift else 0.0)
+        mode, sd = modes[i] if modes else (d.work_mode, d.set_depth_mm)
+        lo, hi = band_mm(mode, sd)
+        fx = d.fx_kn * (depth / d.depth_mm) ** 2 if shift else d.fx_kn
+        ds = d.speed_m_s * dt
+        dist += ds
+        in_band += ds if lo <= depth <= hi else 0.0
+        if math.isfinite(fx):
+            draught_x_dist += fx * ds
+            energy_kj += fx * ds
+    return Figures(
+        0, in_band / dist if dist else math.nan, draught_x_dist / dist if dist else math.nan, energy_kj / 3600.0
+    )
+
+
+def middle(mode: str, set_depth_mm: float) -> float:
+    lo, hi = band_mm(mode, set_depth_mm)
+    return (lo + hi) / 2
+
+
+def what_if(path: str | os.PathLike[str], settings: dict[str, str]) -> tuple[Run, Run, Figures, Figures]:
+    """(recorded run, what-if run, recorded figures, predicted figures)."""
+    base_cfg = recording_config(path)
+    base = recompute(path, base_cfg)
+    new = recompute(path, with_settings(base_cfg, settings))
+    rec = pass_figures(base.recorded_derived)
+    rec.commands = len(base.recorded_commands)
+    rec.corrections = sum(1 for c in base.recorded_commands if c.correcting)
+    n = min(len(base.recorded_derived), len(new.derived))
+    shift = [
+        middle(new.derived[i].work_mode, new.derived[i].set_depth_mm)
+        - middle(base.recorded_derived[i].work_mode, base.recorded_derived[i].set_depth_mm)
+        for i in range(n)
+    ]
+    modes = [(new.derived[i].work_mode, new.derived[i].set_depth_mm) for i in range(n)]
+    pred = pass_figures(base.recorded_derived[:n], shift, modes)
+    pred.commands = len(new.commands)
+    pred.corrections = sum(1 for c in new.commands if c.correcting)
+    return base, new, rec, pred

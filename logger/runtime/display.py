@@ -1,0 +1,243 @@
+"""The operator display of ``tlog record``: what the controller derives and
+what the recorder sees, drawn from the recorder's newest message per key, and
+the keys that change work mode, set depth and on/off.
+
+Everything shown comes off the bus (derived state, valve commands, events),
+so the display does not care in which process the controller runs.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import select
+import sys
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+from rich.console import Group
+from rich.panel import Panel
+from rich.table import Table
+from rich.text import Text
+
+from logger.runtime.recorder import Recorder
+from processing.config import WORK_MODES
+from processing.control import band_mm
+from schemas import pb
+
+KEYS_HELP = "[m] work mode  [+/-] set depth ±10 mm  [c] controller on/off  [q] stop recording"
+DEPTH_STEP_MM = 10.0
+
+
+@dataclass(kw_only=True)
+class Health:
+    """What the health line shows, from the recorder's counts."""
+
+    rates_hz: dict[str, float] = field(default_factory=dict)
+    gaps: int = 0
+    missing: int = 0
+    rejected: int = 0
+    file_bytes: int = 0
+    free_bytes: int = 0
+    file_name: str = ""
+    elapsed_s: float = 0.0
+
+
+class RateMeter:
+    """Messages per second per chain over the last refresh interval."""
+
+    def __init__(self) -> None:
+        self._last: dict[str, int] = {}
+        self._t = time.monotonic()
+        self.rates: dict[str, float] = {}
+
+    def update(self, recorder: Recorder) -> dict[str, float]:
+        now = time.monotonic()
+        dt = now - self._t
+        if dt < 0.5 and self.rates:
+            return self.rates
+        counts = {k: c.received for k, c in recorder.counts().items()}
+        self.rates = {k: (n - self._last.get(k, 0)) / dt for k, n in counts.items()} if dt > 0 else {}
+        self._last, self._t = counts, now
+        return self.rates
+
+
+def _short(key: str) -> str:
+    parts = key.split("/")
+    return parts[2] if len(parts) > 3 and parts[3] == "data" else "/".join(parts[2:])
+
+
+def _f(x: float, fmt: str = "{:.1f}", unit: str = "") -> str:
+    if x is None or (isinstance(x, float) and not math.isfinite(x)):
+        return "—"
+    return fmt.format(x) + (f" {unit}" if unit else "")
+
+
+def settings(recorder: Recorder) -> tuple[str, float, bool]:
+    """The controller's current (work mode, set depth, enabled), from its derived state."""
+    d = _latest(recorder, pb.DerivedState)
+    if d is None:
+        return WORK_MODES[0], float("nan"), False
+    return d.work_mode, d.set_depth_mm, d.enabled
+
+
+def _latest(recorder: Recorder, cls: type[Any]) -> Any:
+    return recorder.newest(cls)
+
+
+def key_request(key: str, recorder: Recorder) -> dict[str, Any] | None:
+    """The control request a key press makes (None for other keys)."""
+    mode, depth, enabled = settings(recorder)
+    if key == "m":
+        i = WORK_MODES.index(mode) if mode in WORK_MODES else -1
+        return {"work_mode": WORK_MODES[(i + 1) % len(WORK_MODES)]}
+    if key in ("+", "=") and math.isfinite(depth):
+        return {"set_depth_mm": depth + DEPTH_STEP_MM}
+    if key in ("-", "_") and math.isfinite(depth):
+        return {"set_depth_mm": max(DEPTH_STEP_MM, depth - DEPTH_STEP_MM)}
+    if key == "c":
+        return {"enabled": not enabled}
+    return None
+
+
+def render(recorder: Recorder, health: Health, title: str) -> Group:
+    """The whole screen as a rich renderable."""
+    d = _latest(recorder, pb.DerivedState)
+    v = _latest(recorder, pb.ValveCommand)
+    ctl = Table.grid(padding=(0, 2))
+    for _ in range(4):
+        ctl.add_column()
+    if d is None:
+        ctl.add_row("waiting for the controller's derived state …", "", "", "")
+    else:
+        lo, hi = band_mm(d.work_mode, d.set_depth_mm) if d.work_mode in WORK_MODES else (math.nan, math.nan)
+        state = "ON" if d.enabled else "off"
+        if v is not None and v.holding:
+            state += " (holding: input fault)"
+        elif v is not None and v.correcting:
+            state += " (correcting)"
+        ctl.add_row("work mode", Text(d.work_mode, style="bold"), "controller", state)
+        ctl.add_row(
+            "set depth", _f(d.set_depth_mm, "{:.0f}", "mm"), "band", f"{_f(lo, '{:.0f}')} … {_f(hi, '{:.0f}')} mm"
+        )
+        in_band = lo <= d.depth_mm <= hi if math.isfinite(d.depth_mm) else False
+        ctl.add_row(
+            "depth (smoothed)",
+            Text(_f(d.depth_mm, "{:.0f}", "mm"), style="green" if in_band else "bold red"),
+            "measured / predicted",
+            f"{_f(d.aid_mm, '{:.0f}')} / {_f(d.iid_mm, '{:.0f}')} mm",
+        )
+        ctl.add_row("pitch", _f(d.pitch_deg, "{:+.2f}", "°"), "sinkage", _f(d.sinkage_mm, "{:.0f}", "mm"))
+        ctl.add_row(
+            "slip front / rear",
+            f"{_f(100 * d.slip_front, '{:.1f}')} / {_f(100 * d.slip_rear, '{:.1f}')} %",
+            "speed",
+            _f(d.speed_m_s * 3.6, "{:.1f}", "km/h"),
+        )
+        ctl.add_row("draught", _f(d.fx_kn, "{:.1f}", "kN"), "drawbar power", _f(d.dbp_kw, "{:.1f}", "kW"))
+        ctl.add_row("PDE", _f(d.pde, "{:.2f}"), "work rate", _f(d.work_rate_ha_h, "{:.2f}", "ha/h"))
+        ctl.add_row("fuel", _f(d.fuel_l_h, "{:.1f}", "L/h"), "fuel per ha", _f(d.fuel_l_ha, "{:.1f}", "L/ha"))
+        ctl.add_row(
+            "implement",
+            "in work" if d.lowered else "raised",
+            "valve",
+            _f(v.command_v if v else math.nan, "{:.2f}", "V"),
+        )
+    advice = Text("\n".join(d.advice) if d is not None and d.advice else "no advice", style="yellow")
+    faults = ", ".join(d.active_faults) if d is not None and d.active_faults else "none"
+    rates = "  ".join(f"{_short(k)} {r:.0f}/s" for k, r in sorted(health.rates_hz.items()) if "/event/" not in k)
+    h = Text.assemble(
+        ("rates ", "bold"),
+        rates or "—",
+        "\n",
+        ("gaps ", "bold"),
+        f"{health.gaps} ({health.missing} messages)  ",
+        ("rejected ", "bold"),
+        f"{health.rejected}  ",
+        ("faults ", "bold"),
+        (faults, "red" if d is not None and d.active_faults else ""),
+        "\n",
+        ("file ", "bold"),
+        f"{health.file_name} {health.file_bytes / 2**20:.1f} MiB  ",
+        ("free disk ", "bold"),
+        f"{health.free_bytes / 2**30:.1f} GiB  ",
+        ("recording ", "bold"),
+        f"{health.elapsed_s:.0f} s",
+    )
+    events = [event_line(k, e) for k, e in list(recorder.events)[-4:]]
+    return Group(
+        Panel(ctl, title=title, title_align="left"),
+        Panel(advice, title="advice", title_align="left"),
+        Panel(h, title="health", title_align="left"),
+        Panel(Text("\n".join(events) or "no events yet"), title="events", title_align="left"),
+        Text(KEYS_HELP, style="dim"),
+    )
+
+
+def event_line(key: str, e: pb.Event) -> str:
+    """One event as a line: the recorder's (passes) on the recording's UTC clock, the others on the sample clock."""
+    if key.endswith("/event/recorder"):
+        when = time.strftime("%H:%M:%S UTC", time.gmtime(e.t_ns / 1e9))
+    else:
+        when = f"{e.t_ns / 1e9:9.2f} s"
+    return f"{when} {pb.EventKind.Name(e.kind).lower()} {e.channel} {e.text}".rstrip()
+
+
+def status_line(recorder: Recorder, health: Health) -> str:
+    """One plain log line for ``--no-display``."""
+    d = _latest(recorder, pb.DerivedState)
+    parts = [f"t={health.elapsed_s:.0f}s"]
+    if d is not None:
+        parts.append(
+            f"{d.work_mode} set {d.set_depth_mm:.0f} mm depth {_f(d.depth_mm, '{:.0f}')} mm "
+            f"draught {_f(d.fx_kn)} kN slip {_f(100 * d.slip_front)}/{_f(100 * d.slip_rear)} % "
+            f"DBP {_f(d.dbp_kw)} kW fuel {_f(d.fuel_l_h)} L/h faults {','.join(d.active_faults) or 'none'}"
+        )
+    parts.append(f"msgs {sum(health.rates_hz.values()):.0f}/s gaps {health.gaps} rejected {health.rejected}")
+    parts.append(f"file {health.file_bytes / 2**20:.1f} MiB free {health.free_bytes / 2**30:.1f} GiB")
+    return " | ".join(parts)
+
+
+class KeyReader:
+    """Single key presses from a terminal's stdin (cbreak mode), in a thread."""
+
+    def __init__(self, on_key: Callable[[str], None]) -> None:
+        self.on_key = on_key
+        self.stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="tlog-keys", daemon=True)
+        self._saved: Any = None
+
+    @staticmethod
+    def available() -> bool:
+        return sys.stdin.isatty() and os.name == "posix"
+
+    def start(self) -> KeyReader:
+        import termios
+        import tty
+
+        fd = sys.stdin.fileno()
+        self._saved = termios.tcgetattr(fd)
+        tty.setcbreak(fd)
+        self._thread.start()
+        return self
+
+    def _run(self) -> None:
+        fd = sys.stdin.fileno()
+        while not self.stop.is_set():
+            r, _, _ = select.select([fd], [], [], 0.1)
+            if r:
+                ch = os.read(fd, 1).decode(errors="ignore")
+                if ch:
+                    self.on_key(ch)
+
+    def close(self) -> None:
+        self.stop.set()
+        self._thread.join(1)
+        if self._saved is not None:
+            import termios
+
+            termios.tcsetattr(sys.stdin.fileno(), termios.TCSADRAIN, self._saved)
+            self._saved = None

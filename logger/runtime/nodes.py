@@ -1,0 +1,306 @@
+"""The live loop's nodes on Zenoh: a publisher per sensor chain, the
+controller, and the simulated linkage valve. Each takes a session, so they can
+share one process or run as their own processes on their own sessions."""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import threading
+import time
+from collections import Counter
+from collections.abc import Callable
+from typing import Any
+
+import zenoh
+
+import schemas
+from logger.runtime import bus
+from logger.runtime.sources import Source
+from processing.blocks import ChainBlock, ChainCalibrator, RawBlock
+from processing.config import Config
+from processing.controller import CommandOut, ControllerCore, EventOut, Outputs
+from schemas import pb
+from schemas.codec import block_to_msg, command_to_msg, derived_to_msg, event_to_msg, msg_to_block
+
+log = logging.getLogger("tlog")
+
+
+class ChainPublisher:
+    """Calibrates one chain's raw blocks, checks them and publishes them."""
+
+    def __init__(self, session: zenoh.Session, config: Config, tractor: str, chain: str, source: str) -> None:
+        self.chain = chain
+        self.tractor = tractor
+        self.key = bus.chain_key(tractor, chain)
+        self.cal = ChainCalibrator(config, chain, tractor, source) if chain != "gnss" else None
+        self.source = source
+        self.pub = bus.sensor_publisher(session, self.key)
+        self.seq = 0
+        self.messages = 0
+        self.samples = 0
+        self.flagged = 0
+        self.on_block: Callable[[ChainBlock], None] | None = None
+
+    def publish(self, raw: RawBlock) -> ChainBlock:
+        if self.cal is not None:
+            block = self.cal.calibrate(raw.t0_ns, raw.counts, raw.supply_v, raw.excitation_v)
+        else:
+            block = ChainBlock("gnss", self.seq, raw.t0_ns, raw.period_ns, 1, self.source, self.tractor, gnss=raw.gnss)
+            self.seq += 1
+        self.pub.put(schemas.encode(block_to_msg(block)))
+        self.messages += 1
+        self.samples += block.n
+        self.flagged += sum(int((c.flags != 0).sum()) for c in block.channels.values())
+        if self.on_block is not None:
+            self.on_block(block)
+        return block
+
+    def close(self) -> None:
+        if self.pub is not None:
+            self.pub.undeclare()
+            self.pub = None  # type: ignore[assignment]
+
+
+class SensorNode:
+    """A source and one publisher per chain, in a thread of its own."""
+
+    def __init__(self, session: zenoh.Session, source: Source, config: Config, tractor: str) -> None:
+        self.source = source
+        self.session = session
+        self.tractor = tractor
+        self.publishers = {
+            c: ChainPublisher(session, config, tractor, c, getattr(source, "name", "") or "source")
+            for c in source.chains
+        }
+        self.extra: dict[str, zenoh.Publisher] = {}
+        self.extra_count = Counter[str]()
+        self.stop = threading.Event()
+        self.error: BaseException | None = None
+        self.finished = threading.Event()
+        self.unknown_chain = Counter[str]()
+        self._thread = threading.Thread(target=self._run, name="tlog-sensors", daemon=True)
+
+    def start(self) -> SensorNode:
+        self._thread.start()
+        return self
+
+    def _run(self) -> None:
+        try:
+            while not self.stop.is_set():
+                try:
+                    blocks = self.source.read(timeout_s=0.2)
+                except EOFError:
+                    break
+                for raw in blocks:
+                    p = self.publishers.get(raw.chain)
+                    if p is None:
+                        self.unknown_chain[raw.chain] += 1
+                        continue
+                    p.publish(raw)
+                for sub, _type, payload in self.source.messages():
+                    pub = self.extra.get(sub)
+                    if pub is None:
+                        chain = sub.split("/")[0]
+                        own = self.publishers.get(chain) if sub == f"{chain}/{bus.CHAIN_DATA}" else None
+                        # a chain the source makes ready-calibrated (CAN) goes out on the chain's own publisher
+                        pub = self.extra[sub] = (
+                            own.pub
+                            if own is not None
+                            else bus.data_publisher(self.session, f"tlog/{self.tractor}/{sub}")
+                        )
+                    pub.put(payload)
+                    self.extra_count[sub] += 1
+        except BaseException as exc:  # reported by the owner, never lost
+            self.error = exc
+            log.exception("sensor node stopped")
+        finally:
+            self.finished.set()
+
+    def join(self, timeout: float | None = None) -> None:
+        self._thread.join(timeout)
+
+    def close(self) -> None:
+        if self.stop.is_set() and not self._thread.is_alive():
+            return
+        self.stop.set()
+        if getattr(self.source, "stop", None) is not None:
+            self.source.stop.set()  # type: ignore[attr-defined]
+        self._thread.join(5)
+        for p in self.publishers.values():
+            p.close()
+        own = {id(p.pub) for p in self.publishers.values()}
+        for x in self.extra.values():
+            if id(x) not in own:
+                x.undeclare()
+        self.extra = {}
+
+
+class ControllerNode:
+    """Subscribes to the chains, runs the controller core, publishes the valve
+    command, derived state and events. A malformed payload is counted, reported
+    as an event and changes nothing."""
+
+    def __init__(self, session: zenoh.Session, config: Config, tractor: str) -> None:
+        self.core = ControllerCore(config, tractor)
+        self.core.on_command = self._send_command
+        self.tractor = tractor
+        self.valve_pub = bus.control_publisher(session, bus.valve_key(tractor))
+        self.derived_pub = bus.data_publisher(session, bus.derived_key(tractor))
+        self.event_pub = bus.data_publisher(session, bus.event_key(tractor, "controller"))
+        self.rejected = Counter[str]()
+        self.seq = Counter[str]()
+        self.events: list[EventOut] = []
+        self.last_derived: pb.DerivedState | None = None
+        self._lock = threading.Lock()
+        self._closed = False
+        # One subscriber for every key with a direct callback: Zenoh runs it in
+        # the thread that delivers the sample (the publisher's, for a local put;
+        # the link's, for a remote one), so the controller takes the chains in
+        # delivery order, the order a recorder sees, and `tlog verify` can feed a
+        # recording the same way. (Plain Python callbacks are dispatched to
+        # several threads: the order of two chains' blocks was then a race.)
+        self._chain_of = {bus.chain_key(tractor, c): c for c in schemas.CHAIN_TYPES}
+        self._request_key = bus.request_key(tractor)
+        self._sub = session.declare_subscriber(
+            bus.all_keys(tractor), zenoh.handlers.Callback(self._on_sample, indirect=False)
+        )
+
+    def _on_sample(self, sample: zenoh.Sample) -> None:
+        key = str(sample.key_expr)
+        chain = self._chain_of.get(key)
+        try:
+            if chain is not None:
+                self.handle(chain, sample.payload.to_bytes(), key)
+            elif key == self._request_key:
+                self._on_request(sample)
+        except Exception:  # never lose the controller to one bad sample
+            log.exception("controller: sample on %s", key)
+
+    def handle(self, chain: str, payload: bytes, key: str = "") -> Outputs:
+        """Decode and feed one chain payload; publish what it produced."""
+        if self._closed:
+            return Outputs()
+        try:
+            block = msg_to_block(chain, schemas.decode(schemas.CHAIN_TYPES[chain], payload), with_raw=False)
+        except schemas.DecodeError as exc:
+            return self._reject(key or bus.chain_key(self.tractor, chain), str(exc))
+        with self._lock:
+            out = self.core.feed(block)
+            self._publish(out)
+        return out
+
+    def _reject(self, key: str, why: str) -> Outputs:
+        with self._lock:
+            self.rejected[key] += 1
+            ev = EventOut(
+                self.core.last_command.t_ns if self.core.last_command else 0, "rejected_input", channel=key, text=why
+            )
+            out = Outputs(events=[ev])
+            self._publish(out)
+        log.warning("rejected payload on %s: %s", key, why)
+        return out
+
+    def _on_request(self, sample: zenoh.Sample) -> None:
+        key = str(sample.key_expr)
+        try:
+            req = schemas.decode(pb.ControlRequest, sample.payload.to_bytes())
+        except schemas.DecodeError as exc:
+            self._reject(key, str(exc))
+            return
+        with self._lock:
+            t = self.core.last_command.t_ns if self.core.last_command else 0
+            evs = self.core.request(
+                t,
+                req.work_mode if req.HasField("work_mode") else None,
+                req.set_depth_mm if req.HasField("set_depth_mm") else None,
+                req.enabled if req.HasField("enabled") else None,
+                req.origin,
+            )
+            self._publish(Outputs(events=evs))
+
+    def _send_command(self, c: CommandOut) -> None:
+        """Publish a valve command the moment the law makes it."""
+        if self._closed:
+            return
+        self.valve_pub.put(schemas.encode(command_to_msg(c, self.tractor, self.seq["valve"])))
+        self.seq["valve"] += 1
+
+    def _publish(self, out: Outputs) -> None:
+        if self._closed:
+            return
+        for d in out.derived:
+            m = derived_to_msg(d, self.tractor, self.seq["derived"])
+            self.derived_pub.put(schemas.encode(m))
+            self.seq["derived"] += 1
+            self.last_derived = m
+        for e in out.events:
+            self.event_pub.put(schemas.encode(event_to_msg(e, self.tractor, self.seq["event"])))
+            self.seq["event"] += 1
+            self.events.append(e)
+
+    def close(self) -> None:
+        if self._closed:
+            return
+        with contextlib.suppress(Exception):  # the session may be closed already
+            self._sub.undeclare()
+        with self._lock:
+            self._closed = True
+            for p in (self.valve_pub, self.derived_pub, self.event_pub):
+                p.undeclare()
+
+
+class ValveNode:
+    """The simulated linkage valve: applies tlog's commands to the simulator."""
+
+    def __init__(self, session: zenoh.Session, tractor: str, apply: Callable[[float, bool], None]) -> None:
+        self.apply = apply
+        self.received = 0
+        self.rejected = 0
+        self.last: pb.ValveCommand | None = None
+        self.latency_probe: Callable[[pb.ValveCommand, int], None] | None = None
+        self._sub = session.declare_subscriber(bus.valve_key(tractor), self._on)
+
+    def _on(self, sample: zenoh.Sample) -> None:
+        t = time.perf_counter_ns()
+        try:
+            cmd = schemas.decode(pb.ValveCommand, sample.payload.to_bytes())
+        except schemas.DecodeError:
+            self.rejected += 1
+            return
+        self.received += 1
+        self.last = cmd
+        if self.latency_probe is not None:
+            self.latency_probe(cmd, t)
+        self.apply(cmd.command_v, cmd.active)
+
+    def close(self) -> None:
+        self._sub.undeclare()
+
+
+class ControlRequests:
+    """Sends control requests to a tractor's controller on a publisher of
+    their own (reliable, blocking, interactive high: :func:`bus.request_publisher`)."""
+
+    def __init__(self, session: zenoh.Session, tractor: str) -> None:
+        self.pub = bus.request_publisher(session, bus.request_key(tractor))
+        self.sent = 0
+
+    def put(self, **fields: Any) -> None:
+        """Ask the controller to change work mode, set depth or on/off."""
+        self.pub.put(schemas.encode(pb.ControlRequest(**fields)))
+        self.sent += 1
+
+    def close(self) -> None:
+        with contextlib.suppress(Exception):  # the session may be closed already
+            self.pub.undeclare()
+
+
+def put_request(session: zenoh.Session, tractor: str, **fields: Any) -> None:
+    """One control request (a publisher declared for it; hold a
+    :class:`ControlRequests` to send many)."""
+    req = ControlRequests(session, tractor)
+    try:
+        req.put(**fields)
+    finally:
+        req.close()

@@ -1,0 +1,215 @@
+"""The live loop's wiring, one for the simulated tractor and for hardware:
+each source in a sensor node of its own (its own thread, a publisher per
+chain it delivers, its other messages as they are), the controller, and the
+simulated linkage valve where a source takes valve commands (the simulated
+tractor), over real Zenoh sessions."""
+
+from __future__ import annotations
+
+import re
+import threading
+import time
+from dataclasses import dataclass, field
+from types import TracebackType
+from typing import Any
+
+import zenoh
+
+from logger.runtime import bus
+from logger.runtime.clock import Clock, WallClock
+from logger.runtime.nodes import ControllerNode, SensorNode, ValveNode
+from logger.runtime.sources import Source, SourceError, open_source
+from logger.runtime.sources.sim import SimSource
+from processing.config import Config
+from processing.simulator import SimSpec
+
+
+def tractor_id(config: Config) -> str:
+    """The tractor's name as a key-expression segment (``MF 8480`` -> ``mf8480``)."""
+    return re.sub(r"[^a-z0-9_-]+", "", config.tractor.name.lower()) or "tractor"
+
+
+def open_sources(config: Config, names: list[str], cli_options: dict[str, dict[str, Any]]) -> list[Source]:
+    """Open each named source with its [inputs.<name>] options, overridden by
+    the command line's; chains delivered by two sources are an error."""
+    opened: list[Source] = []
+    try:
+        for name in names:
+            opts = {**config.inputs.get(name, {}), **cli_options.get(name, {})}
+            opened.append(open_source(name, config, **opts))
+        owner: dict[str, str] = {}
+        for s in opened:
+            for c in s.chains:
+                if c in owner:
+                    raise SourceError(f"chain {c!r} would come from both {owner[c]!r} and {s.name!r}")
+                owner[c] = s.name
+    except BaseException:
+        for s in opened:
+            s.close()
+        raise
+    return opened
+
+
+@dataclass
+class LiveSummary:
+    sim_time_s: float
+    wall_time_s: float
+    published: dict[str, int]
+    samples: dict[str, int]
+    commands: int
+    valve_received: int
+    derived: int
+    faults_raised: list[str]
+    rejected: dict[str, int]
+    figures: dict[str, Any] = field(default_factory=dict)
+    error: str = ""
+
+
+class LiveSession:
+    """Sensor nodes for ``sources``, the controller (when any source delivers
+    chains) and a valve node for each source that takes valve commands.
+
+    The sensor and valve side and the controller run on separate Zenoh
+    sessions (the controller connecting to the first's endpoint) when
+    ``controller_bus`` is given; on one shared session otherwise. Leaving the
+    context closes the nodes, the sources and the sessions."""
+
+    def __init__(
+        self,
+        config: Config,
+        sources: list[Source],
+        *,
+        bus_config: bus.BusConfig | None = None,
+        controller_bus: bus.BusConfig | None = None,
+        tractor: str | None = None,
+        controller: bool = True,
+    ) -> None:
+        self.config = config
+        self.sources = sources
+        self.tractor = tractor or tractor_id(config)
+        self.bus_config = bus_config or bus.BusConfig()
+        self.controller_bus = controller_bus
+        self.want_controller = controller
+        self.sessions: list[zenoh.Session] = []
+        self.nodes: list[SensorNode] = []
+        self.controller: ControllerNode | None = None
+        self.valves: list[ValveNode] = []
+
+    def __enter__(self) -> LiveSession:
+        s = bus.open_session(self.bus_config)
+        self.sessions.append(s)
+        cs = s
+        if self.controller_bus is not None:
+            cs = bus.open_session(self.controller_bus)
+            self.sessions.append(cs)
+        if self.want_controller and any(src.chains for src in self.sources):
+            self.controller = ControllerNode(cs, self.config, self.tractor)
+        for src in self.sources:
+            apply = getattr(src, "valve_command", None)  # the simulated tractor's linkage valve
+            if apply is not None:
+                self.valves.append(ValveNode(s, self.tractor, apply))
+        self.nodes = [SensorNode(s, src, self.config, self.tractor) for src in self.sources]
+        if self.controller_bus is not None:
+            time.sleep(0.3)  # let the second session's subscriptions reach the first
+        return self
+
+    @property
+    def valve(self) -> ValveNode | None:
+        return self.valves[0] if self.valves else None
+
+    def start(self) -> None:
+        for n in self.nodes:
+            n.start()
+
+    def finished(self) -> bool:
+        """Every source has ended (or failed)."""
+        return all(n.finished.is_set() for n in self.nodes)
+
+    @property
+    def error(self) -> BaseException | None:
+        return next((n.error for n in self.nodes if n.error is not None), None)
+
+    def stop_sources(self) -> None:
+        for n in self.nodes:
+            n.close()
+
+    def __exit__(self, et: type[BaseException] | None, ev: BaseException | None, tb: TracebackType | None) -> None:
+        self.stop_sources()
+        for node in (self.controller, *self.valves):
+            if node is not None:
+                node.close()
+        for src in self.sources:
+            src.close()
+        for s in self.sessions:
+            s.close()
+
+
+class LiveSim(LiveSession):
+    """The live loop on the simulated tractor (``tlog sim run``; with a
+    recorder, ``tlog record``), paced in (scaled) real time."""
+
+    def __init__(
+        self,
+        config: Config,
+        spec: SimSpec,
+        speed: float = 1.0,
+        bus_config: bus.BusConfig | None = None,
+        controller_bus: bus.BusConfig | None = None,
+        tractor: str | None = None,
+        clock: Clock | None = None,
+        controller: bool = True,
+    ) -> None:
+        self.spec = spec
+        self.source = SimSource(config, spec, speed=speed, clock=clock or WallClock())
+        super().__init__(
+            config,
+            [self.source],
+            bus_config=bus_config,
+            controller_bus=controller_bus,
+            tractor=tractor,
+            controller=controller,
+        )
+
+    def __enter__(self) -> LiveSim:
+        super().__enter__()
+        return self
+
+    @property
+    def sensors(self) -> SensorNode | None:
+        """The simulated tractor's sensor node."""
+        return self.nodes[0] if self.nodes else None
+
+    def run(self, duration_s: float | None = None, stop: threading.Event | None = None) -> LiveSummary:
+        """Run until the field ends, ``duration_s`` of simulated time, or ``stop``."""
+        t0 = time.monotonic()
+        if duration_s is not None:
+            self.source.duration_ns = int(duration_s * 1e9)
+        self.start()
+        assert self.sensors is not None
+        while not self.sensors.finished.wait(0.1):
+            if stop is not None and stop.is_set():
+                break
+        self.sensors.close()
+        time.sleep(0.05)  # let the last command arrive
+        return self.summary(time.monotonic() - t0)
+
+    def summary(self, wall_s: float) -> LiveSummary:
+        assert self.sensors is not None and self.valve is not None
+        c = self.controller
+        return LiveSummary(
+            sim_time_s=self.source.sim_t_ns / 1e9,
+            wall_time_s=wall_s,
+            published={k: p.messages for k, p in self.sensors.publishers.items()},
+            samples={k: p.samples for k, p in self.sensors.publishers.items()},
+            commands=c.core.counts["commands"] if c else 0,
+            valve_received=self.valve.received,
+            derived=c.seq["derived"] if c else 0,
+            faults_raised=[
+                f"{e.t_ns / 1e9:.2f}s {e.channel}: {e.text}"
+                for e in (c.events if c else [])
+                if e.kind == "fault_raised"
+            ],
+            rejected=dict(c.rejected) if c else {},
+            figures=self.source.stats.as_dict(),
+            error=repr(self.sensors.error) if self.sensors.error else "",
+        )

@@ -1,0 +1,210 @@
+"""The codec between processing's types and the tlog.v1 Protobuf messages: chain
+blocks, controller outputs, CAN frames and decoded J1939 groups."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from google.protobuf.message import Message
+
+import schemas
+from processing.blocks import ChainBlock, ChannelData, GnssData
+from processing.controller import CommandOut, DerivedOut, EventOut
+from processing.j1939 import J1939Decoder, parse_id
+from schemas import pb
+
+_FIELDS_BY_CHAIN: dict[str, list[tuple[str, str]]] = {}
+for _ch, (_chain, _field) in schemas.CHANNEL_FIELDS.items():
+    _FIELDS_BY_CHAIN.setdefault(_chain, []).append((_ch, _field))
+
+EVENT_KINDS = {
+    "pass_started": pb.PASS_STARTED,
+    "pass_ended": pb.PASS_ENDED,
+    "fault_raised": pb.FAULT_RAISED,
+    "fault_cleared": pb.FAULT_CLEARED,
+    "mode_changed": pb.MODE_CHANGED,
+    "settings_changed": pb.SETTINGS_CHANGED,
+    "rejected_input": pb.REJECTED_INPUT,
+}
+EVENT_NAMES = {v: k for k, v in EVENT_KINDS.items()}
+_NO_COUNTS = np.zeros(0, dtype=np.int64)
+
+
+def block_to_msg(b: ChainBlock) -> Message:
+    """A chain block as its chain's message."""
+    cls = schemas.CHAIN_TYPES[b.chain]
+    m = cls()
+    h = m.header  # type: ignore[attr-defined]
+    h.tractor, h.seq, h.t0_ns, h.period_ns, h.n_samples, h.source = (
+        b.tractor,
+        b.seq,
+        b.t0_ns,
+        b.period_ns,
+        b.n,
+        b.source,
+    )
+    if b.chain == "gnss":
+        g = b.gnss or GnssData()
+        m.time_utc_ns, m.lat_deg, m.lon_deg, m.alt_m = g.time_utc_ns, g.lat_deg, g.lon_deg, g.alt_m  # type: ignore[attr-defined]
+        m.fix_quality, m.satellites, m.hdop = g.fix_quality, g.satellites, g.hdop  # type: ignore[attr-defined]
+        m.speed_m_s, m.track_deg, m.flag_bits = g.speed_m_s, g.track_deg, g.flags  # type: ignore[attr-defined]
+        m.nmea.extend(g.nmea)  # type: ignore[attr-defined]
+        return m
+    if b.chain == "pins" and b.supply_v == b.supply_v:
+        m.supply_v = b.supply_v  # type: ignore[attr-defined]
+    if b.chain == "links" and b.excitation_v == b.excitation_v:
+        m.excitation_v = b.excitation_v  # type: ignore[attr-defined]
+    for ch, fname in _FIELDS_BY_CHAIN[b.chain]:
+        c = b.channels.get(ch)
+        if c is None:
+            continue
+        schemas.fill_channel(
+            getattr(m, fname), ch, c.unit, c.raw_unit, c.raw_scale, c.raw_offset, c.counts, c.value, c.flags
+        )
+    return m
+
+
+def msg_to_block(chain: str, m: Message, with_raw: bool = True) -> ChainBlock:
+    """A chain's message back into a block (values as float64); without
+    ``with_raw`` the raw codes are left out (the controller needs values only)."""
+    h = m.header  # type: ignore[attr-defined]
+    b = ChainBlock(chain, h.seq, h.t0_ns, h.period_ns, h.n_samples, h.source, h.tractor)
+    if chain == "gnss":
+        b.n = 1
+        b.gnss = GnssData(
+            m.time_utc_ns,  # type: ignore[attr-defined]
+            m.lat_deg,  # type: ignore[attr-defined]
+            m.lon_deg,  # type: ignore[attr-defined]
+            m.alt_m,  # type: ignore[attr-defined]
+            m.fix_quality,  # type: ignore[attr-defined]
+            m.satellites,  # type: ignore[attr-defined]
+            m.hdop,  # type: ignore[attr-defined]
+            m.speed_m_s,  # type: ignore[attr-defined]
+            m.track_deg,  # type: ignore[attr-defined]
+            m.flag_bits,  # type: ignore[attr-defined]
+            list(m.nmea),  # type: ignore[attr-defined]
+        )
+        return b
+    if chain == "pins":
+        b.supply_v = m.supply_v if m.supply_v else float("nan")  # type: ignore[attr-defined]
+    if chain == "links":
+        b.excitation_v = m.excitation_v if m.excitation_v else float("nan")  # type: ignore[attr-defined]
+    for ch, fname in _FIELDS_BY_CHAIN[chain]:
+        if not m.HasField(fname):
+            continue
+        c = getattr(m, fname)
+        value, flags = schemas.channel_values(c)
+        if value.size != b.n:
+            raise schemas.DecodeError(f"{chain}.{fname}: {value.size} values for {b.n} samples")
+        counts = np.array(c.raw_counts, dtype=np.int64) if with_raw else _NO_COUNTS
+        if with_raw and counts.size != b.n:
+            raise schemas.DecodeError(f"{chain}.{fname}: {counts.size} raw readings for {b.n} samples")
+        b.channels[ch] = ChannelData(ch, c.unit, c.raw_unit, c.raw_scale, c.raw_offset, counts, value, flags)
+    return b
+
+
+def command_to_msg(c: CommandOut, tractor: str, seq: int) -> pb.ValveCommand:
+    return pb.ValveCommand(
+        tractor=tractor,
+        seq=seq,
+        t_ns=c.t_ns,
+        command_v=c.command_v,
+        active=c.active,
+        holding=c.holding,
+        correcting=c.correcting,
+        depth_mm=_f(c.depth_mm),
+        set_depth_mm=c.set_depth_mm,
+        work_mode=c.work_mode,
+        band_lo_mm=c.band_lo_mm,
+        band_hi_mm=c.band_hi_mm,
+        feedforward_mm=_f(c.feedforward_mm),
+        input_t_ns=c.t_ns,
+    )
+
+
+def derived_to_msg(d: DerivedOut, tractor: str, seq: int) -> pb.DerivedState:
+    v = d.values
+    m = pb.DerivedState(
+        tractor=tractor,
+        seq=seq,
+        t_ns=d.t_ns,
+        fx_kn=_f(v["fx_kn"]),
+        fy_kn=_f(v["fy_kn"]),
+        dzf_kn=_f(v["dzf_kn"]),
+        dzr_kn=_f(v["dzr_kn"]),
+        pitch_deg=_f(v["pitch_deg"]),
+        sinkage_mm=_f(v["sinkage_mm"]),
+        aid_mm=_f(v["aid_corr_mm"]),
+        iid_mm=_f(v["iid_pred_mm"]),
+        depth_mm=_f(v["depth_mm"]),
+        slip_front=_f(v["slip_front"]),
+        slip_rear=_f(v["slip_rear"]),
+        dbp_kw=_f(v["dbp_kw"]),
+        pde=_f(v["pde"]),
+        fuel_l_h=_f(v["fuel_l_h"]),
+        work_rate_ha_h=_f(v["work_rate_ha_h"]),
+        fuel_l_ha=_f(v["fuel_l_ha"]),
+        speed_m_s=_f(v["speed_m_s"]),
+        alpha_deg=_f(v["alpha_deg"]),
+        work_mode=d.work_mode,
+        set_depth_mm=d.set_depth_mm,
+        enabled=d.enabled,
+        lowered=d.lowered,
+    )
+    m.active_faults.extend(d.active_faults)
+    m.advice.extend(d.advice)
+    return m
+
+
+def event_to_msg(e: EventOut, tractor: str, seq: int) -> pb.Event:
+    return pb.Event(
+        tractor=tractor,
+        seq=seq,
+        t_ns=e.t_ns,
+        kind=EVENT_KINDS[e.kind],
+        channel=e.channel,
+        flag_bits=e.flag_bits,
+        work_mode=e.work_mode,
+        set_depth_mm=_f(e.set_depth_mm),
+        enabled=e.enabled,
+        pass_id=e.pass_id,
+        text=e.text,
+    )
+
+
+def _f(x: float) -> float:
+    """NaN travels as NaN in a float field; keep it (readers check isfinite)."""
+    return float(x)
+
+
+# --- CAN ---------------------------------------------------------------------------
+
+
+def j1939_decoder(sources: frozenset[int] | None = None) -> J1939Decoder:
+    """A decoder for tlog's DBC (``schemas/can/j1939_tractor.dbc``); cantools is imported now."""
+    import cantools
+
+    return J1939Decoder(cantools.database.load_file(schemas.j1939_dbc_path()), sources)
+
+
+def frame_msg(t_ns: int, can_id: int, extended: bool, data: bytes, origin: str) -> pb.CanFrame:
+    """A raw CAN frame, its J1939 identifier split out when it is a 29-bit one."""
+    m = pb.CanFrame(t_ns=t_ns, can_id=can_id, extended=extended, data=bytes(data), origin=origin)
+    if extended:
+        j = parse_id(can_id)
+        m.priority, m.pgn, m.source_address, m.destination_address = j.priority, j.pgn, j.source, j.destination
+    return m
+
+
+def decoded_msg(d: Any) -> pb.J1939Message:
+    """A decoded J1939 parameter group (``processing.j1939``'s decode result)."""
+    m = pb.J1939Message(t_ns=d.t_ns, pgn=d.id.pgn, name=d.name, source_address=d.id.source, priority=d.id.priority)
+    for s in d.signals.values():
+        m.signals.add(name=s.name, value=s.value, raw=s.raw, unit=s.unit, flag_bits=s.flags)
+    return m
+
+
+def can_keys(tractor: str) -> tuple[str, str]:
+    """(raw frames key, decoded prefix) of a tractor's CAN traffic."""
+    return f"tlog/{tractor}/can/frames", f"tlog/{tractor}/can/"

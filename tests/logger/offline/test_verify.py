@@ -1,0 +1,123 @@
+"""`tlog verify`: a live recording verifies clean, a changed control law
+fails it, what-if moves the way it should; files it cannot verify."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import pytest
+from typer.testing import CliRunner
+
+from logger.cli import app
+from logger.offline.verify import VerifyError, verify
+
+runner = CliRunner()
+
+
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory, record_sim) -> Path:  # type: ignore[no-untyped-def]
+    """Twenty simulated seconds of `tlog record` in work-rate mode (its own live controller)."""
+    return record_sim(tmp_path_factory.mktemp("rec"), 20, "--mode", "work-rate")  # type: ignore[no-any-return]
+
+
+def test_own_recording_verifies_clean(recording: Path) -> None:
+    r = runner.invoke(app, ["verify", str(recording)])
+    assert r.exit_code == 0, r.output
+    assert "verified: all" in r.stdout
+    rep = verify(recording)
+    assert rep.ok and len(rep.run.commands) == len(rep.run.recorded_commands) == 2000
+    assert len(rep.run.derived) == len(rep.run.recorded_derived) == 1000
+
+
+def test_a_changed_control_law_fails_verification(recording: Path, monkeypatch, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    import processing.controller as controller
+
+    orig = controller.control_step
+
+    def changed(law, state, inp):  # type: ignore[no-untyped-def]
+        out, st = orig(law, state, inp)
+        return dataclasses.replace(out, command_v=out.command_v + 0.01), st  # "a code change": 10 mV more
+
+    monkeypatch.setattr(controller, "control_step", changed)
+    r = runner.invoke(app, ["verify", str(recording)])
+    assert r.exit_code == 1, r.output
+    assert "DIVERGES" in r.stdout and "control/valve.command_v" in r.stdout
+    monkeypatch.undo()
+    # a changed configuration does the same
+    text = runner.invoke(app, ["config", "show"]).stdout.replace(
+        "correction_fraction = 0.7", "correction_fraction = 0.5"
+    )
+    cfg = tmp_path / "other.toml"
+    cfg.write_text(text)
+    assert "correction_fraction = 0.5" in text
+    r = runner.invoke(app, ["verify", str(recording), "--config", str(cfg)])
+    assert r.exit_code == 1 and "DIVERGES" in r.stdout
+
+
+def _figures(out: str) -> dict[str, tuple[float, float]]:
+    """The "name  recorded | predicted" rows of the what-if table."""
+    rows = {}
+    for line in out.splitlines():
+        if line.startswith("    ") and "|" in line:
+            left, right = line.split("|")
+            *name, value = left.split()
+            rows[" ".join(name)] = (float(value), float(right))
+    return rows
+
+
+def test_what_if_moves_the_right_way(recording: Path) -> None:
+    tight = runner.invoke(app, ["verify", str(recording), "--set", "work_mode=depth"])
+    assert tight.exit_code == 0, tight.output
+    line = next(ln for ln in tight.stdout.splitlines() if "corrections" in ln)
+    rec, new = (int(x) for x in line.replace(",", "").split() if x.isdigit())
+    assert new > rec  # a tighter band: more corrections
+    assert "PREDICTED" in tight.stdout
+    shallow = runner.invoke(app, ["verify", str(recording), "--set", "set_depth_mm=300"])
+    assert shallow.exit_code == 0, shallow.output
+    f = _figures(shallow.stdout)
+    assert f["mean draught, kN"][1] < f["mean draught, kN"][0]  # shallower: less predicted draught
+    assert f["drawbar energy, kWh"][1] < f["drawbar energy, kWh"][0]
+    bad = runner.invoke(app, ["verify", str(recording), "--set", "work_mode=sideways"])
+    assert bad.exit_code == 2 and "work_mode" in bad.output
+    bad = runner.invoke(app, ["verify", str(recording), "--set", "nosuch=1"])
+    assert bad.exit_code == 2 and "no such control setting" in bad.output
+
+
+def test_files_it_cannot_verify(tmp_path: Path) -> None:
+    junk = tmp_path / "junk.mcap"
+    junk.write_text("nope")
+    r = runner.invoke(app, ["verify", str(junk)])
+    assert r.exit_code == 2 and "not an MCAP file" in r.output
+    from mcap.writer import Writer
+
+    other = tmp_path / "other.mcap"
+    with open(other, "wb") as fh:
+        w = Writer(fh)
+        w.start()
+        w.finish()
+    with pytest.raises(VerifyError, match="not a tlog recording"):
+        verify(other)
+
+
+def test_view_of_one_pass(recording: Path, tmp_path: Path) -> None:
+    """`tlog view --pass` keeps the pass's time range only (this recording's pass 1 starts 10 s in)."""
+    import subprocess
+    import sys
+
+    whole = runner.invoke(app, ["view", str(recording), "--out", str(tmp_path / "all.rrd")])
+    one = runner.invoke(app, ["view", str(recording), "--pass", "1", "--out", str(tmp_path / "p1.rrd")])
+    assert whole.exit_code == 0 and one.exit_code == 0, one.output
+
+    def samples(out: str) -> int:
+        return int(out.split(" samples")[0].split()[-1])
+
+    assert 0 < samples(one.stdout) < 0.7 * samples(whole.stdout)
+    v = subprocess.run(
+        [str(Path(sys.prefix) / "bin" / "rerun"), "rrd", "verify", str(tmp_path / "p1.rrd")],
+        capture_output=True,
+        text=True,
+    )
+    assert v.returncode == 0, v.stderr
+    bad = runner.invoke(app, ["view", str(recording), "--pass", "7", "--out", str(tmp_path / "p7.rrd")])
+    assert bad.exit_code == 2 and "no pass 7" in bad.output
