@@ -194,6 +194,12 @@ class McapWriter:
             return ch.cid
         sc = self._schemas.get(type_name)
         if sc is None:
+            if schema is None and self.schema_for is None:
+                # a writer that cannot embed a schema would make channels no reader decodes: say so
+                raise ValueError(
+                    f"{self.path}: no schema for {type_name!r}: give the writer schema_for "
+                    "(schemas.schema_for, or WriterOptions(schema_for=...)) or the channel its schema"
+                )
             found = schema if schema is not None else self.schema_for(type_name) if self.schema_for else None
             enc, data = found if found is not None else ("", b"")
             sc = Schema(id=len(self._schemas) + 1, data=data, encoding=enc, name=type_name)

@@ -31,7 +31,7 @@ def test_own_recording_verifies_clean(recording: Path) -> None:
 
 
 def test_a_changed_control_law_fails_verification(recording: Path, monkeypatch, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
-    import processing.controller as controller
+    import processing.controller.core as controller
 
     orig = controller.control_step
 

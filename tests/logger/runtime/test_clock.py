@@ -51,7 +51,12 @@ def test_a_step_of_the_system_clock_mid_recording(tmp_path: Path) -> None:
     clock = UtcClock(utc_ns=wall, monotonic_ns=time.monotonic_ns, anchor=(time.time_ns(), time.monotonic_ns()))
     s = zenoh.open(bus.zenoh_config(bus.BusConfig()))
     try:
-        sink = SplitMcapSink(tmp_path, "rec", WriterOptions(fsync=False), SplitPolicy(duration_ns=600 * 10**9))
+        sink = SplitMcapSink(
+            tmp_path,
+            "rec",
+            WriterOptions(fsync=False, schema_for=schemas.schema_for),
+            SplitPolicy(duration_ns=600 * 10**9),
+        )
         rec = Recorder("c", sink)
         sink.open(clock.now_ns())
         node = RecorderNode(s, rec, clock).start()
