@@ -1,4 +1,7 @@
-"""The recorder: everything under ``tlog/<tractor>/**`` into MCAP.
+"""The recorder: everything under ``tlog/<tractor>/**`` into MCAP. One module
+past 400 lines on purpose: the recorder's core and the Zenoh node that feeds it
+(its bounded FIFO, its drain thread, the clock-step watch) are one path a
+message takes, and their accounting must agree.
 
 Each message is checked against its key's schema; a payload that does not
 parse (or a key with no schema) is kept on the ``tlog/<t>/_rejected`` channel
