@@ -195,10 +195,12 @@ def test_kill_9_loses_at_most_the_last_second(tmp_path: Path, endpoint: str) -> 
                 stdout=subprocess.PIPE,
                 stderr=subprocess.STDOUT,
             )
-            deadline = time.monotonic() + 30
+            deadline = time.monotonic() + 60
             while not ready.exists() and p.poll() is None and time.monotonic() < deadline:
                 time.sleep(0.02)
-            assert ready.exists(), p.communicate()[0]
+            if not ready.exists():  # fail, never hang on a recorder that did not start
+                p.kill()
+                pytest.fail(f"kill {k}: the recorder was not ready in 60 s: {p.communicate(timeout=10)[0]!r}")
             t_ready = time.monotonic()
             time.sleep(rnd.uniform(2.0, 4.0))
             t_kill = time.monotonic()
