@@ -106,21 +106,21 @@ def _channels(rng: np.random.Generator, n: int) -> Channels[np.ndarray]:  # type
         return rng.normal(m, s, n)
 
     return Channels(
-        a(20, 3),
-        a(20, 3),
-        a(-30, 5),
-        a(2, 1),
-        a(2, 1),
-        a(13, 2),
-        a(930, 5),
-        a(715, 5),
-        a(400, 20),
-        a(1.6, 0.05),
-        a(1.6, 0.05),
-        a(1.6, 0.05),
-        a(1.6, 0.05),
-        a(1.39, 0.05),
-        a(30, 2),
+        llp_kn=a(20, 3),
+        rlp_kn=a(20, 3),
+        ftl_kn=a(-30, 5),
+        llr_kn=a(2, 1),
+        rlr_kn=a(2, 1),
+        alpha_deg=a(13, 2),
+        fah_mm=a(930, 5),
+        rah_mm=a(715, 5),
+        aid_mm=a(400, 20),
+        fos_rad_s=a(1.6, 0.05),
+        fns_rad_s=a(1.6, 0.05),
+        ros_rad_s=a(1.6, 0.05),
+        rns_rad_s=a(1.6, 0.05),
+        sog_m_s=a(1.39, 0.05),
+        fuel_l_h=a(30, 2),
     )
 
 
@@ -158,7 +158,7 @@ def test_chain_vectorised_equals_scalar(preset, seed: int, n: int) -> None:  # t
     p = ModelParams.from_config(preset)
     vec = evaluate(ch, p)
     for i in range(n):
-        one = Channels(*[float(getattr(ch, f.name)[i]) for f in dataclasses.fields(ch)])
+        one = Channels(**{f.name: float(getattr(ch, f.name)[i]) for f in dataclasses.fields(ch)})
         s = evaluate(one, p)
         for f in dataclasses.fields(s):
             sv, vv = getattr(s, f.name), getattr(vec, f.name)[i]
@@ -172,7 +172,7 @@ def test_chain_in_chunks_equals_one_pass(preset) -> None:  # type: ignore[no-unt
     ch = _channels(np.random.default_rng(3), 3 * pc._CHUNK + 17)
     p = ModelParams.from_config(preset)
     big = evaluate(ch, p)
-    part = evaluate(Channels(*[getattr(ch, f.name)[-17:] for f in dataclasses.fields(ch)]), p)
+    part = evaluate(Channels(**{f.name: getattr(ch, f.name)[-17:] for f in dataclasses.fields(ch)}), p)
     assert np.allclose(big.dzf_kn[-17:], part.dzf_kn)
     assert np.allclose(big.slip_rear[-17:], part.slip_rear, equal_nan=True)
 
