@@ -64,7 +64,8 @@ class Advice:
     def lines(self) -> list[str]:
         """Short sentences for the display."""
         out = [
-            f"{self.unused_power_kw:.0f} kW of wheel power unused (tractive efficiency {100 * self.tractive_efficiency:.0f} %); "
+            f"{self.unused_power_kw:.0f} kW of wheel power unused "
+            f"(tractive efficiency {100 * self.tractive_efficiency:.0f} %); "
             f"{self.draught_per_tine_kn:.1f} kN and {self.power_per_tine_kw:.1f} kW per tine"
         ]
         if self.tines_free_power > self.tines_now:

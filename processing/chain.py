@@ -122,8 +122,8 @@ class ModelParams:
             imp.depth_wheel_lever_mm,
             t.engine_power_kw,
             imp.width_m,
-            getattr(t, "weight_transfer", "free-body") == "free-body",
-            float(getattr(t, "rolling_radius_factor", 1.0 / 3.0)),
+            t.weight_transfer == "free-body",
+            t.rolling_radius_factor,
         )
 
 

@@ -217,9 +217,9 @@ def first_dial(config: Config, spec: SimSpec, mode: HitchMode, depth_mm: float) 
     if mode == "draught":
         # the lower-link pins carry about 1.75 times the draught (the top link pushes back)
         s = spec.soil
-        return 1.75 * s.draught_ref_kn * (depth_mm / s.ref_depth_mm) ** s.depth_exponent
+        return float(1.75 * s.draught_ref_kn * (depth_mm / s.ref_depth_mm) ** s.depth_exponent)
     # the tine rides shallower than the rigid geometry by its compliance under draught
-    return alpha_for_depth_deg(depth_mm + 25.0 * (depth_mm / 400.0) ** 2, config.fit)
+    return float(alpha_for_depth_deg(depth_mm + 25.0 * (depth_mm / 400.0) ** 2, config.fit))
 
 
 def _next(tried: list[tuple[float, float]], goal: float, mode: str, mm_per_deg: float) -> float:
@@ -330,7 +330,7 @@ def aggregate(rows: Sequence[dict[str, float | str]]) -> dict[str, Any]:
     """One hitch's rows over seeds: every figure's mean, and its spread (standard deviation)."""
     out: dict[str, Any] = {"hitch": rows[0]["hitch"]}
     spread: dict[str, float] = {}
-    for k, v in rows[0].items():
+    for k in rows[0]:
         if k == "hitch":
             continue
         vals = np.array([float(r[k]) for r in rows])

@@ -79,8 +79,8 @@ class ControlLaw:
             config.fit,
             c.correction_fraction,
             c.settle_s,
-            float(getattr(c, "lift_speed_mm_s", 31.0)),  # TODO(layout merge): configuration keys
-            float(getattr(c, "lower_speed_mm_s", 2.6)),
+            c.lift_speed_mm_s,
+            c.lower_speed_mm_s,
             c.feedforward,
         )
 

@@ -18,15 +18,17 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from concurrent.futures import Executor
 from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
 
 from processing.attitude import predicted_depth_mm
+from processing.compare import first_dial
 from processing.config import Config
 from processing.forces import resolve_forces, weight_transfer_kn
-from processing.kinematics import alpha_for_depth_deg, quasi_static_depth_mm
+from processing.kinematics import quasi_static_depth_mm
 from processing.simulator import DT_S, FieldSpec, HitchMode, SimSpec, TractorSim, Truth, with_hitch
 
 WINDOW_M = 24.0
@@ -153,10 +155,7 @@ def run_windows(config: Config, spec: SimSpec) -> dict[str, float]:
 
 def initial_dial(config: Config, mode: HitchMode, depth_mm: float, spec: SimSpec) -> float:
     """A first guess at the dial for a depth: an angle, or the pins' draught."""
-    if mode == "draught":
-        s = spec.soil
-        return 1.75 * s.draught_ref_kn * (depth_mm / s.ref_depth_mm) ** s.depth_exponent
-    return alpha_for_depth_deg(depth_mm + 0.75 * 36.0 * (depth_mm / 400.0) ** 2.8, config.fit)
+    return first_dial(config, spec, mode, depth_mm)
 
 
 def search_dial(
@@ -225,7 +224,8 @@ def simulate_treatment(
     extra = {
         "dial": dial, "windows": fig["windows"], "dzf_mean_kn": fig["dzf_mean"], "dzr_mean_kn": fig["dzr_mean"],
         "published_dzf_mean_kn": fig["pub_dzf_mean"], "published_dzr_mean_kn": fig["pub_dzr_mean"],
-        "fy_mean_kn": fig["fy_mean"], "sim_s": fig["search_sim_s"],
+        "fy_mean_kn": fig["fy_mean"], "sim_s": fig["search_sim_s"], "study_dzf_mean_kn": tr.study["dzf_mean_kn"],
+        "study_dzr_mean_kn": tr.study["dzr_mean_kn"],
     }  # fmt: skip
     return {
         "treatment": tr.number,
@@ -245,11 +245,26 @@ def validate(
     windows_per_pass: int = 6,
     passes: int = 2,
     progress: Callable[[str], None] | None = None,
+    executor: Executor | None = None,
 ) -> list[dict[str, Any]]:
-    """Every treatment, in Appendix C's order."""
-    out = []
-    for n in numbers:
+    """Every treatment asked for, in Appendix C's order; on ``executor`` where
+    one is given (the caller's processes), else one after another."""
+    if executor is None:
+        out = []
+        for n in numbers:
+            if progress:
+                progress(f"treatment {n}")
+            out.append(simulate_treatment(config, n, spec, windows_per_pass, passes))
+        return out
+    futs = [executor.submit(simulate_treatment, config, n, spec, windows_per_pass, passes) for n in numbers]
+    done = []
+    for n, f in zip(numbers, futs, strict=True):
+        done.append(f.result())
         if progress:
-            progress(f"treatment {n}")
-        out.append(simulate_treatment(config, n, spec, windows_per_pass, passes))
-    return out
+            progress(f"treatment {n} done")
+    return done
+
+
+def public_row(r: dict[str, Any]) -> dict[str, Any]:
+    """The row ``tlog sim validate --format json`` prints: exactly these keys."""
+    return {k: r[k] for k in ("treatment", "hitch", "nominal_depth_mm", "role", "sim")}

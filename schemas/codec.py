@@ -153,6 +153,8 @@ def derived_to_msg(d: DerivedOut, tractor: str, seq: int) -> pb.DerivedState:
         set_depth_mm=d.set_depth_mm,
         enabled=d.enabled,
         lowered=d.lowered,
+        engine_kw=_f(v.get("engine_kw", float("nan"))),
+        pde_engine=bool(v.get("pde_engine", 0.0)),
     )
     m.active_faults.extend(d.active_faults)
     m.advice.extend(d.advice)

@@ -16,7 +16,7 @@ import typer
 from logger.runtime.configfile import load_config_file
 from processing.config import WORK_MODES, Config, load_preset
 from processing.kinematics import alpha_for_depth_deg
-from processing.simulator import FAULT_KINDS, Fault, SoilSpec
+from processing.simulator import FAULT_KINDS, Fault, SimSpec
 from storage.mcap_io import WriterOptions
 from storage.recording import SplitPolicy
 
@@ -55,10 +55,12 @@ def with_control(cfg: Config, mode: str | None, set_depth: float | None) -> Conf
 
 
 def default_dial(cfg: Config, hitch: str, set_depth: float) -> float:
-    if hitch == "draught":
-        return 1.6 * SoilSpec().draught_400_kn * (set_depth / 400.0) ** 2
-    a = alpha_for_depth_deg(set_depth, cfg.fit)
-    return a if hitch == "tlog" else a - 2.0
+    """The tractor's dial for about a set depth (tlog: its own set point's angle)."""
+    if hitch == "tlog":
+        return float(alpha_for_depth_deg(set_depth, cfg.fit))
+    from processing.compare import first_dial
+
+    return first_dial(cfg, SimSpec(), hitch, set_depth)  # type: ignore[arg-type]
 
 
 _UNITS = {

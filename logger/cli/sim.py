@@ -4,8 +4,11 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 import signal
 import threading
+from concurrent.futures import ProcessPoolExecutor
+from contextlib import nullcontext
 from typing import Annotated, Optional
 
 import typer
@@ -13,6 +16,8 @@ from rich.console import Console
 from rich.table import Table
 
 from logger.cli.common import ConfigOption, default_dial, load_config, parse_fault, with_control
+from processing.compare import DEFAULT_FIELD
+from processing.config import WORK_MODES
 from processing.simulator import FieldSpec, HitchSpec, SimSpec
 
 app = typer.Typer(help="The simulated tractor: the live loop, and comparisons of hitch controls.", no_args_is_help=True)
@@ -91,48 +96,154 @@ def sim_run(
         raise typer.Exit(1)
 
 
+def _seeds(seed: int, seeds: str | None) -> list[int]:
+    if not seeds:
+        return [seed]
+    try:
+        out = [int(x) for x in seeds.split(",") if x.strip()]
+    except ValueError:
+        raise typer.BadParameter(f"--seeds {seeds!r}: use comma-separated whole numbers, e.g. 1,2,3") from None
+    if not out:
+        raise typer.BadParameter("--seeds: give at least one seed")
+    return out
+
+
+def _jobs(jobs: int | None, tasks: int) -> int:
+    return max(1, min(jobs if jobs is not None else (os.cpu_count() or 1), tasks))
+
+
 @app.command("compare")
 def sim_compare(
-    seed: Annotated[int, typer.Option(help="Simulation seed.")] = 1,
+    seed: Annotated[int, typer.Option(help="Simulation seed (one field).")] = 1,
+    seeds: Annotated[
+        Optional[str], typer.Option(help="Several seeds, comma-separated (1,2,3,4,5): each row's mean and spread.")
+    ] = None,
     set_depth: Annotated[float, typer.Option("--set-depth", help="Set depth, mm.")] = 400.0,
-    passes: Annotated[int, typer.Option(help="Passes in the field.")] = 12,
-    length: Annotated[float, typer.Option(help="Pass length, m.")] = 200.0,
+    passes: Annotated[int, typer.Option(help="Passes in each field.")] = DEFAULT_FIELD.passes,
+    length: Annotated[float, typer.Option(help="Pass length, m.")] = DEFAULT_FIELD.length_m,
+    equal_guarantee: Annotated[
+        bool,
+        typer.Option(
+            "--equal-guarantee",
+            help="Search every hitch's setting until 5 % of the distance is shallower than the guarantee depth.",
+        ),
+    ] = False,
+    guarantee_mm: Annotated[
+        Optional[float], typer.Option("--guarantee-mm", help="The guarantee depth D_min, mm (default: by --mode).")
+    ] = None,
+    mode: Annotated[
+        str, typer.Option(help="Work mode whose allowed shortfall sets D_min: depth (-20 mm), fuel (-20 %), work-rate.")
+    ] = "depth",
+    jobs: Annotated[Optional[int], typer.Option(help="Processes to run on (default: one per core).")] = None,
     config: ConfigOption = None,
     fmt: Annotated[str, typer.Option("--format", help="table or json")] = "table",
 ) -> None:
-    """The same field and seed under the tractor's position, draught and mixed
-    control and under tlog in each work mode."""
-    from processing.compare import METHOD, compare
+    """The same fields under the tractor's position, draught and mixed control
+    and under tlog in each work mode: each row's mean and spread over the seeds."""
+    from processing.compare import compare, guarantee_depth_mm, method_text
 
+    if mode not in WORK_MODES:
+        raise typer.BadParameter(f"--mode {mode!r}: use {', '.join(WORK_MODES)}")
+    if guarantee_mm is not None and not 0.0 < guarantee_mm < set_depth + 200.0:
+        raise typer.BadParameter(f"--guarantee-mm {guarantee_mm:g}: a depth between 0 and the set depth")
     cfg = load_config(config)
-    spec = SimSpec(seed=seed, field=FieldSpec(passes=passes, length_m=length))
+    seed_list = _seeds(seed, seeds)
+    spec = SimSpec(seed=seed_list[0], field=FieldSpec(passes=passes, length_m=length))
+    d_min = guarantee_mm if guarantee_mm is not None else guarantee_depth_mm(mode, set_depth)
     err = Console(stderr=True)
-    with err.status("simulating") as status:
-        rows = compare(cfg, spec, set_depth, progress=lambda m: status.update(m))
+    n_jobs = _jobs(jobs, 6 * len(seed_list))
+    with err.status("simulating") as status, ProcessPoolExecutor(n_jobs) if n_jobs > 1 else nullcontext() as ex:
+        rows = compare(
+            cfg, spec, set_depth, progress=lambda m: status.update(m), seeds=seed_list,
+            equal_guarantee=equal_guarantee, guarantee_mm=d_min, executor=ex,
+        )  # fmt: skip
+    method = method_text(equal_guarantee)
     if fmt == "json":
         typer.echo(json.dumps(rows))
-        err.print(METHOD)
+        err.print(method)
         return
-    table = Table(title=f"tlog sim compare: seed {seed}, {passes} x {length:g} m, set depth {set_depth:g} mm")
+    how = f"equal guarantee: 95 % of the distance at {d_min:g} mm or deeper" if equal_guarantee else "set depth"
+    table = Table(
+        title=f"tlog sim compare: seeds {','.join(map(str, seed_list))}, {passes} x {length:g} m, "
+        f"set depth {set_depth:g} mm, {how}"
+    )
     cols = [
-        ("hitch", "hitch"),
-        ("depth_mean_mm", "depth mm"),
-        ("depth_std_mm", "std mm"),
-        ("in_band_share", "in +-20 mm"),
-        ("depth_max_mm", "max mm"),
-        ("draught_mean_kn", "draught kN"),
-        ("draught_std_kn", "std kN"),
-        ("drawbar_energy_kwh_per_ha", "kWh/ha"),
-        ("fuel_l_per_ha", "L/ha"),
+        ("hitch", "hitch", ""),
+        ("dial", "setting", "{:.1f}"),
+        ("depth_mean_mm", "depth mm", "{:.1f}"),
+        ("depth_std_mm", "std mm", "{:.1f}"),
+        ("in_band_share", "in +-20 mm", "{:.3f}"),
+        ("share_below_guarantee", f"< {d_min:g} mm", "{:.3f}"),
+        ("draught_mean_kn", "draught kN", "{:.1f}"),
+        ("drawbar_energy_kwh_per_ha", "kWh/ha", "{:.1f}"),
+        ("fuel_l_per_ha", "L/ha", "{:.2f}"),
     ]
-    for _k, title in cols:
-        table.add_column(title, justify="left" if _k == "hitch" else "right", no_wrap=True)
+    for k, title, _f in cols:
+        table.add_column(title, justify="left" if k == "hitch" else "right", no_wrap=True)
     for r in rows:
-        table.add_row(
-            *[
-                str(r[k]) if k == "hitch" else f"{float(r[k]):.3f}" if k == "in_band_share" else f"{float(r[k]):.1f}"
-                for k, _t in cols
-            ]
-        )
-    Console(width=max(Console().width, 110)).print(table)
-    typer.echo(METHOD)
+        cells = []
+        for k, _t, f in cols:
+            if k == "hitch":
+                cells.append(str(r[k]))
+                continue
+            text = f.format(float(r[k]))
+            if len(seed_list) > 1:
+                text += " ± " + f.format(float(r["spread"][k]))
+            cells.append(text)
+        table.add_row(*cells)
+    Console(width=max(Console().width, 140)).print(table)
+    typer.echo(method)
+    typer.echo("setting: the dial (deg; kN of pin draught for draught control), tlog's set depth (mm)")
+
+
+@app.command("validate")
+def sim_validate(
+    treatment: Annotated[
+        Optional[list[int]], typer.Option(help="Treatment 1-6 of Appendix C (repeatable; default all).")
+    ] = None,
+    windows: Annotated[int, typer.Option(help="24 m windows per pass.")] = 6,
+    passes: Annotated[int, typer.Option(help="Passes per treatment.")] = 2,
+    seed: Annotated[int, typer.Option(help="Simulation seed.")] = 1,
+    jobs: Annotated[Optional[int], typer.Option(help="Processes to run on (default: one per core).")] = None,
+    config: ConfigOption = None,
+    fmt: Annotated[str, typer.Option("--format", help="table or json")] = "table",
+) -> None:
+    """The simulator against the study's six treatments (Appendix C), on 24 m
+    windows at the depths the study worked: fitted on 1, 2, 4 and 6, validated
+    on 3 and 5."""
+    from processing.simvalidate import TREATMENTS, public_row, validate
+
+    numbers = tuple(treatment or [t.number for t in TREATMENTS])
+    bad = [n for n in numbers if n not in {t.number for t in TREATMENTS}]
+    if bad:
+        raise typer.BadParameter(f"--treatment {bad[0]}: Appendix C numbers its treatments 1-6")
+    if windows < 1 or passes < 1:
+        raise typer.BadParameter("--windows and --passes: at least 1")
+    cfg = load_config(config)
+    n_jobs = _jobs(jobs, len(numbers))
+    err = Console(stderr=True)
+    with err.status("simulating") as status, ProcessPoolExecutor(n_jobs) if n_jobs > 1 else nullcontext() as ex:
+        rows = validate(cfg, SimSpec(seed=seed), numbers, windows, passes, lambda m: status.update(m), ex)
+    if fmt == "json":
+        typer.echo(json.dumps([public_row(r) for r in rows]))
+        return
+    table = Table(
+        title=f"tlog sim validate: Appendix C, {passes} x {windows} windows of 24 m per treatment, sim / study"
+    )
+    heads = [("treatment", "#"), ("hitch", "control"), ("nominal_depth_mm", "depth"), ("role", "role")]
+    figs = [("fx_mean_kn", "Fx kN"), ("fx_std_kn", "Fx std"), ("aid_mean_mm", "AID mm"), ("aid_std_mm", "AID std"),
+            ("iid_mean_mm", "IID mm"), ("iid_std_mm", "IID std")]  # fmt: skip
+    for _k, title in heads + figs:
+        table.add_column(title, justify="right", no_wrap=True)
+    for r in rows:
+        cells = [str(r["treatment"]), r["hitch"], f"{r['nominal_depth_mm']:g}", r["role"]]
+        for k, _t in figs:
+            sim, study = float(r["sim"][k]), float(r["study"][k])
+            cells.append(f"{sim:.1f} / {study:.1f} ({100 * (sim / study - 1):+.0f} %)")
+        table.add_row(*cells)
+    Console(width=max(Console().width, 150)).print(table)
+    typer.echo("Weight transfer at the same windows, dZF kN (sim free body / tlog's published Eq 3.12 / study):")
+    for r in rows:
+        e = r["extra"]
+        typer.echo(f"  treatment {r['treatment']}: {e['dzf_mean_kn']:.1f} / {e['published_dzf_mean_kn']:.1f} / "
+                   f"{e['study_dzf_mean_kn']:.1f}")  # fmt: skip

@@ -90,5 +90,5 @@ def _what_if(file: Path, settings: dict[str, str], what_if) -> None:  # type: ig
     typer.echo(f"    mean draught, kN               {rec.draught_mean_kn:8.2f} | {pred.draught_mean_kn:8.2f}")
     typer.echo(f"    drawbar energy, kWh            {rec.drawbar_energy_kwh:8.3f} | {pred.drawbar_energy_kwh:8.3f}")
     typer.echo("  The commands are the controller's own on the recorded sensor data. The PREDICTED figures are")
-    typer.echo("  models, not measurements: the recorded depth moved by the change of the band's middle, the")
+    typer.echo("  models, not measurements: the recorded depth moved by the change of the set depth, the")
     typer.echo("  draught scaled by the square law of depth, the energy its sum over the recorded distance.")

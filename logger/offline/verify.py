@@ -21,7 +21,7 @@ from typing import Any
 
 import schemas
 from processing.config import Config, ConfigError, as_plain, config_from_plain
-from processing.control import band_mm
+from processing.control import band_mm, band_target_mm
 from processing.controller import ControllerCore
 from processing.errors import TlogError
 from schemas import pb
@@ -284,8 +284,8 @@ def pass_figures(
 
 
 def middle(mode: str, set_depth_mm: float) -> float:
-    lo, hi = band_mm(mode, set_depth_mm)
-    return (lo + hi) / 2
+    """Where the law aims the depth: the set depth (it corrects toward it from outside the band)."""
+    return band_target_mm(mode, set_depth_mm)
 
 
 def what_if(path: str | os.PathLike[str], settings: dict[str, str]) -> tuple[Run, Run, Figures, Figures]:

@@ -138,7 +138,9 @@ def render(recorder: Recorder, health: Health, title: str) -> Group:
             _f(d.speed_m_s * 3.6, "{:.1f}", "km/h"),
         )
         ctl.add_row("draught", _f(d.fx_kn, "{:.1f}", "kN"), "drawbar power", _f(d.dbp_kw, "{:.1f}", "kW"))
-        ctl.add_row("PDE", _f(d.pde, "{:.2f}"), "work rate", _f(d.work_rate_ha_h, "{:.2f}", "ha/h"))
+        # PDE over the engine's own power where EEC1 gives it, else over the configured engine point
+        pde_label = "PDE (engine)" if d.pde_engine else "PDE (fixed pt)"
+        ctl.add_row(pde_label, _f(d.pde, "{:.2f}"), "work rate", _f(d.work_rate_ha_h, "{:.2f}", "ha/h"))
         ctl.add_row("fuel", _f(d.fuel_l_h, "{:.1f}", "L/h"), "fuel per ha", _f(d.fuel_l_ha, "{:.1f}", "L/ha"))
         ctl.add_row(
             "implement",

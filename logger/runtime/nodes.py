@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import math
 import threading
 import time
 from collections import Counter
@@ -162,6 +163,7 @@ class ControllerNode:
         # several threads: the order of two chains' blocks was then a race.)
         self._chain_of = {bus.chain_key(tractor, c): c for c in schemas.CHAIN_TYPES}
         self._request_key = bus.request_key(tractor)
+        self._engine_key = f"tlog/{tractor}/can/EEC1"  # the CAN source's decoded J1939 group
         self._sub = session.declare_subscriber(
             bus.all_keys(tractor), zenoh.handlers.Callback(self._on_sample, indirect=False)
         )
@@ -174,8 +176,22 @@ class ControllerNode:
                 self.handle(chain, sample.payload.to_bytes(), key)
             elif key == self._request_key:
                 self._on_request(sample)
+            elif key == self._engine_key:
+                self.engine(sample.payload.to_bytes(), key)
         except Exception:  # never lose the controller to one bad sample
             log.exception("controller: sample on %s", key)
+
+    def engine(self, payload: bytes, key: str = "") -> Outputs:
+        """J1939 EEC1 (engine speed, actual percent torque) into the core: PDE
+        from the engine's own power. A flagged signal is not used."""
+        try:
+            m = schemas.decode(pb.J1939Message, payload)
+        except schemas.DecodeError as exc:
+            return self._reject(key or self._engine_key, str(exc))
+        sig = {s.name: s.value if not s.flag_bits else math.nan for s in m.signals}
+        with self._lock:
+            self.core.engine(sig.get("EngSpeed", math.nan), sig.get("ActualEngPercentTorque", math.nan))
+        return Outputs()
 
     def handle(self, chain: str, payload: bytes, key: str = "") -> Outputs:
         """Decode and feed one chain payload; publish what it produced."""

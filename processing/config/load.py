@@ -374,6 +374,14 @@ def _cross_checks(parts: dict[str, Any], errors: list[str]) -> None:
                 errors.append(f"{key}: not monotonic over alpha {lo:g} to {hi:g} deg")
     if imp.tines > imp.max_tines:
         errors.append(f"implement.tines: {imp.tines} is more than max_tines {imp.max_tines}")
+    if imp.tine_options:
+        bad = [t for t in imp.tine_options if t != int(t) or not 1 <= t <= imp.max_tines]
+        if bad:
+            errors.append(
+                f"implement.tine_options: {bad} are not whole tine counts from 1 to max_tines {imp.max_tines}"
+            )
+        elif imp.tines not in imp.tine_counts:
+            errors.append(f"implement.tines: {imp.tines} is not one of tine_options {list(imp.tine_counts)}")
     ctl: ControlConfig = parts["control"]
     if ctl.smoothing_step_ms > ctl.smoothing_window_ms:
         errors.append("control.smoothing_step_ms: must not exceed smoothing_window_ms")

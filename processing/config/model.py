@@ -16,7 +16,7 @@ from processing.calibration import (
     Calibration,
 )
 from processing.errors import TlogError
-from processing.forces import TractorGeometry
+from processing.forces import TractorGeometry, WeightTransfer
 from processing.kinematics import LinkageFit
 
 WorkMode = Literal["work-rate", "fuel", "depth"]
@@ -93,6 +93,12 @@ class TractorConfig:
     wheel_power_share: float = num(0.3, 1.0, "")
     front_drive_share: float = num(0.0, 1.0, "")
     lift_rod_lean_deg: float = num(0, 20, "deg")
+    #: weight transfer by the moments of every link force about the rear contact, or the study's Eq 3.12
+    weight_transfer: WeightTransfer = "free-body"
+    #: a loaded tyre's rolling radius changes by this fraction of its extra deflection (radial: about 1/3)
+    rolling_radius_factor: float = num(0.0, 1.0, "", default=1.0 / 3.0)
+    #: rolling resistance of the tractor and its vertical load, per kN of weight (advice)
+    motion_resistance: float = num(0.0, 0.3, "", default=0.05)
 
     @property
     def geometry(self) -> TractorGeometry:
@@ -104,6 +110,11 @@ class TractorConfig:
     def wheel_power_kw(self) -> float:
         """Power that reaches the wheels (kW)."""
         return self.engine_power_kw * self.wheel_power_share
+
+    @property
+    def weight_kn(self) -> float:
+        """The tractor's static weight on its axles (kN)."""
+        return self.front_static_load_kn + self.rear_static_load_kn
 
 
 @dataclass(frozen=True)
@@ -139,6 +150,18 @@ class ImplementConfig:
     ball_b_mm: float = num(-10000, 10000, "mm")
     depth_wheel_lever_mm: float = num(-3000, 3000, "mm")
     mast_height_mm: float = num(200, 1500, "mm")
+    #: the tine counts the frame takes (more tines change the spacing, not the width); empty: 1 to max_tines
+    tine_options: tuple[float, ...] = ()
+    #: the implement's maximum working speed (advice never goes beyond it)
+    max_speed_km_h: float = num(1.0, 40.0, "km/h", default=8.0)
+    #: ASABE D497 speed term A + C S^2 (S km/h) of the implement's draught (narrow-point sub-soiler)
+    draught_speed_a: float = num(0.0, 10000.0, "", default=226.0)
+    draught_speed_c: float = num(0.0, 1000.0, "", default=1.8)
+
+    @property
+    def tine_counts(self) -> tuple[int, ...]:
+        """The tine counts the frame takes."""
+        return tuple(int(t) for t in self.tine_options) or tuple(range(1, self.max_tines + 1))
 
 
 @dataclass(frozen=True)
@@ -196,7 +219,9 @@ class ControlConfig:
     smoothing_step_ms: float = num(1, 1000, "ms", default=10.0)
     correction_fraction: float = num(0.05, 1.0, "", default=0.7)
     settle_s: float = num(0.0, 10.0, "s", default=0.6)
-    linkage_speed_mm_s: float = num(1.0, 1000.0, "mm/s", default=31.0)
+    #: the implement's speed when the linkage lifts and when it lowers, for the law's wait (Appendix E)
+    lift_speed_mm_s: float = num(0.1, 1000.0, "mm/s", default=31.0)
+    lower_speed_mm_s: float = num(0.1, 1000.0, "mm/s", default=2.6)
     feedforward: bool = True
     feedforward_window_ms: float = num(1, 10000, "ms", default=1000.0)
     derived_rate_hz: float = num(1, 1000, "Hz", default=50.0)

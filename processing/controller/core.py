@@ -39,7 +39,7 @@ from typing import Any
 
 import numpy as np
 
-from processing.advice import advise
+from processing.advice import AdviceParams, advise
 from processing.blocks import ChainBlock
 from processing.chain import Channels, Derived, ModelParams, depth_inputs, evaluate
 from processing.config import CHANNELS, WORK_MODES, Config
@@ -59,7 +59,13 @@ from processing.controller.outputs import (
 )
 from processing.smoothing import samples_for_ms
 from processing.stats import RunningStats
+from processing.traction import eec1_engine_power_kw
 from processing.validity import MISSING, flag_names
+
+#: an EEC1 engine figure counts for PDE this long (control time) after it came
+ENGINE_FRESH_NS = 1_000_000_000
+#: a lift is judged by how fast the smoothed predicted depth falls over this long
+LIFT_BASE_NS = 250_000_000
 
 _DISPLAY_FIELDS = (
     "fx_kn", "fy_kn", "dzf_kn", "dzr_kn", "pitch_deg", "sinkage_mm", "aid_corr_mm", "iid_pred_mm",
@@ -97,6 +103,7 @@ class ControllerCore:
         # windows are whole control steps (the published law: a value every 10 ms)
         self._win_d = _Window(round(self.window / self.step))
         self._win_p = _Window(round(self.window / self.step))
+        self._win_q = _Window(round(self.window / self.step))  # IID(alpha) alone: the linkage's own movement
         self._win_f = _Window(round(self.ff_window / self.step))
         #: the law acts again only from this sample time: the latest law fault's clearing plus the longest window
         self._law_ready_ns = 0
@@ -121,7 +128,12 @@ class ControllerCore:
         ]
         self._last_pred = math.nan
         self._last_pred_t = 0
+        self._pred_hist: deque[tuple[int, float]] = deque()
         self._blk_alpha = np.zeros(0)
+        #: the engine's power from J1939 EEC1 (kW) and the control time it came at
+        self._engine_kw = math.nan
+        self._engine_seen_ns: int | None = None
+        self._last_step_ns = 0
 
     # settings --------------------------------------------------------------
 
@@ -163,6 +175,15 @@ class ControllerCore:
         )
 
     # blocks ----------------------------------------------------------------
+
+    def engine(self, speed_rpm: float, actual_torque_pct: float) -> None:
+        """The engine's speed (rpm) and actual percent torque (of the reference
+        torque, ``tractor.engine_torque_nm``) from J1939 EEC1: PDE is then taken
+        from the power the engine delivers, for ``ENGINE_FRESH_NS`` of control time."""
+        ok = math.isfinite(speed_rpm) and math.isfinite(actual_torque_pct) and speed_rpm > 0.0
+        tr = self.config.tractor
+        self._engine_kw = eec1_engine_power_kw(speed_rpm, actual_torque_pct, tr.engine_torque_nm) if ok else math.nan
+        self._engine_seen_ns = self._last_step_ns
 
     def feed(self, block: ChainBlock) -> Outputs:
         """Take one block; control steps run on potentiometer blocks."""
@@ -310,13 +331,17 @@ class ControllerCore:
         self._n_seen += n
         d_s = self._win_d.push(depth, emits)
         p_s = self._win_p.push(iid_pred, emits)
+        q_s = self._win_q.push(iid, emits)
         f_s = self._win_f.push(ff, emits)
         for i, e in enumerate(emits.tolist()):
-            self._step(int(t[e]), d_s[i], f_s[i], p_s[i], e, out)
+            self._step(int(t[e]), d_s[i], f_s[i], p_s[i], e, out, q_s[i])
 
-    def _step(self, t_ns: int, depth_s: float, ff_s: float, pred_s: float, e: int, out: Outputs) -> None:
+    def _step(
+        self, t_ns: int, depth_s: float, ff_s: float, pred_s: float, e: int, out: Outputs, iid_s: float = math.nan
+    ) -> None:
         self._steps += 1
-        self._update_lowered(t_ns, pred_s, out)
+        self._last_step_ns = t_ns
+        self._update_lowered(t_ns, pred_s, out, iid_s)
         self._clear_due(out, t_ns)
         # a window still holding samples from before a law fault cleared is not yet a measurement
         fault = self.law_fault(t_ns) or t_ns < self._law_ready_ns
@@ -394,8 +419,15 @@ class ControllerCore:
         means["speed_m_s"] = _mean(self._blk_sog[lo : e + 1])
         wr = means["work_rate_ha_h"]
         means["fuel_l_ha"] = means["fuel_l_h"] / wr if wr and wr > 1e-6 else math.nan
+        # PDE from the engine's own power where EEC1 tells it; else the fixed engine point (the chain's)
+        fresh = self._engine_seen_ns is not None and t_ns - self._engine_seen_ns <= ENGINE_FRESH_NS
+        eng = self._engine_kw if fresh else math.nan
+        means["engine_kw"] = eng
+        means["pde_engine"] = 1.0 if math.isfinite(eng) and eng > 1.0 else 0.0
+        if means["pde_engine"]:
+            means["pde"] = means["dbp_kw"] / eng
         if self.lowered:
-            for k in ("dbp_kw", "fx_kn", "speed_m_s"):
+            for k in ("dbp_kw", "fx_kn", "fy_kn", "speed_m_s", "slip_rear"):
                 if math.isfinite(means[k]):
                     self._pass_stats.setdefault(k, RunningStats()).update(means[k])
         return DerivedOut(
@@ -414,29 +446,43 @@ class ControllerCore:
         if not self.lowered or "dbp_kw" not in s or s["dbp_kw"].count < 50:
             return []
         imp, tr = self.config.implement, self.config.tractor
-        a = advise(
-            s["dbp_kw"].mean,
-            s["fx_kn"].mean,
-            s["speed_m_s"].mean if "speed_m_s" in s else math.nan,
-            tr.wheel_power_kw,
-            imp.width_m,
-            imp.tines,
-            imp.max_tines,
-        )
-        return a.lines()
 
-    def _update_lowered(self, t_ns: int, pred_s: float, out: Outputs) -> None:
+        def mean(k: str) -> float:
+            return s[k].mean if k in s else math.nan
+
+        fy = mean("fy_kn")
+        params = AdviceParams(
+            wheel_power_kw=tr.wheel_power_kw,
+            width_m=imp.width_m,
+            tines=imp.tines,
+            tine_options=imp.tine_counts,
+            max_speed_km_h=imp.max_speed_km_h,
+            speed_a=imp.draught_speed_a,
+            speed_c=imp.draught_speed_c,
+            motion_resistance_kn=tr.motion_resistance * (tr.weight_kn + (fy if math.isfinite(fy) else 0.0)),
+        )
+        return advise(mean("dbp_kw"), mean("fx_kn"), mean("speed_m_s"), mean("slip_rear"), params).lines()
+
+    def _update_lowered(self, t_ns: int, pred_s: float, out: Outputs, iid_s: float = math.nan) -> None:
         """In work: the predicted depth at half the set depth or more for a
-        second. Out of work at once when it falls below half, or falls faster
-        than a correction ever moves the implement (the operator is lifting):
-        the law must not correct a lift as if the soil had pushed the tine up."""
+        second. Out of work at once when it falls below half, or when the
+        linkage lifts the implement faster than a correction ever moves it (the
+        operator is lifting): the law must not correct a lift as if the soil had
+        pushed the tine up. The lift is judged on IID(alpha) alone over
+        LIFT_BASE_NS: the predicted depth carries the axle-height sensors'
+        bounce (the study's IID spread is twice the depth wheel's), which over a
+        smoothing step can look like a lift."""
         sd = self.set_depth_mm
         if not math.isfinite(pred_s):
             return
-        dt = (t_ns - self._last_pred_t) / 1e9 if self._last_pred_t else 0.0
-        rate = (pred_s - self._last_pred) / dt if dt > 0 else 0.0
+        q = iid_s if math.isfinite(iid_s) else pred_s
+        hist = self._pred_hist
+        hist.append((t_ns, q))
+        while len(hist) > 2 and t_ns - hist[1][0] >= LIFT_BASE_NS:
+            hist.popleft()
+        t0, q0 = hist[0]
+        rate = (q - q0) / ((t_ns - t0) / 1e9) if t_ns > t0 else 0.0
         self._last_pred, self._last_pred_t = pred_s, t_ns
-        # over one smoothing step the rate is noisy: judge it over the step against a generous limit
         lifting = rate < -LIFT_RATE_MM_S
         if not self.lowered:
             if pred_s >= 0.5 * sd and not lifting:

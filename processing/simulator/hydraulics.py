@@ -143,7 +143,6 @@ class Hitch:
                 step = g * e
                 cap = lift if lk else up
                 a += step if step > -cap else -cap
-                dropping = False
             out[k] = a
         del events[:ptr]
         self._valve_target = vt
@@ -218,7 +217,7 @@ def ar1(e: FloatArray, y_prev: float, a: float) -> FloatArray:
             y_prev = float(out[min(lo + 256, n) - 1])
         return out
     p = a ** np.arange(1, n + 1)
-    return p * (y_prev + np.cumsum(e / p))  # type: ignore[no-any-return]
+    return p * (y_prev + np.cumsum(e / p))
 
 
 def lowpass(u: FloatArray, y_prev: float, tau_s: float) -> FloatArray:

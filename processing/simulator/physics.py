@@ -42,7 +42,7 @@ def draught_kn(
     d = np.maximum(depth_mm, 0.0)
     law = soil.draught_ref_kn * k_soil * (d / soil.ref_depth_mm) ** soil.depth_exponent * speed * (1.0 + fast)
     grow = np.clip(d / soil.chatter_depth_mm, 0.0, 1.0)
-    return law + chatter_kn * grow  # type: ignore[no-any-return]
+    return law + chatter_kn * grow
 
 
 @dataclass(frozen=True)
@@ -50,7 +50,7 @@ class Geometry:
     """Where the forces act, from the configuration (mm, behind/above the rear contact)."""
 
     h: tuple[float, float, float]
-    l: tuple[float, float, float]
+    ls: tuple[float, float, float]  #: the l_i, behind the rear contact
     wheelbase_mm: float
     tip_behind_mm: float  #: the tine tip behind the rear contact
     lever_mm: float  #: the depth wheel ahead of the tip
@@ -112,14 +112,14 @@ def link_tensions_kn(loads: Loads, alpha_deg: FloatArray, g: Geometry) -> tuple[
     a = np.radians(alpha_deg)
     ab = np.radians(alpha_deg + beta)
     cols = []
-    for ang, h, ll in ((th, g.h[0], g.l[0]), (a, g.h[1], g.l[1]), (ab, g.h[2], g.l[2])):
+    for ang, h, ll in ((th, g.h[0], g.ls[0]), (a, g.h[1], g.ls[1]), (ab, g.h[2], g.ls[2])):
         c, s = np.cos(ang), np.sin(ang)
         cols.append((c, s, h * c + ll * s))
     rhs = (loads.fx_kn, loads.fy_kn, loads.moment_kn_mm)
 
     def det(m: list[tuple[FloatArray, FloatArray, FloatArray]]) -> FloatArray:
         (a1, a2, a3), (b1, b2, b3), (c1, c2, c3) = m
-        return a1 * (b2 * c3 - b3 * c2) - b1 * (a2 * c3 - a3 * c2) + c1 * (a2 * b3 - a3 * b2)  # type: ignore[no-any-return]
+        return a1 * (b2 * c3 - b3 * c2) - b1 * (a2 * c3 - a3 * c2) + c1 * (a2 * b3 - a3 * b2)
 
     d0 = det(cols)
     out = []
@@ -137,7 +137,7 @@ def rolling_radius_mm(static_mm: float, deflection_mm: FloatArray, factor: float
 
 def rear_slip(pull_kn: FloatArray, weight_kn: FloatArray) -> FloatArray:
     """Rear-wheel slip from the gross pull-to-weight ratio (the simulated soil's traction)."""
-    return 0.02 + 0.28 * pull_kn / weight_kn  # type: ignore[no-any-return]
+    return 0.02 + 0.28 * pull_kn / weight_kn
 
 
 def sfc_l_kwh(x: FloatArray, e: EngineSpec) -> FloatArray:
@@ -146,14 +146,14 @@ def sfc_l_kwh(x: FloatArray, e: EngineSpec) -> FloatArray:
     (0.22 + 0.096 / X) [1 - (N - 1)(0.45 X - 0.877)], N = work / rated speed."""
     x = np.clip(x, 0.03, 1.0)
     n = e.work_rpm / e.rated_rpm
-    return (0.22 + 0.096 / x) * (1.0 - (n - 1.0) * (0.45 * x - 0.877))  # type: ignore[no-any-return]
+    return (0.22 + 0.096 / x) * (1.0 - (n - 1.0) * (0.45 * x - 0.877))
 
 
 def engine_power_kw(gross_pull_kn: FloatArray, wheel_speed_m_s: float, e: EngineSpec) -> FloatArray:
     """Engine power (kW): the wheels' power through the driveline, plus auxiliaries."""
-    return np.maximum(gross_pull_kn, 0.0) * wheel_speed_m_s / e.driveline_efficiency + e.auxiliary_kw  # type: ignore[no-any-return]
+    return np.maximum(gross_pull_kn, 0.0) * wheel_speed_m_s / e.driveline_efficiency + e.auxiliary_kw
 
 
 def fuel_l_h(engine_kw: FloatArray, e: EngineSpec) -> FloatArray:
     """Fuel rate (L/h) of the engine at that power."""
-    return sfc_l_kwh(engine_kw / e.rated_kw, e) * engine_kw  # type: ignore[no-any-return]
+    return sfc_l_kwh(engine_kw / e.rated_kw, e) * engine_kw

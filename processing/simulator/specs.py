@@ -99,7 +99,7 @@ class SurfaceSpec:
     bounce_mm: float = 1.2
     #: power hop: the tyres' bounce grows with the pull (mm std per kN of draught)
     hop_mm_kn: float = 0.56  # fitted on treatment 4's IID spread
-    bounce_tau_s: float = 0.05
+    bounce_tau_s: float = 0.1
     depth_wheel_rough_mm: float = 4.0
     #: the axle-height swing arms ride on clods: their own roughness, mm std
     swing_arm_rough_mm: float = 3.0
@@ -135,7 +135,7 @@ class HydraulicsSpec:
     gain_per_s: float = 1.55
     lift_rate_mm_s: float = 31.0
     lower_rate_mm_s: float = 2.6
-    drop_rate_mm_s: float = 120.0
+    drop_rate_mm_s: float = 200.0
     raise_rate_mm_s: float = 200.0
     raised_alpha_deg: float = -20.0
 

@@ -18,6 +18,7 @@ lag that grows with depth, and the axle-height swing arms ride on clods.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -78,6 +79,17 @@ class Truth:
     valve_active: np.ndarray
 
 
+@functools.cache
+def _band_gain(tau_s: float) -> float:
+    """Standard deviation of :meth:`_Noise.bounce`'s filter chain for unit white noise."""
+    z = _Noise(np.random.default_rng(0))
+    y = np.concatenate([z.bounce("x", _UNIT, tau_s, 250) for _ in range(400)])
+    return float(y[20_000:].std())
+
+
+_UNIT = -1.0  # marks the calibration run of _band_gain
+
+
 class _Noise:
     """The AR(1) processes of the run, each with its state."""
 
@@ -88,6 +100,20 @@ class _Noise:
     def ar(self, name: str, std: float, tau_s: float, n: int) -> FloatArray:
         a = math.exp(-DT_S / tau_s)
         y = ar1(self.rng.normal(0.0, std * math.sqrt(1.0 - a * a), n), self.state.get(name, 0.0), a)
+        self.state[name] = float(y[-1])
+        return y
+
+    def bounce(self, name: str, std: float, tau_s: float, n: int) -> FloatArray:
+        """A band-limited oscillation (a tyre's bounce, power hop): white noise
+        through the difference of a lag of ``tau_s`` and one four times longer
+        (no drift), then a second lag of ``tau_s``; about ``std`` mm. The noise
+        is scaled before the lags, so a changing ``std`` changes it smoothly."""
+        scale = 1.0 if std == _UNIT else std / _band_gain(tau_s)
+        e = self.rng.normal(0.0, scale, n)
+        fast = lowpass(e, self.state.get(name + ".f", 0.0), tau_s)
+        slow = lowpass(e, self.state.get(name + ".s", 0.0), 4.0 * tau_s)
+        self.state[name + ".f"], self.state[name + ".s"] = float(fast[-1]), float(slow[-1])
+        y = lowpass(fast - slow, self.state.get(name, 0.0), tau_s)
         self.state[name] = float(y[-1])
         return y
 
@@ -181,7 +207,7 @@ class TractorSim:
         slip_prev = float(self._slip_from(self._fx_prev, self._fy_prev))
         v_t = v_target / (1.0 - slip_prev)
         v_g_scalar = v_target
-        dist = self.dist_m + v_g_scalar * DT_S * np.arange(1, n + 1)
+        dist = self.dist_m + v_g_scalar * DT_S * np.arange(1, n + 1, dtype=np.float64)
         x, y, hd, pidx, along = self.route.at(dist)
         lowered = pidx >= 0
         for pi_, at_m, length in f.obstacles:
@@ -199,8 +225,8 @@ class TractorSim:
         chatter = nz.ar("chatter", soil.chatter_kn, soil.chatter_tau_s, n)
         side = nz.ar("side", 0.03, 1.0, n)
         bounce = surf.bounce_mm + surf.hop_mm_kn * max(self._fx_slow, 0.0)
-        bf = nz.smooth("bounce_f", bounce, surf.bounce_tau_s, n)
-        br = nz.smooth("bounce_r", bounce, surf.bounce_tau_s, n)
+        bf = nz.bounce("bounce_f", bounce, surf.bounce_tau_s, n)
+        br = nz.bounce("bounce_r", bounce, surf.bounce_tau_s, n)
         rough = nz.ar("wheel", surf.depth_wheel_rough_mm, 0.1, n)
         arm_f = nz.smooth("arm_f", surf.swing_arm_rough_mm, surf.swing_arm_tau_s, n)
         arm_r = nz.smooth("arm_r", surf.swing_arm_rough_mm, surf.swing_arm_tau_s, n)

@@ -41,4 +41,7 @@ def test_predicted_depth(preset) -> None:  # type: ignore[no-untyped-def]
 
 def test_tyres() -> None:
     assert tyres.tyre_deflection_mm(13.0, 650.0) == pytest.approx(10.0)
-    assert tyres.dynamic_radius_mm(890.0, -10.0, 500.0) == pytest.approx(900.0)
+    # 10 kN off an axle of two 500 N/mm tyres: 10 mm less deflection each, the rolling radius a third of it
+    assert tyres.dynamic_radius_mm(890.0, -10.0, 500.0) == pytest.approx(890.0 + 10.0 / 3.0)
+    assert tyres.dynamic_radius_mm(890.0, 13.0, 650.0, factor=0.3) == pytest.approx(887.0)
+    assert tyres.dynamic_radius_mm(890.0, 13.0, 650.0, factor=1.0) == pytest.approx(880.0)  # the static radius

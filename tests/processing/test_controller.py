@@ -12,29 +12,52 @@ from hypothesis import strategies as st
 from processing.closedloop import fast_config, run
 from processing.controller import ControllerCore
 from processing.kinematics import alpha_for_depth_deg
-from processing.simulator import Fault, FieldSpec, HitchSpec, SimSpec
+from processing.simulator import Fault, FieldSpec, HitchSpec, SimSpec, SurfaceSpec
 
 
 def _tlog_spec(preset, **kw):  # type: ignore[no-untyped-def]
     return SimSpec(hitch=HitchSpec("tlog", alpha_for_depth_deg(400.0, preset.fit)), **kw)
 
 
-def test_keeps_depth_inside_the_band(preset) -> None:  # type: ignore[no-untyped-def]
-    spec = _tlog_spec(preset, seed=3, field=FieldSpec(passes=2, length_m=200))
-    depth, active = [], []
-    for step in run(fast_config(preset), spec, True, derived=False):
+def _work(preset, mode: str, passes: int, length: float, seed: int = 3):  # type: ignore[no-untyped-def]
+    cfg = fast_config(preset)
+    cfg = replace(cfg, control=replace(cfg.control, work_mode=mode, set_depth_mm=400.0))
+    spec = _tlog_spec(preset, seed=seed, field=FieldSpec(passes=passes, length_m=length))
+    depth, active, cmds = [], [], []
+    for step in run(cfg, spec, True, derived=False):
         tr = step.truth
         m = (tr.pass_index >= 0) & (tr.along_m >= 15) & tr.lowered_cmd
         depth.append(tr.depth_mm[m])
         active.append(tr.valve_active[m])
-    d = np.concatenate(depth)
-    assert np.concatenate(active).mean() > 0.99  # tlog drove the valve in work
-    assert abs(d.mean() - 400.0) < 8.0
-    assert np.mean(np.abs(d - 400.0) <= 20.0) >= 0.92  # two passes, one of them through a compacted patch
+        cmds += step.outputs.commands
+    return np.concatenate(depth), np.concatenate(active), cmds
+
+
+def test_corrects_toward_the_set_depth(preset) -> None:  # type: ignore[no-untyped-def]
+    d, active, cmds = _work(preset, "depth", 2, 200.0)
+    assert active.mean() > 0.99  # tlog drove the valve in work
+    # the field's short undulations (2-5 m) are faster than any hitch: the law holds the mean
+    assert abs(d.mean() - 400.0) < 15.0
+    corr = [(a, b) for a, b in zip(cmds, cmds[1:], strict=False) if b.correcting and not b.holding]
+    assert len(corr) >= 5
+    for a, b in corr:  # each correction moves toward the set depth: deeper (volts up) when shallow
+        assert (b.command_v - a.command_v > 0) == (b.depth_mm < b.set_depth_mm), (a, b)
+
+
+def test_fuel_mode_works_at_the_set_depth_not_the_middle_of_its_band(preset) -> None:  # type: ignore[no-untyped-def]
+    d, _active, cmds = _work(preset, "fuel", 1, 150.0)
+    # the band is 320-400 mm; aiming at its middle once made this mode "work at 360 mm"
+    assert d.mean() > 375.0
+    assert all(c.band_lo_mm == 320.0 and c.band_hi_mm == 400.0 for c in cmds if c.active)
 
 
 def _fault_run(preset, kind: str, start: float = 40.0, dur: float = 4.0):  # type: ignore[no-untyped-def]
-    spec = _tlog_spec(preset, seed=4, field=FieldSpec(passes=1, length_m=120), faults=(Fault(kind, start, dur),))  # type: ignore[arg-type]
+    # a tractor without power hop: the predicted depth then never strays 100 mm from the depth
+    # wheel by itself, and the only faults are the injected one
+    spec = _tlog_spec(
+        preset, seed=4, field=FieldSpec(passes=1, length_m=120), faults=(Fault(kind, start, dur),),  # type: ignore[arg-type]
+        surface=SurfaceSpec(hop_mm_kn=0.0),
+    )
     cmds, events = [], []
     for step in run(fast_config(preset), spec, True, derived=False):
         cmds += step.outputs.commands

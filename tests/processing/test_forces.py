@@ -25,7 +25,10 @@ force = st.floats(min_value=-100.0, max_value=100.0)
 angle = st.floats(min_value=-20.0, max_value=25.0)
 
 
-@given(ftl=force, llp=force, rlp=force, llr=force, rlr=force, alpha=angle, method=st.sampled_from(["free-body", "published"]))
+METHODS = st.sampled_from(["free-body", "published"])
+
+
+@given(ftl=force, llp=force, rlp=force, llr=force, rlr=force, alpha=angle, method=METHODS)
 def test_weight_transfer_sums_to_the_vertical_force(ftl, llp, rlp, llr, rlr, alpha, method) -> None:  # type: ignore[no-untyped-def]
     f = resolve_forces(ftl, llp, rlp, llr, rlr, alpha, lift_rod_lean_deg=7.5)
     dzf, dzr = weight_transfer_kn(f, alpha, method=method)

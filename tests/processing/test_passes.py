@@ -151,7 +151,7 @@ def test_simulated_fields_passes_found_within_2_m_whatever_the_hitch_control(see
 
     cfg = load_preset("mf8480")
     f = FieldSpec(passes=3, length_m=70.0, obstacles=((2, 30.0, 4.0),))
-    dial = 13.0 if hitch == "mixed" else 30.0  # mixed: a lower-link angle; draught: kN on the pins
+    dial = 13.0 if hitch == "mixed" else 65.0  # mixed: a lower-link angle; draught: kN on the pins
     spec = SimSpec(seed=seed, field=f, hitch=HitchSpec(mode=hitch, dial=dial))  # type: ignore[arg-type]
     tr = PassTracker(PassParams(width_m=cfg.implement.width_m))
     res: list[PassResult] = []

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -10,7 +11,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from processing import traction as tr
-from processing.advice import advise
+from processing.advice import AdviceParams, advise
 
 
 def test_square_law_at_the_reference_pass() -> None:
@@ -46,15 +47,54 @@ def test_slip() -> None:
     assert math.isnan(s[0]) and s[1] == pytest.approx(0.0)
 
 
-def test_advice() -> None:
-    a = advise(dbp_kw=50.0, draught_kn=36.0, speed_m_s=5 / 3.6, wheel_power_kw=188.8, width_m=3.3, tines=3, max_tines=5)
-    assert a.unused_power_kw == pytest.approx(138.8)
-    assert a.power_per_tine_kw == pytest.approx(50 / 3)
-    assert a.extra_tines == 2  # the frame holds 5
-    assert a.speed_free_m_s == pytest.approx(188.8 / 36)
-    assert a.work_rate_now_ha_h == pytest.approx(1.65)
-    assert a.work_rate_with_tines_ha_h == pytest.approx(1.65 * 5 / 3)
-    assert a.lines()
+PARAMS = AdviceParams(wheel_power_kw=188.8, width_m=3.3, tines=3, motion_resistance_kn=5.5)
+
+
+def test_advice_speed_has_the_speed_term_and_tractive_efficiency() -> None:
+    # 36 kN at 5 km/h, 12 % slip: the wheels deliver (36 + 5.5) x 1.389 / 0.88 = 65.5 kW now
+    a = advise(dbp_kw=50.0, draught_kn=36.0, speed_m_s=5 / 3.6, slip=0.12, p=PARAMS)
+    assert a.wheel_power_now_kw == pytest.approx(41.5 * (5 / 3.6) / 0.88)
+    assert a.unused_power_kw == pytest.approx(188.8 - a.wheel_power_now_kw)
+    assert a.tractive_efficiency == pytest.approx(36.0 / 41.5 * 0.88)
+    # plenty of power: the implement's maximum working speed sets it, not 188.8 / 36 = 18.9 km/h
+    assert a.speed_capped and a.speed_free_m_s * 3.6 == pytest.approx(8.0)
+    assert a.work_rate_at_speed_ha_h == pytest.approx(8.0 / 3.6 * 3.3 * 0.36)
+    assert a.lines() and "maximum working speed" in " ".join(a.lines())
+
+
+def test_advised_speed_takes_the_wheels_power() -> None:
+    p = AdviceParams(wheel_power_kw=100.0, width_m=3.3, tines=3, motion_resistance_kn=5.5, max_speed_km_h=12.0)
+    a = advise(dbp_kw=50.0, draught_kn=36.0, speed_m_s=5 / 3.6, slip=0.12, p=p)
+    v = a.speed_free_m_s * 3.6
+    assert not a.speed_capped and 5.0 < v < 12.0
+    d = 36.0 * (226 + 1.8 * v * v) / (226 + 1.8 * 25)  # ASABE D497: draught rises with speed
+    slip = 0.12 * (d + 5.5) / 41.5  # and slip with the pull
+    assert (d + 5.5) * (v / 3.6) / (1 - slip) == pytest.approx(100.0, rel=1e-6)
+    # without the speed term and the slip the same power would promise more speed
+    assert v < 100.0 * 0.88 / 41.5 * 3.6
+
+
+def test_tine_advice_changes_the_spacing_not_the_width() -> None:
+    a = advise(dbp_kw=50.0, draught_kn=36.0, speed_m_s=5 / 3.6, slip=0.12, p=PARAMS)
+    assert a.draught_per_tine_kn == pytest.approx(12.0)
+    assert a.tines_free_power == 5  # the frame takes 1, 2, 3 or 5: five tines of 12 kN fit in 188.8 kW
+    assert a.work_rate_now_ha_h == pytest.approx(1.65)  # the width, and so the work rate, stays
+    tight = advise(dbp_kw=50.0, draught_kn=36.0, speed_m_s=5 / 3.6, slip=0.12, p=replace(PARAMS, wheel_power_kw=80.0))
+    assert tight.tines_free_power == 3  # five tines of 12 kN would need 112 kW: 3 is the most 80 kW pulls
+    assert "5 tines" not in " ".join(tight.lines())
+
+
+def test_advice_without_a_pull_says_nothing_wrong() -> None:
+    a = advise(dbp_kw=0.0, draught_kn=0.0, speed_m_s=0.0, slip=math.nan, p=PARAMS)
+    assert a.tines_free_power == 0 and math.isnan(a.speed_free_m_s)
+    assert all("km/h" not in line for line in a.lines())
+
+
+def test_pde_from_eec1() -> None:
+    # 60 % of 1500 N m at 1500 rpm is 141.4 kW
+    assert tr.eec1_engine_power_kw(1500.0, 60.0, 1500.0) == pytest.approx(141.37, abs=0.01)
+    assert tr.power_delivery_efficiency(50.0, tr.eec1_engine_power_kw(1500.0, 60.0, 1500.0)) == pytest.approx(0.3537,
+                                                                                                             abs=1e-4)
 
 
 @given(
