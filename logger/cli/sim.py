@@ -16,7 +16,7 @@ from rich.console import Console
 from rich.table import Table
 
 from logger.cli.common import ConfigOption, default_dial, load_config, parse_fault, with_control
-from processing.compare import DEFAULT_FIELD
+from processing.compare import DEFAULT_FIELD, HITCHES
 from processing.config import WORK_MODES
 from processing.simulator import FieldSpec, HitchSpec, SimSpec
 
@@ -134,6 +134,9 @@ def sim_compare(
     mode: Annotated[
         str, typer.Option(help="Work mode whose allowed shortfall sets D_min: depth (-20 mm), fuel (-20 %), work-rate.")
     ] = "depth",
+    hitch: Annotated[
+        Optional[list[str]], typer.Option(help=f"Only these hitches (repeatable): {', '.join(HITCHES)}.")
+    ] = None,
     jobs: Annotated[Optional[int], typer.Option(help="Processes to run on (default: one per core).")] = None,
     config: ConfigOption = None,
     fmt: Annotated[str, typer.Option("--format", help="table or json")] = "table",
@@ -144,6 +147,10 @@ def sim_compare(
 
     if mode not in WORK_MODES:
         raise typer.BadParameter(f"--mode {mode!r}: use {', '.join(WORK_MODES)}")
+    hitches = tuple(hitch) if hitch else HITCHES
+    unknown = [h for h in hitches if h not in HITCHES]
+    if unknown:
+        raise typer.BadParameter(f"--hitch {unknown[0]!r}: use {', '.join(HITCHES)}")
     if guarantee_mm is not None and not 0.0 < guarantee_mm < set_depth + 200.0:
         raise typer.BadParameter(f"--guarantee-mm {guarantee_mm:g}: a depth between 0 and the set depth")
     cfg = load_config(config)
@@ -151,10 +158,10 @@ def sim_compare(
     spec = SimSpec(seed=seed_list[0], field=FieldSpec(passes=passes, length_m=length))
     d_min = guarantee_mm if guarantee_mm is not None else guarantee_depth_mm(mode, set_depth)
     err = Console(stderr=True)
-    n_jobs = _jobs(jobs, 6 * len(seed_list))
+    n_jobs = _jobs(jobs, len(hitches) * len(seed_list))
     with err.status("simulating") as status, ProcessPoolExecutor(n_jobs) if n_jobs > 1 else nullcontext() as ex:
         rows = compare(
-            cfg, spec, set_depth, progress=lambda m: status.update(m), seeds=seed_list,
+            cfg, spec, set_depth, hitches, progress=lambda m: status.update(m), seeds=seed_list,
             equal_guarantee=equal_guarantee, guarantee_mm=d_min, executor=ex,
         )  # fmt: skip
     method = method_text(equal_guarantee)
@@ -241,7 +248,7 @@ def sim_validate(
             sim, study = float(r["sim"][k]), float(r["study"][k])
             cells.append(f"{sim:.1f} / {study:.1f} ({100 * (sim / study - 1):+.0f} %)")
         table.add_row(*cells)
-    Console(width=max(Console().width, 150)).print(table)
+    Console(width=max(Console().width, 200)).print(table)
     typer.echo("Weight transfer at the same windows, dZF kN (sim free body / tlog's published Eq 3.12 / study):")
     for r in rows:
         e = r["extra"]

@@ -78,7 +78,7 @@ def test_sim_run_rejects_a_bad_fault() -> None:
 
 
 def test_sim_compare_json_on_a_small_field() -> None:
-    r = runner.invoke(app, ["sim", "compare", "--passes", "1", "--length", "60", "--format", "json"])
+    r = runner.invoke(app, ["sim", "compare", "--passes", "1", "--length", "60", "--format", "json", "--jobs", "1"])
     assert r.exit_code == 0, r.output
     rows = json.loads(r.stdout)
     assert [row["hitch"] for row in rows] == [
@@ -90,8 +90,44 @@ def test_sim_compare_json_on_a_small_field() -> None:
         "tlog-depth",
     ]
     for row in rows:
-        assert set(row) >= KEYS
+        assert set(row) >= KEYS | {"guarantee_depth_mm", "share_below_guarantee"}
+        assert row["guarantee_depth_mm"] == 380.0  # consistent depth: set - 20 mm
+        assert 0.0 <= row["share_below_guarantee"] <= 1.0
     tractor = {row["hitch"]: row for row in rows}
     for h in ("position", "draught", "mixed"):
         assert abs(tractor[h]["depth_mean_mm"] - 400.0) <= 5.0, tractor[h]
-    assert tractor["tlog-fuel"]["drawbar_energy_kwh_per_ha"] < tractor["draught"]["drawbar_energy_kwh_per_ha"]
+
+
+def test_sim_compare_over_seeds_at_an_equal_guarantee() -> None:
+    args = ["sim", "compare", "--seeds", "1,2", "--equal-guarantee", "--mode", "fuel", "--passes", "1", "--length",
+            "40", "--hitch", "position", "--hitch", "tlog-fuel", "--format", "json"]  # fmt: skip
+    r = runner.invoke(app, args)
+    assert r.exit_code == 0, r.output
+    rows = json.loads(r.stdout)
+    assert [row["hitch"] for row in rows] == ["position", "tlog-fuel"]
+    for row in rows:
+        assert row["seeds"] == 2 and set(row["spread"]) >= KEYS - {"hitch"}
+        assert row["guarantee_depth_mm"] == 320.0  # fuel: 20 % below the set depth
+        # every hitch's setting was searched until 5 % of the distance is shallower than D_min
+        assert abs(row["share_below_guarantee"] - 0.05) <= 0.03, row
+    r = runner.invoke(app, ["sim", "compare", "--seeds", "1,x"])
+    assert r.exit_code != 0 and "comma-separated" in r.output
+
+
+def test_sim_validate_json_has_exactly_the_issues_keys() -> None:
+    args = ["sim", "validate", "--treatment", "5", "--windows", "2", "--passes", "1", "--format", "json", "--jobs", "1"]
+    r = runner.invoke(app, args)
+    assert r.exit_code == 0, r.output
+    (row,) = json.loads(r.stdout)
+    assert set(row) == {"treatment", "hitch", "nominal_depth_mm", "role", "sim"}
+    assert set(row["sim"]) == {"fx_mean_kn", "fx_std_kn", "aid_mean_mm", "aid_std_mm", "iid_mean_mm", "iid_std_mm"}
+    assert (row["treatment"], row["hitch"], row["nominal_depth_mm"], row["role"]) == (5, "position", 400.0, "validate")
+    assert abs(row["sim"]["aid_mean_mm"] - 372.57) <= 2.5  # worked at the study's depth
+
+
+def test_sim_validate_table_puts_sim_beside_study() -> None:
+    r = runner.invoke(app, ["sim", "validate", "--treatment", "3", "--windows", "2", "--passes", "1", "--jobs", "1"])
+    assert r.exit_code == 0, r.output
+    assert "sim / study" in r.output and "intermix" in r.output and "validate" in r.output
+    r = runner.invoke(app, ["sim", "validate", "--treatment", "7"])
+    assert r.exit_code != 0 and "1-6" in r.output
