@@ -146,3 +146,37 @@ def test_smoothing_window_is_the_mean_of_the_last_whole_steps(values: list[float
             g = lo + e + 1
             want.append(float(a[max(0, g - steps * step) : g].mean()))
     assert got == pytest.approx(want, rel=1e-9, abs=1e-6)
+
+
+def test_pde_from_the_engines_own_power_where_eec1_tells_it(preset) -> None:  # type: ignore[no-untyped-def]
+    from processing.closedloop import calibrators, to_block
+    from processing.simrig import SimRig
+    from schemas.codec import derived_to_msg
+
+    cfg = fast_config(preset)
+    core = ControllerCore(cfg)
+    rig = SimRig(cfg, _tlog_spec(preset, seed=2, field=FieldSpec(passes=1, length_m=60)))
+    cals, gseq = calibrators(cfg), [0]
+    out = []
+    while rig.t_ns < 32e9:
+        _t, raws = rig.advance()
+        if rig.t_ns > 20e9:
+            core.engine(1500.0, 60.0)  # J1939 EEC1: 60 % of 1500 N m at 1500 rpm, 141.4 kW
+        for b in sorted((to_block(r, cals, gseq) for r in raws), key=lambda b: b.chain == "pots"):
+            out += core.feed(b).derived
+    fixed = [d for d in out if d.t_ns < 19.5e9]
+    engine = [d for d in out if d.t_ns > 21e9]
+    in_work = [d for d in fixed if d.lowered and d.values["dbp_kw"] > 5]
+    assert in_work and all(d.values["pde_engine"] == 0.0 for d in in_work)
+    for d in in_work:  # the configured engine point, 236 kW
+        assert d.values["pde"] == pytest.approx(d.values["dbp_kw"] / 236.0, rel=1e-6)
+    late = [d for d in engine if d.lowered and d.values["dbp_kw"] > 5]
+    assert late and all(d.values["pde_engine"] == 1.0 for d in late)
+    for d in late:
+        assert d.values["engine_kw"] == pytest.approx(141.37, abs=0.01)
+        assert d.values["pde"] == pytest.approx(d.values["dbp_kw"] / d.values["engine_kw"], rel=1e-6)
+    m = derived_to_msg(late[-1], "t", 1)
+    assert m.pde_engine and m.engine_kw == pytest.approx(141.37, abs=0.01)
+    # the advice of a deep pass: the maximum working speed, the frame's tine counts, no wider frame
+    text = " ".join(late[-1].advice)
+    assert "km/h" in text and "per tine" in text and "20.0 km/h" not in text
