@@ -39,7 +39,9 @@ SKIP_M = 15.0
 BAND_MM = 20.0
 #: the share of distance allowed shallower than the guarantee
 GUARANTEE_SHARE = 0.05
-GUARANTEE_TOLERANCE = 0.005
+GUARANTEE_TOLERANCE = 0.0075
+#: a first guess at the depth spread, for the first setting of a guarantee search (mm)
+SPREAD_GUESS_MM = 20.0
 HITCHES: tuple[str, ...] = ("position", "draught", "mixed", "tlog-work-rate", "tlog-fuel", "tlog-depth")
 TLOG_MODES = {"tlog-work-rate": "work-rate", "tlog-fuel": "fuel", "tlog-depth": "depth"}
 _HIST_LO, _HIST_HI = -200.0, 1000.0  # depth histogram, 1 mm bins
@@ -274,13 +276,15 @@ def search_guarantee(
     set_depth_mm: float,
     guarantee_mm: float,
     progress: Callable[[str], None] | None = None,
-    max_runs: int = 6,
+    max_runs: int = 5,
 ) -> RunStats:
     """Search a hitch's setting until GUARANTEE_SHARE of the distance is
-    shallower than ``guarantee_mm``: the run that comes closest."""
+    shallower than ``guarantee_mm``: the run that comes closest. The first
+    setting aims the mean at D_min plus 1.645 spreads (a normal 5 % point)."""
     tlog = hitch.startswith("tlog-")
     mode = "tlog" if tlog else hitch
-    x = set_depth_mm if tlog else first_dial(config, spec, hitch, set_depth_mm)  # type: ignore[arg-type]
+    aim = guarantee_mm + 1.645 * SPREAD_GUESS_MM
+    x = aim if tlog else first_dial(config, spec, hitch, aim)  # type: ignore[arg-type]
     tried: list[tuple[float, float]] = []
     runs: list[RunStats] = []
     for i in range(max_runs):
