@@ -1,0 +1,1 @@
+"""The agronomist's side: passes, maps, exports and the web app."""

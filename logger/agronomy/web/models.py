@@ -1,0 +1,142 @@
+"""The API's response shapes, for its OpenAPI document (the handlers build
+plain JSON; the tests check every response against these with schemathesis)."""
+
+from __future__ import annotations
+
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict
+
+Num = float | int | None
+
+
+class Problem(BaseModel):
+    """Why a request was refused."""
+
+    detail: str
+
+
+class Invalid(BaseModel):
+    """A path or query value that does not validate: a message, and each problem where it is."""
+
+    model_config = ConfigDict(extra="allow")
+    error: str
+    detail: list[dict[str, Any]]
+
+
+class Open(BaseModel):
+    model_config = ConfigDict(extra="allow")
+
+
+class LayerInfo(BaseModel):
+    name: str
+    label: str
+    unit: str
+    diverging: bool
+    percent: bool
+    available: bool
+    reason: str
+    cells: int
+
+
+class ExportInfo(BaseModel):
+    kind: str
+    label: str
+    media_type: str
+    available: bool
+    note: str
+
+
+class FieldInfo(BaseModel):
+    id: int
+    name: str
+    label: str
+    passes: int
+    recordings: int
+    area_ha: float | None
+    first_utc: str | None
+    last_utc: str | None
+    bounds: list[list[float]] | None
+
+
+class FieldDetail(BaseModel):
+    field: FieldInfo
+    layers: list[LayerInfo]
+    exports: list[ExportInfo]
+    seasons: list[int]
+
+
+class Info(BaseModel):
+    tlog_version: str
+    database: str
+    dialect: str
+    recordings: str | None
+    token_required: bool
+    layers: list[LayerInfo]
+    exports: list[ExportInfo]
+
+
+class FileRef(Open):
+    id: int
+    name: str
+
+
+class Session(Open):
+    session_id: str
+    field_id: int
+    field: str
+    passes: int
+    files: list[FileRef]
+
+
+class PassRow(Open):
+    id: int
+    field_id: int
+    field: str | None
+    number: int
+    t_start_ns: int
+    start_utc: str | None
+    work_mode: str
+    hitch: str
+
+
+class PassList(BaseModel):
+    total: int
+    offset: int
+    limit: int
+    sort: str
+    order: Literal["asc", "desc"]
+    passes: list[PassRow]
+
+
+class SessionDetail(BaseModel):
+    session: Session
+    passes: list[PassRow]
+
+
+class Series(Open):
+    available: bool
+
+
+class PassDetail(BaseModel):
+    summary: dict[str, Any]
+    files: list[dict[str, Any]]
+    series: Series
+
+
+class CompareRow(BaseModel):
+    key: str
+    label: str
+    unit: str
+    values: list[Num]
+    diff: list[Num]
+
+
+class Comparison(BaseModel):
+    passes: list[dict[str, Any]]
+    rows: list[CompareRow]
+
+
+class FeatureCollection(Open):
+    type: Literal["FeatureCollection"]
+    features: list[dict[str, Any]]

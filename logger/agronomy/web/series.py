@@ -1,0 +1,315 @@
+"""A pass's time series for the page's charts, read from its MCAP files.
+
+The files are looked up by name in the server's ``--recordings`` folder (and
+its subfolders), then at the path the database holds. The controller's
+derived state (50 Hz) between the pass's start and end is read (through the
+files' chunk index when a file is finished; the lenient scanner for a file
+still being written or cut off) and down-sampled to a few hundred points:
+per bucket the mean, and for depth and draught the minimum and maximum too.
+
+When a file is absent the pass is shown with its summary only: the series
+says it is unavailable and why (which file, where it was looked for).
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+import time
+from collections import OrderedDict
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+import schemas
+from processing.control import band_mm
+from schemas import messages_pb2 as pb
+from storage.mcap_io import MAGIC, read_metadata
+from storage.mcap_scan import ScanReport, scan, scan_raw
+
+from .queries import plain
+
+#: what each chart point carries (derived-state fields), in order
+SERIES_FIELDS = (
+    "depth_mm",
+    "aid_mm",
+    "iid_mm",
+    "set_depth_mm",
+    "fx_kn",
+    "slip_rear",
+    "slip_front",
+    "fuel_l_h",
+    "fuel_l_ha",
+    "speed_m_s",
+    "dbp_kw",
+)
+#: fields with a per-point minimum and maximum as well
+ENVELOPE_FIELDS = ("depth_mm", "fx_kn")
+_MAX_DT_S = 0.5
+
+
+class Recordings:
+    """Finds recordings: by name in the folder (searched once, again when a name is not found, at most every
+    few seconds), else at the stored path."""
+
+    def __init__(self, folder: Path | None, rescan_s: float = 5.0) -> None:
+        self.folder = folder
+        self._rescan_s = rescan_s
+        self._index: dict[str, Path] = {}
+        self._scanned_at = -1e18
+        self._lock = threading.Lock()
+
+    def _scan(self) -> None:
+        assert self.folder is not None
+        index: dict[str, Path] = {}
+        for root, _dirs, files in os.walk(self.folder):
+            for f in files:
+                if f.endswith(".mcap"):
+                    index.setdefault(f, Path(root) / f)
+        self._index = index
+        self._scanned_at = time.monotonic()
+
+    def locate(self, stored_path: str, name: str) -> Path | None:
+        """The file of a recording, or None."""
+        if self.folder is not None and name and Path(name).name == name:
+            direct = self.folder / name
+            if direct.is_file():
+                return direct
+            with self._lock:
+                hit = self._index.get(name)
+                if (hit is None or not hit.is_file()) and time.monotonic() - self._scanned_at > self._rescan_s:
+                    self._scan()
+                    hit = self._index.get(name)
+            if hit is not None and hit.is_file():
+                return hit
+        p = Path(stored_path)
+        return p if stored_path and p.is_file() else None
+
+    def where(self) -> str:
+        """Where files are looked for, for messages."""
+        return f"in {self.folder} (--recordings) or at the path the database holds" if self.folder else (
+            "at the path the database holds (no --recordings folder given)"
+        )
+
+
+class HitchIndex:
+    """Who drove the hitch in each recording (``tlog``, ``position``, ``draught``, ``mixed``), from the file's
+    ``tlog.recording`` metadata; ``unknown`` where the file is absent or does not say. Read once per file."""
+
+    UNKNOWN = "unknown"
+    VALUES = ("tlog", "position", "draught", "mixed", UNKNOWN)
+
+    def __init__(self, recordings: Recordings, retry_s: float = 30.0) -> None:
+        self._rec = recordings
+        self._known: dict[int, str] = {}
+        self._absent: dict[int, float] = {}
+        self._retry_s = retry_s
+        self._lock = threading.Lock()
+
+    def hitch(self, rid: int, path: str, name: str) -> str:
+        with self._lock:
+            if rid in self._known:
+                return self._known[rid]
+            if time.monotonic() - self._absent.get(rid, -1e18) < self._retry_s:
+                return self.UNKNOWN
+        f = self._rec.locate(path, name)
+        value = self.UNKNOWN
+        if f is not None:
+            meta = _recording_meta(f)
+            if meta is None:
+                f = None
+            else:
+                value = meta.get("hitch") or meta.get("sim_hitch") or self.UNKNOWN
+        with self._lock:
+            if f is None:
+                self._absent[rid] = time.monotonic()
+            else:
+                self._known[rid] = value
+        return value
+
+    def table(self, recordings: Sequence[tuple[int, str, str]]) -> dict[int, str]:
+        return {rid: self.hitch(rid, path, name) for rid, path, name in recordings}
+
+
+def _recording_meta(path: Path) -> dict[str, str] | None:
+    """The file's ``tlog.recording`` metadata: from the summary of a finished file, else from the records
+    before its first message (the recorder writes it when it opens the file); None if unreadable."""
+    try:
+        with open(path, "rb") as fh:
+            fh.seek(0, os.SEEK_END)
+            size = fh.tell()
+            fh.seek(max(0, size - len(MAGIC)))
+            finished = fh.read(len(MAGIC)) == MAGIC
+        if finished:
+            return read_metadata(path).get("tlog.recording", {})
+        rep = ScanReport(str(path))
+        gen = scan(path, rep)
+        for _m in gen:
+            break
+        gen.close()
+        for md in rep.metadata:
+            if md.name == "tlog.recording":
+                return dict(md.metadata)
+        return None
+    except Exception:
+        return None
+
+
+@dataclass(frozen=True)
+class PassSpan:
+    """What the series reader needs of a pass."""
+
+    pass_id: int
+    tractor: str
+    t_start_ns: int
+    t_end_ns: int
+    #: (stored path, name) of the files it spans, in order
+    files: tuple[tuple[str, str], ...]
+
+
+def _derived_messages(path: Path, topic: str, t0: int, t1: int) -> Iterator[tuple[int, bytes]]:
+    """(log time, payload) of the topic's messages within [t0, t1], in log-time order."""
+    from mcap.reader import make_reader
+
+    with open(path, "rb") as fh:
+        summary = None
+        try:
+            reader = make_reader(fh)
+            summary = reader.get_summary()
+        except Exception:
+            summary = None
+        if summary is not None and summary.chunk_indexes:
+            for _s, _c, m in reader.iter_messages(topics=[topic], start_time=t0, end_time=t1 + 1, log_time_order=True):
+                yield m.log_time, m.data
+            return
+    # unfinished (being recorded) or cut off: the lenient scanner, as far as the file goes
+    rep = ScanReport(str(path))
+    out = [(log, data) for _cid, _seq, log, _pub, data in scan_raw(path, rep, lambda ch: ch.topic == topic)
+           if t0 <= log <= t1]  # fmt: skip
+    out.sort(key=lambda x: x[0])
+    yield from out
+
+
+def read_series(span: PassSpan, recordings: Recordings, points: int) -> dict[str, Any]:
+    """The pass's series down-sampled to at most ``points`` points, or why there is none."""
+    topic = f"tlog/{span.tractor}/derived/state"
+    located = [(name, recordings.locate(path, name)) for path, name in span.files]
+    absent = [name for name, p in located if p is None]
+    if not span.files:
+        return {"available": False, "reason": "the database names no recording file for this pass"}
+    if absent:
+        return {
+            "available": False,
+            "reason": f"recording {', '.join(absent)} not found {recordings.where()}: "
+            "the summary is shown without its time series",
+            "files": [n for n, _p in located],
+        }
+    t: list[int] = []
+    rows: list[tuple[float, ...]] = []
+    modes: list[str] = []
+    try:
+        for _name, p in located:
+            assert p is not None
+            for log, data in _derived_messages(p, topic, span.t_start_ns, span.t_end_ns):
+                m = schemas.decode(pb.DerivedState, data)
+                t.append(log)
+                rows.append(tuple(getattr(m, f) for f in SERIES_FIELDS))
+                modes.append(m.work_mode)
+    except Exception as exc:
+        return {"available": False, "reason": f"cannot read the recording: {exc}", "files": [n for n, _ in located]}
+    if not t:
+        return {"available": False, "reason": f"no derived state on {topic} within the pass in "
+                + ", ".join(n for n, _ in located), "files": [n for n, _ in located]}  # fmt: skip
+    return downsample(np.asarray(t, dtype=np.int64), np.asarray(rows, dtype=np.float64), modes, span, points) | {
+        "files": [n for n, _ in located]
+    }
+
+
+def _bands(modes: Sequence[str], set_depth: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    lo = np.full(set_depth.shape, np.nan)
+    hi = np.full(set_depth.shape, np.nan)
+    cache: dict[tuple[str, float], tuple[float, float]] = {}
+    for i, (m, s) in enumerate(zip(modes, set_depth.tolist(), strict=True)):
+        k = (m, s)
+        if k not in cache:
+            try:
+                cache[k] = band_mm(m, s)
+            except ValueError:
+                cache[k] = (np.nan, np.nan)
+        lo[i], hi[i] = cache[k]
+    return lo, hi
+
+
+def downsample(t_ns: np.ndarray, v: np.ndarray, modes: Sequence[str], span: PassSpan, points: int) -> dict[str, Any]:
+    """Bucket means (and envelopes) over equal stretches of time; distance from speed x interval."""
+    n = t_ns.size
+    dt = np.clip(np.diff(t_ns, prepend=t_ns[0]) / 1e9, 0.0, _MAX_DT_S)
+    speed = v[:, SERIES_FIELDS.index("speed_m_s")]
+    dist = np.cumsum(np.where(np.isfinite(speed), speed, 0.0) * dt)
+    lo, hi = _bands(modes, v[:, SERIES_FIELDS.index("set_depth_mm")])
+    k = max(1, min(points, n))
+    span_ns = max(int(t_ns[-1] - t_ns[0]), 1)
+    b = np.minimum(((t_ns - t_ns[0]) * k) // (span_ns + 1), k - 1).astype(np.int64)
+    used = np.unique(b)
+
+    def mean(a: np.ndarray) -> list[Any]:
+        ok = np.isfinite(a)
+        s = np.bincount(b[ok], weights=a[ok], minlength=k)[used]
+        c = np.bincount(b[ok], minlength=k)[used]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return [plain(x) for x in np.round(np.where(c > 0, s / np.maximum(c, 1), np.nan), 4).tolist()]
+
+    def extreme(a: np.ndarray, fn: Callable[..., Any], fill: float) -> list[Any]:
+        out = np.full(k, fill)
+        ok = np.isfinite(a)
+        fn.at(out, b[ok], a[ok])
+        r = out[used]
+        return [plain(x) for x in np.round(np.where(np.isfinite(r), r, np.nan), 4).tolist()]
+
+    out: dict[str, Any] = {
+        "available": True,
+        "samples": int(n),
+        "points": int(used.size),
+        "t_s": mean((t_ns - span.t_start_ns) / 1e9),
+        "distance_m": mean(dist),
+        "band_lo_mm": mean(lo),
+        "band_hi_mm": mean(hi),
+    }
+    for i, f in enumerate(SERIES_FIELDS):
+        out[f] = mean(v[:, i])
+    for f in ENVELOPE_FIELDS:
+        a = v[:, SERIES_FIELDS.index(f)]
+        out[f + "_min"] = extreme(a, np.minimum, np.inf)
+        out[f + "_max"] = extreme(a, np.maximum, -np.inf)
+    return out
+
+
+class SeriesCache:
+    """The last few passes' series, keyed by the pass and its files' sizes and times (a file still being
+    written, or replaced, is read again)."""
+
+    def __init__(self, size: int = 32) -> None:
+        self._size = size
+        self._d: OrderedDict[Any, dict[str, Any]] = OrderedDict()
+        self._lock = threading.Lock()
+
+    def get(self, span: PassSpan, recordings: Recordings, points: int) -> dict[str, Any]:
+        stamp = []
+        for path, name in span.files:
+            p = recordings.locate(path, name)
+            st = p.stat() if p is not None else None
+            stamp.append((str(p), st.st_size, st.st_mtime_ns) if st else None)
+        key = (span, points, tuple(stamp))
+        with self._lock:
+            if key in self._d:
+                self._d.move_to_end(key)
+                return self._d[key]
+        val = read_series(span, recordings, points)
+        with self._lock:
+            self._d[key] = val
+            while len(self._d) > self._size:
+                self._d.popitem(last=False)
+        return val
