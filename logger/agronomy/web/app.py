@@ -27,7 +27,8 @@ from urllib.parse import parse_qs
 import numpy as np
 from fastapi import FastAPI, Path as PathParam, Query, Request
 from fastapi.exceptions import RequestValidationError
-from fastapi.responses import HTMLResponse, RedirectResponse, Response
+from pydantic import Field
+from fastapi.responses import HTMLResponse, JSONResponse, RedirectResponse, Response
 from sqlalchemy import Engine
 from sqlalchemy.exc import OperationalError, SQLAlchemyError
 from starlette.exceptions import HTTPException
@@ -79,13 +80,17 @@ class ServeOptions:
     extra: dict[str, Any] = field(default_factory=dict)
 
 
-class JSONBody(Response):
+class JSONBody(JSONResponse):
     """JSON without NaN (the handlers hand over plain values; NaN becomes null)."""
-
-    media_type = "application/json"
 
     def render(self, content: Any) -> bytes:
         return json.dumps(content, separators=(",", ":"), allow_nan=False, default=_default).encode()
+
+
+class GeoJSONBody(JSONBody):
+    """GeoJSON (the handlers hand over text already built)."""
+
+    media_type = GEOJSON
 
 
 def _default(o: Any) -> Any:
@@ -253,16 +258,23 @@ _ERR = {
 }
 
 
+#: the errors as JSON whatever the route's own media type (the models are registered by the JSON routes)
+_ERR_JSON: dict[int | str, dict[str, Any]] = {
+    k: {"description": v["description"],
+        "content": {"application/json": {"schema": {"$ref": f"#/components/schemas/{v['model'].__name__}"}}}}
+    for k, v in _ERR.items()
+}  # fmt: skip
+
+
 def _geo_responses() -> dict[int | str, dict[str, Any]]:
-    schema = {"$ref": "#/components/schemas/FeatureCollection"}
-    return {200: {"content": {GEOJSON: {"schema": schema}}, "description": "GeoJSON (WGS84)"}, **_ERR}
+    return {200: {"model": FeatureCollection, "description": "GeoJSON (WGS84)"}, **_ERR_JSON}
 
 
 _Since = Annotated[datetime | None, Query(description="passes starting at or after (UTC date or date-time)")]
 _Until = Annotated[datetime | None, Query(description="passes starting before (UTC date or date-time)")]
 _FieldId = Annotated[int, PathParam(ge=0, le=MAX_ID, description="the field's id (0: passes without a field)")]
 _PassId = Annotated[int, PathParam(ge=1, le=MAX_ID, description="the pass's id")]
-_Ids = Annotated[list[int], Query(description="pass ids")]
+PassIdItem = Annotated[int, Field(ge=1, le=MAX_ID)]
 
 
 def create_app(options: ServeOptions, engine: Engine | None = None) -> Any:
@@ -357,13 +369,13 @@ def create_app(options: ServeOptions, engine: Engine | None = None) -> Any:
         return JSONBody(_clean({"field": f, "layers": _layer_infos(st, field_id), "exports": _export_infos(st),
                                 "seasons": seasons}))  # fmt: skip
 
-    @app.get(f"{API}/fields/{{field_id}}/layers/{{layer}}", responses=_geo_responses(), tags=["maps"])
+    @app.get(f"{API}/fields/{{field_id}}/layers/{{layer}}", responses=_geo_responses(), tags=["maps"], response_class=GeoJSONBody)
     def field_layer(
         field_id: _FieldId,
         layer: LayerName,
         since: _Since = None,
         until: _Until = None,
-        pass_id: Annotated[list[int] | None, Query(description="only these passes of the field")] = None,
+        pass_id: Annotated[list[PassIdItem] | None, Query(description="only these passes of the field")] = None,
     ) -> Response:
         """One layer of a field's cells as GeoJSON polygons (the rectangles the implement worked), with each
         cell's value, pass, and confidence (samples and whatever else the database holds per cell)."""
@@ -382,7 +394,7 @@ def create_app(options: ServeOptions, engine: Engine | None = None) -> Any:
         text = geojson.cells_collection(c, lay.column, queries.CONFIDENCE_COLUMNS, members, lay.diverging)
         return Response(text, media_type=GEOJSON)
 
-    @app.get(f"{API}/fields/{{field_id}}/outlines", responses=_geo_responses(), tags=["maps"])
+    @app.get(f"{API}/fields/{{field_id}}/outlines", responses=_geo_responses(), tags=["maps"], response_class=GeoJSONBody)
     def field_outlines(field_id: _FieldId, since: _Since = None, until: _Until = None) -> Response:
         """Each pass's track across the field (LineStrings), with the pass's id, number, start and work mode."""
         field_row(field_id)
@@ -477,14 +489,14 @@ def create_app(options: ServeOptions, engine: Engine | None = None) -> Any:
                       "found": st.recordings.locate(f["path"], f["name"]) is not None} for f in files]  # fmt: skip
         return JSONBody(_clean({"summary": r, "files": out_files, "series": series}))
 
-    @app.get(f"{API}/passes/{{pass_id}}/cells", responses=_geo_responses(), tags=["maps"])
+    @app.get(f"{API}/passes/{{pass_id}}/cells", responses=_geo_responses(), tags=["maps"], response_class=GeoJSONBody)
     def pass_cells(pass_id: _PassId, layer: CellLayerName = CellLayerName.soil_resistance) -> Response:  # type: ignore[attr-defined]
         """One layer of one pass's cells as GeoJSON."""
         pass_row(pass_id)
         return layer_response(LAYERS[layer.value], None, (pass_id,), None, None)
 
     @app.get(f"{API}/compare", responses={200: {"model": Comparison}, **_ERR}, tags=["compare"])
-    def compare(ids: Annotated[list[int], Query(min_length=2, max_length=20, description="two or more pass ids")]) -> Response:
+    def compare(ids: Annotated[list[PassIdItem], Query(min_length=2, max_length=20, description="two or more pass ids")]) -> Response:
         """Passes side by side: their summaries, and per figure each pass's value and its difference from the
         first pass's."""
         if any(not 1 <= i <= MAX_ID for i in ids):
@@ -502,11 +514,11 @@ def create_app(options: ServeOptions, engine: Engine | None = None) -> Any:
             table.append({"key": key, "label": label, "unit": unit, "values": vals, "diff": diff})
         return JSONBody(_clean({"passes": ordered, "rows": table}))
 
-    @app.get(f"{API}/compare/difference", responses=_geo_responses(), tags=["compare"])
+    @app.get(f"{API}/compare/difference", responses=_geo_responses(), tags=["compare"], response_class=GeoJSONBody)
     def difference(
         layer: Annotated[CellLayerName, Query()] = CellLayerName.soil_resistance,  # type: ignore[attr-defined]
-        a: Annotated[list[int] | None, Query(max_length=5000, description="set A: pass ids")] = None,
-        b: Annotated[list[int] | None, Query(max_length=5000, description="set B: pass ids")] = None,
+        a: Annotated[list[PassIdItem] | None, Query(max_length=5000, description="set A: pass ids")] = None,
+        b: Annotated[list[PassIdItem] | None, Query(max_length=5000, description="set B: pass ids")] = None,
         field_id: Annotated[int | None, Query(ge=0, le=MAX_ID, description="with a_year, b_year: a field")] = None,
         a_year: Annotated[int | None, Query(ge=1970, le=2200, description="set A: the field's passes that year")] = None,
         b_year: Annotated[int | None, Query(ge=1970, le=2200, description="set B: the field's passes that year")] = None,
@@ -550,14 +562,14 @@ def create_app(options: ServeOptions, engine: Engine | None = None) -> Any:
 
     @app.get(
         f"{API}/exports/{{kind}}",
-        responses={200: {"content": _export_content, "description": "the file, as a download"}, **_ERR},
+        responses={200: {"content": _export_content, "description": "the file, as a download"}, **_ERR_JSON},
         tags=["exports"],
         response_class=Response,
     )
     def export(
         kind: Annotated[str, PathParam(max_length=40, description="geojson, gpkg, passes-csv, isoxml, geotiff")],
         field_id: Annotated[int | None, Query(ge=0, le=MAX_ID)] = None,
-        pass_id: Annotated[list[int] | None, Query(max_length=5000, description="these passes")] = None,
+        pass_id: Annotated[list[PassIdItem] | None, Query(max_length=5000, description="these passes")] = None,
         since: _Since = None,
         until: _Until = None,
     ) -> Response:

@@ -220,11 +220,12 @@ def list_fields(engine: Engine) -> list[dict[str, Any]]:
     with engine.connect() as conn:
         stats = {r["field_id"]: dict(r) for r in conn.execute(agg).mappings()}
         names = {int(r[0]): str(r[1]) for r in conn.execute(select(fields_t.c.id, fields_t.c.name))}
-        recs = dict(
-            conn.execute(select(recordings_t.c.field_id, func.count(recordings_t.c.id)).group_by(recordings_t.c.field_id))
-            .tuples()
-            .all()
-        )
+        recs = {
+            k: int(v)
+            for k, v in conn.execute(
+                select(recordings_t.c.field_id, func.count(recordings_t.c.id)).group_by(recordings_t.c.field_id)
+            )
+        }
     out = []
     keys = sorted(set(names) | {k for k in stats if k is not None}) + ([None] if None in stats else [])
     for fid in keys:
@@ -277,7 +278,7 @@ def list_sessions(
     counts = counts.group_by(passes_t.c.session_id)
     with engine.connect() as conn:
         files = [dict(x) for x in conn.execute(q.order_by(r.session_id, r.file_index)).mappings()]
-        n = {s: (int(c), float(a)) for s, c, a in conn.execute(counts).tuples()}
+        n = {s: (int(c), float(a)) for s, c, a in conn.execute(counts)}
     sessions: dict[str, dict[str, Any]] = {}
     for f in files:
         s = sessions.setdefault(
@@ -331,7 +332,7 @@ def recordings(engine: Engine) -> list[tuple[int, str, str]]:
     """(id, path, name) of every recording."""
     r = recordings_t.c
     with engine.connect() as conn:
-        return [(int(a), str(b), str(c)) for a, b, c in conn.execute(select(r.id, r.path, r.name)).tuples()]
+        return [(int(a), str(b), str(c)) for a, b, c in conn.execute(select(r.id, r.path, r.name))]
 
 
 #: cell columns a layer's GeoJSON carries besides the layer's value: where the cell is and how much to trust it

@@ -182,7 +182,11 @@ def _derived_messages(path: Path, topic: str, t0: int, t1: int) -> Iterator[tupl
         except Exception:
             summary = None
         if summary is not None and summary.chunk_indexes:
-            for _s, _c, m in reader.iter_messages(topics=[topic], start_time=t0, end_time=t1 + 1, log_time_order=True):
+            try:  # mcap >= 1.3 names the bounds
+                it = reader.iter_messages(topics=[topic], starting_at=t0, ending_at=t1, log_time_order=True)
+            except TypeError:
+                it = reader.iter_messages(topics=[topic], start_time=t0, end_time=t1 + 1, log_time_order=True)
+            for _s, _c, m in it:
                 yield m.log_time, m.data
             return
     # unfinished (being recorded) or cut off: the lenient scanner, as far as the file goes
