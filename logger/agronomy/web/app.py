@@ -533,7 +533,7 @@ def create_app(options: ServeOptions, engine: Engine | None = None) -> Any:
             for ids in (a, b):
                 if any(not 1 <= i <= MAX_ID for i in ids):
                     raise HTTPException(400, f"pass ids are between 1 and {MAX_ID}")
-            label_a, label_b = f"passes {', '.join(map(str, a))}", f"passes {', '.join(map(str, b))}"
+            label_a, label_b = (("pass " if len(x) == 1 else "passes ") + ", ".join(map(str, x)) for x in (a, b))
             found = queries.get_passes(st.engine, sorted({*a, *b}))
             absent = sorted({*a, *b} - set(found))
             if absent:

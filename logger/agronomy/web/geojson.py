@@ -141,11 +141,14 @@ def difference_grid(
                      c[column][s].astype(np.float64)))  # fmt: skip
     lat_c = float(np.mean(np.concatenate([m[0] for m in mids])))
     lon_c = float(np.mean(np.concatenate([m[1] for m in mids])))
+    # squares centred on the cells' centroid: a line of passes through it runs along the middle of a row of
+    # squares, not along the edge between two (where the cells would fall either side by a hair)
+    half = grid_m / 2
     keys: list[np.ndarray] = []
     means: list[dict[tuple[int, int], tuple[float, int]]] = []
     for lat, lon, v in mids:
         e, n = to_local(lat, lon, lat_c, lon_c)
-        ix, iy = np.floor(e / grid_m).astype(np.int64), np.floor(n / grid_m).astype(np.int64)
+        ix, iy = np.floor((e + half) / grid_m).astype(np.int64), np.floor((n + half) / grid_m).astype(np.int64)
         ok = np.isfinite(v)
         k = np.stack([ix[ok], iy[ok]], axis=1)
         uniq, inv = np.unique(k, axis=0, return_inverse=True) if k.size else (np.zeros((0, 2), np.int64), np.zeros(0))
@@ -161,8 +164,8 @@ def difference_grid(
     iy = np.array([k[1] for k in shared], dtype=np.float64)
     va = np.array([means[0][k][0] for k in shared])
     vb = np.array([means[1][k][0] for k in shared])
-    xs = np.stack([ix, ix + 1, ix + 1, ix, ix], axis=1) * grid_m
-    ys = np.stack([iy, iy, iy + 1, iy + 1, iy], axis=1) * grid_m
+    xs = np.stack([ix, ix + 1, ix + 1, ix, ix], axis=1) * grid_m - half
+    ys = np.stack([iy, iy, iy + 1, iy + 1, iy], axis=1) * grid_m - half
     lat, lon = to_wgs84(xs, ys, lat_c, lon_c)
     d = vb - va
     cols = {

@@ -73,20 +73,24 @@ class Recordings:
         self._scanned_at = time.monotonic()
 
     def locate(self, stored_path: str, name: str) -> Path | None:
-        """The file of a recording, or None."""
-        if self.folder is not None and name and Path(name).name == name:
-            direct = self.folder / name
-            if direct.is_file():
-                return direct
-            with self._lock:
-                hit = self._index.get(name)
-                if (hit is None or not hit.is_file()) and time.monotonic() - self._scanned_at > self._rescan_s:
-                    self._scan()
+        """The file of a recording, or None: the stored path when it is inside the folder, else the name in
+        the folder (directly, then in its subfolders), else the stored path wherever it is."""
+        stored = Path(stored_path) if stored_path else None
+        if self.folder is not None:
+            if stored is not None and stored.is_file() and stored.resolve().is_relative_to(self.folder.resolve()):
+                return stored
+            if name and Path(name).name == name:
+                direct = self.folder / name
+                if direct.is_file():
+                    return direct
+                with self._lock:
                     hit = self._index.get(name)
-            if hit is not None and hit.is_file():
-                return hit
-        p = Path(stored_path)
-        return p if stored_path and p.is_file() else None
+                    if (hit is None or not hit.is_file()) and time.monotonic() - self._scanned_at > self._rescan_s:
+                        self._scan()
+                        hit = self._index.get(name)
+                if hit is not None and hit.is_file():
+                    return hit
+        return stored if stored is not None and stored.is_file() else None
 
     def where(self) -> str:
         """Where files are looked for, for messages."""
