@@ -25,13 +25,15 @@ from typing import Annotated, Any, Literal
 from urllib.parse import parse_qs
 
 import numpy as np
-from fastapi import FastAPI, Path as PathParam, Query, Request
+from fastapi import FastAPI, Query, Request
+from fastapi import Path as PathParam
 from fastapi.exceptions import RequestValidationError
-from pydantic import Field
 from fastapi.responses import HTMLResponse, JSONResponse, RedirectResponse, Response
+from pydantic import Field
 from sqlalchemy import Engine
 from sqlalchemy.exc import OperationalError, SQLAlchemyError
 from starlette.exceptions import HTTPException
+from starlette.middleware.gzip import GZipMiddleware
 from starlette.staticfiles import StaticFiles
 
 from logger import __version__
@@ -49,7 +51,6 @@ from .models import (
     FieldInfo,
     Info,
     Invalid,
-    LayerInfo,
     PassDetail,
     PassList,
     Problem,
@@ -144,7 +145,8 @@ _SIGN_IN = """<!DOCTYPE html><html lang="en"><head><meta charset="utf-8"><title>
 <style>body{{font-family:system-ui,sans-serif;max-width:26em;margin:4em auto;padding:0 1em}}
 input,button{{font-size:1.1em;padding:.5em;width:100%;box-sizing:border-box;margin:.3em 0}}</style></head>
 <body><h1>tlog</h1><p>{message}</p><form method="post" action="/login">
-<label for="token">Token</label><input id="token" name="token" type="password" autocomplete="current-password" autofocus>
+<label for="token">Token</label>
+<input id="token" name="token" type="password" autocomplete="current-password" autofocus>
 <button type="submit">Sign in</button></form></body></html>"""
 
 
@@ -249,7 +251,7 @@ SortKey = Enum("SortKey", {k: k for k in ("field", *queries.SORT_COLUMNS)}, type
 WorkMode = Literal["work-rate", "fuel", "depth"]
 Hitch = Literal["tlog", "position", "draught", "mixed", "unknown"]
 
-_ERR = {
+_ERR: dict[int | str, dict[str, Any]] = {
     400: {"model": Problem, "description": "a value that cannot be served"},
     401: {"model": Problem, "description": "the server's token is missing or wrong"},
     404: {"model": Problem, "description": "no such thing in the database"},
@@ -369,7 +371,12 @@ def create_app(options: ServeOptions, engine: Engine | None = None) -> Any:
         return JSONBody(_clean({"field": f, "layers": _layer_infos(st, field_id), "exports": _export_infos(st),
                                 "seasons": seasons}))  # fmt: skip
 
-    @app.get(f"{API}/fields/{{field_id}}/layers/{{layer}}", responses=_geo_responses(), tags=["maps"], response_class=GeoJSONBody)
+    @app.get(
+        f"{API}/fields/{{field_id}}/layers/{{layer}}",
+        responses=_geo_responses(),
+        tags=["maps"],
+        response_class=GeoJSONBody,
+    )
     def field_layer(
         field_id: _FieldId,
         layer: LayerName,
@@ -394,7 +401,9 @@ def create_app(options: ServeOptions, engine: Engine | None = None) -> Any:
         text = geojson.cells_collection(c, lay.column, queries.CONFIDENCE_COLUMNS, members, lay.diverging)
         return Response(text, media_type=GEOJSON)
 
-    @app.get(f"{API}/fields/{{field_id}}/outlines", responses=_geo_responses(), tags=["maps"], response_class=GeoJSONBody)
+    @app.get(
+        f"{API}/fields/{{field_id}}/outlines", responses=_geo_responses(), tags=["maps"], response_class=GeoJSONBody
+    )
     def field_outlines(field_id: _FieldId, since: _Since = None, until: _Until = None) -> Response:
         """Each pass's track across the field (LineStrings), with the pass's id, number, start and work mode."""
         field_row(field_id)
@@ -440,7 +449,7 @@ def create_app(options: ServeOptions, engine: Engine | None = None) -> Any:
         in_band_min: Annotated[float | None, Query(ge=0, le=1, description="share of distance in the band")] = None,
         sort: Annotated[SortKey, Query(description="column to sort by")] = SortKey.t_start_ns,  # type: ignore[attr-defined]
         order: Annotated[Literal["asc", "desc"], Query()] = "asc",
-        limit: Annotated[int, Query(ge=1, le=5000)] = 200,
+        limit: Annotated[int, Query(ge=1, le=5000)] = 100,
         offset: Annotated[int, Query(ge=0, le=10**9)] = 0,
     ) -> Response:
         """Passes filtered (field, dates, work mode, hitch, depth band) and sorted, a page at a time."""
@@ -496,7 +505,9 @@ def create_app(options: ServeOptions, engine: Engine | None = None) -> Any:
         return layer_response(LAYERS[layer.value], None, (pass_id,), None, None)
 
     @app.get(f"{API}/compare", responses={200: {"model": Comparison}, **_ERR}, tags=["compare"])
-    def compare(ids: Annotated[list[PassIdItem], Query(min_length=2, max_length=20, description="two or more pass ids")]) -> Response:
+    def compare(
+        ids: Annotated[list[PassIdItem], Query(min_length=2, max_length=20, description="two or more pass ids")],
+    ) -> Response:
         """Passes side by side: their summaries, and per figure each pass's value and its difference from the
         first pass's."""
         if any(not 1 <= i <= MAX_ID for i in ids):
@@ -520,8 +531,12 @@ def create_app(options: ServeOptions, engine: Engine | None = None) -> Any:
         a: Annotated[list[PassIdItem] | None, Query(max_length=5000, description="set A: pass ids")] = None,
         b: Annotated[list[PassIdItem] | None, Query(max_length=5000, description="set B: pass ids")] = None,
         field_id: Annotated[int | None, Query(ge=0, le=MAX_ID, description="with a_year, b_year: a field")] = None,
-        a_year: Annotated[int | None, Query(ge=1970, le=2200, description="set A: the field's passes that year")] = None,
-        b_year: Annotated[int | None, Query(ge=1970, le=2200, description="set B: the field's passes that year")] = None,
+        a_year: Annotated[
+            int | None, Query(ge=1970, le=2200, description="set A: the field's passes that year")
+        ] = None,
+        b_year: Annotated[
+            int | None, Query(ge=1970, le=2200, description="set B: the field's passes that year")
+        ] = None,
         grid_m: Annotated[float, Query(ge=1, le=100, description="grid square, m")] = 5.0,
     ) -> Response:
         """A difference map, B − A, of two sets of passes (ids, or two seasons of a field) on a metric grid:
@@ -529,7 +544,7 @@ def create_app(options: ServeOptions, engine: Engine | None = None) -> Any:
         lay = LAYERS[layer.value]
         assert lay.column is not None
         if a and b:
-            sets = [dict(pass_ids=tuple(a)), dict(pass_ids=tuple(b))]
+            sets: list[dict[str, Any]] = [dict(pass_ids=tuple(a)), dict(pass_ids=tuple(b))]
             for ids in (a, b):
                 if any(not 1 <= i <= MAX_ID for i in ids):
                     raise HTTPException(400, f"pass ids are between 1 and {MAX_ID}")
@@ -546,8 +561,8 @@ def create_app(options: ServeOptions, engine: Engine | None = None) -> Any:
         else:
             raise HTTPException(400, "give two sets of passes (a=…&b=…) or a field and two seasons "
                                      "(field_id=…&a_year=…&b_year=…)")  # fmt: skip
-        ca = queries.cells(st.engine, [lay.column], extra=(), **sets[0])  # type: ignore[arg-type]
-        cb = queries.cells(st.engine, [lay.column], extra=(), **sets[1])  # type: ignore[arg-type]
+        ca = queries.cells(st.engine, [lay.column], extra=(), **sets[0])
+        cb = queries.cells(st.engine, [lay.column], extra=(), **sets[1])
         cols, stats = geojson.difference_grid(ca, cb, lay.column, grid_m)
         members = {"layer": lay.name, "label": lay.label, "unit": lay.unit, "percent": lay.percent, "a": label_a,
                    "b": label_b, "grid_m": grid_m, "stats": _clean(stats)}  # fmt: skip
@@ -591,7 +606,9 @@ def create_app(options: ServeOptions, engine: Engine | None = None) -> Any:
         data = render(e, st.engine, rows)
         what = f"field{field_id}" if field_id is not None else "passes-" + "-".join(map(str, (pass_id or [])[:5]))
         name = f"tlog-{what}-{kind}{e.suffix}"
-        return Response(data, media_type=e.media_type, headers={"Content-Disposition": f'attachment; filename="{name}"'})
+        return Response(
+            data, media_type=e.media_type, headers={"Content-Disposition": f'attachment; filename="{name}"'}
+        )
 
     # --- the page ------------------------------------------------------------------
 
@@ -601,6 +618,8 @@ def create_app(options: ServeOptions, engine: Engine | None = None) -> Any:
                             headers={"Cache-Control": "no-cache"})  # fmt: skip
 
     app.mount("/static", StaticFiles(directory=static_dir), name="static")
+    # a field's layer is megabytes of GeoJSON: compressed for a tablet on the cab's WiFi (level 1: cheap)
+    app.add_middleware(GZipMiddleware, minimum_size=4096, compresslevel=1)
 
     # schemathesis and clients see the token requirement in the document
     if options.token:
@@ -614,8 +633,10 @@ def _add_bearer(app: FastAPI) -> None:
 
     def openapi() -> dict[str, Any]:
         doc = base()
-        doc.setdefault("components", {}).setdefault("securitySchemes", {})["bearer"] = {"type": "http",
-                                                                                        "scheme": "bearer"}
+        doc.setdefault("components", {}).setdefault("securitySchemes", {})["bearer"] = {
+            "type": "http",
+            "scheme": "bearer",
+        }
         doc["security"] = [{"bearer": []}]
         return doc
 

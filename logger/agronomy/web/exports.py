@@ -102,7 +102,7 @@ def _field_arrays(rows: Sequence[dict[str, Any]], keys: Sequence[str]) -> tuple[
     arrays, names = [], []
     for k in keys:
         vals = [r.get(k) for r in rows]
-        if all(v is None or isinstance(v, (int, np.integer)) and not isinstance(v, bool) for v in vals) and any(
+        if all(v is None or (isinstance(v, (int, np.integer)) and not isinstance(v, bool)) for v in vals) and any(
             v is not None for v in vals
         ):
             arrays.append(np.array([v if v is not None else 0 for v in vals], dtype=np.int64))
@@ -116,7 +116,7 @@ def _field_arrays(rows: Sequence[dict[str, Any]], keys: Sequence[str]) -> tuple[
 
 def write_gpkg(engine: Engine, rows: list[dict[str, Any]], path: Path) -> None:
     """A GeoPackage of the passes: ``cells`` (polygons) and ``passes`` (tracks)."""
-    import pyogrio.raw
+    import pyogrio.raw  # type: ignore[import-untyped]
 
     cells = cells_for(engine, [r["id"] for r in rows])
     widths = _widths(rows)
@@ -175,8 +175,14 @@ def registry() -> dict[str, Export]:
     gpkg = write_gpkg if _pyogrio_ok() else None
     return {
         "geojson": Export("geojson", "GeoJSON cells", "application/geo+json", ".geojson", write_geojson_export),
-        "gpkg": Export("gpkg", "GeoPackage (cells, passes)", "application/geopackage+sqlite3", ".gpkg", gpkg,
-                       "" if gpkg else "pyogrio (GDAL) is not installed"),  # fmt: skip
+        "gpkg": Export(
+            "gpkg",
+            "GeoPackage (cells, passes)",
+            "application/geopackage+sqlite3",
+            ".gpkg",
+            gpkg,
+            "" if gpkg else "pyogrio (GDAL) is not installed",
+        ),
         "passes-csv": Export("passes-csv", "pass summaries (CSV)", "text/csv", ".csv", write_passes_csv),
         "isoxml": Export("isoxml", "ISOXML TaskData (ISO 11783-10)", "application/zip", ".zip", None, _MAPS_WORK),
         "geotiff": Export("geotiff", "GeoTIFF surfaces", "image/tiff", ".tif", None, _MAPS_WORK),

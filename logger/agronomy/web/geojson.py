@@ -46,9 +46,13 @@ def value_range(v: np.ndarray, diverging: bool) -> tuple[float, float] | None:
 
 def placed(c: dict[str, np.ndarray]) -> np.ndarray:
     """Which cells have both ends' positions."""
-    return (
-        np.isfinite(c["lat0_deg"]) & np.isfinite(c["lat1_deg"]) & np.isfinite(c["lon0_deg"]) & np.isfinite(c["lon1_deg"])
+    ok: np.ndarray = (
+        np.isfinite(c["lat0_deg"])
+        & np.isfinite(c["lat1_deg"])
+        & np.isfinite(c["lon0_deg"])
+        & np.isfinite(c["lon1_deg"])
     )
+    return ok
 
 
 def rectangles(c: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
@@ -73,11 +77,12 @@ def rectangles(c: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _rings(lon: np.ndarray, lat: np.ndarray) -> list[str]:
-    """Each closed ring (n, 5 points) as GeoJSON Polygon coordinates text."""
+    """Each closed ring (n, k points) as GeoJSON Polygon coordinates text; 7 decimals (about 1 cm), fixed
+    point (formatted twice as fast as the shortest repr)."""
     xy = np.empty((lon.shape[0], 2 * lon.shape[1]))
-    xy[:, 0::2] = np.round(lon, 7)
-    xy[:, 1::2] = np.round(lat, 7)
-    t = "[[" + ",".join(["[%r,%r]"] * lon.shape[1]) + "]]"
+    xy[:, 0::2] = lon
+    xy[:, 1::2] = lat
+    t = "[[" + ",".join(["[%.7f,%.7f]"] * lon.shape[1]) + "]]"
     return [t % tuple(r) for r in xy.tolist()]
 
 
@@ -117,9 +122,7 @@ def cells_collection(
 def tracks_collection(tracks: dict[int, np.ndarray], info: dict[int, dict[str, Any]]) -> str:
     """Pass outlines: one LineString per pass (its tine track), with the pass's id, number, start and mode."""
     ids = [i for i in tracks if i in info]
-    rings = [
-        "[" + ",".join(f"[{lo},{la}]" for la, lo in np.round(tracks[i], 7).tolist()) + "]" for i in ids
-    ]
+    rings = ["[" + ",".join(f"[{lo:.7f},{la:.7f}]" for la, lo in tracks[i].tolist()) + "]" for i in ids]
     props = {
         k: [json.dumps(info[i].get(k)) for i in ids]
         for k in ("id", "number", "start_utc", "work_mode", "set_depth_mm", "field")
@@ -136,9 +139,9 @@ def difference_grid(
     if not sa.any() or not sb.any():
         return {}, {"shared_squares": 0}
     mids = []
-    for c, s in ((a, sa), (b, sb)):
-        mids.append(((c["lat0_deg"][s] + c["lat1_deg"][s]) / 2, (c["lon0_deg"][s] + c["lon1_deg"][s]) / 2,
-                     c[column][s].astype(np.float64)))  # fmt: skip
+    for c, pick in ((a, sa), (b, sb)):
+        mids.append(((c["lat0_deg"][pick] + c["lat1_deg"][pick]) / 2, (c["lon0_deg"][pick] + c["lon1_deg"][pick]) / 2,
+                     c[column][pick].astype(np.float64)))  # fmt: skip
     lat_c = float(np.mean(np.concatenate([m[0] for m in mids])))
     lon_c = float(np.mean(np.concatenate([m[1] for m in mids])))
     # squares centred on the cells' centroid: a line of passes through it runs along the middle of a row of
@@ -151,11 +154,16 @@ def difference_grid(
         ix, iy = np.floor((e + half) / grid_m).astype(np.int64), np.floor((n + half) / grid_m).astype(np.int64)
         ok = np.isfinite(v)
         k = np.stack([ix[ok], iy[ok]], axis=1)
-        uniq, inv = np.unique(k, axis=0, return_inverse=True) if k.size else (np.zeros((0, 2), np.int64), np.zeros(0))
+        if not k.size:
+            means.append({})
+            keys.append(np.zeros((0, 2), np.int64))
+            continue
+        uniq, inv = np.unique(k, axis=0, return_inverse=True)
         inv = np.asarray(inv).reshape(-1)
-        s = np.bincount(inv, weights=v[ok], minlength=len(uniq)) if len(uniq) else np.zeros(0)
-        cnt = np.bincount(inv, minlength=len(uniq)) if len(uniq) else np.zeros(0, np.int64)
-        means.append({(int(x), int(y)): (float(s[i] / cnt[i]), int(cnt[i])) for i, (x, y) in enumerate(uniq.tolist())})
+        total = np.bincount(inv, weights=v[ok], minlength=len(uniq))
+        cnt = np.bincount(inv, minlength=len(uniq))
+        sq = uniq.tolist()
+        means.append({(int(x), int(y)): (float(total[i] / cnt[i]), int(cnt[i])) for i, (x, y) in enumerate(sq)})
         keys.append(uniq)
     shared = sorted(set(means[0]) & set(means[1]))
     if not shared:
@@ -164,8 +172,8 @@ def difference_grid(
     iy = np.array([k[1] for k in shared], dtype=np.float64)
     va = np.array([means[0][k][0] for k in shared])
     vb = np.array([means[1][k][0] for k in shared])
-    xs = np.stack([ix, ix + 1, ix + 1, ix, ix], axis=1) * grid_m - half
-    ys = np.stack([iy, iy, iy + 1, iy + 1, iy], axis=1) * grid_m - half
+    xs = (np.stack([ix, ix + 1, ix + 1, ix, ix], axis=1) * grid_m - half).astype(np.float64)
+    ys = (np.stack([iy, iy, iy + 1, iy + 1, iy], axis=1) * grid_m - half).astype(np.float64)
     lat, lon = to_wgs84(xs, ys, lat_c, lon_c)
     d = vb - va
     cols = {

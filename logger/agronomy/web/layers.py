@@ -64,7 +64,14 @@ _MAPS_WORK = "needs the maps work (issue 14: surfaces, undulation and zones), no
 
 #: every layer in the page's order
 LAYERS: dict[str, Layer] = {
-    name: Layer(name, col, _LABELS.get(name, label), _UNITS.get(name, ""), diverging=name == "depth-error", percent=name == "slip")
+    name: Layer(
+        name,
+        col,
+        _LABELS.get(name, label),
+        _UNITS.get(name, ""),
+        diverging=name == "depth-error",
+        percent=name == "slip",
+    )
     for name, (col, label) in MAP_LAYERS.items()
 }
 LAYERS["micro-relief"] = Layer("micro-relief", None, "micro-relief (elevation, field slope removed)", "m",

@@ -94,7 +94,7 @@ class PassQuery:
     ids: tuple[int, ...] = ()
     sort: str = "t_start_ns"
     descending: bool = False
-    limit: int = 200
+    limit: int = 100
     offset: int = 0
 
 
@@ -318,9 +318,8 @@ def session_files(engine: Engine, session_id: str, first_id: int, last_id: int) 
     """The files of a session from one recording to another (by file index), in order."""
     r = recordings_t.c
     with engine.connect() as conn:
-        rows = [dict(x) for x in conn.execute(
-            select(r.id, r.path, r.name, r.file_index, r.tractor).where(r.session_id == session_id).order_by(r.file_index)
-        ).mappings()]  # fmt: skip
+        q = select(r.id, r.path, r.name, r.file_index, r.tractor).where(r.session_id == session_id)
+        rows = [dict(x) for x in conn.execute(q.order_by(r.file_index)).mappings()]
     idx = {x["id"]: x["file_index"] for x in rows}
     lo, hi = idx.get(first_id), idx.get(last_id, idx.get(first_id))
     if lo is None or hi is None:
@@ -373,15 +372,14 @@ def cells(
     out: dict[str, np.ndarray] = {}
     cols = list(zip(*rows, strict=True)) if rows else [() for _ in [*names, "width_m"]]
     for n, c in zip([*names, "width_m"], cols, strict=True):
-        col = cells_t.c[n] if n in cells_t.c else None
-        if col is not None and not isinstance(col.type, Float) and n != "width_m":
+        col = cells_t.c.get(n)
+        if col is not None and not isinstance(col.type, Float):
             try:
                 out[n] = np.array(c, dtype=np.int64)
-                continue
             except (TypeError, ValueError):
                 out[n] = np.array(c, dtype=object)
-                continue
-        out[n] = np.array([np.nan if v is None else v for v in c], dtype=np.float64)
+        else:
+            out[n] = np.array(c, dtype=np.float64)  # None becomes NaN
     w = out["width_m"]
     out["width_m"] = np.where(np.isfinite(w) & (w > 0), w, 3.0)
     return out
@@ -390,7 +388,9 @@ def cells(
 def column_coverage(engine: Engine, field_id: int, columns: Sequence[str]) -> dict[str, int]:
     """How many of a field's cells have a value in each column."""
     p = passes_t.c
-    q = select(*[func.count(cells_t.c[c]) for c in columns]).select_from(cells_t.join(passes_t, cells_t.c.pass_id == p.id))
+    q = select(*[func.count(cells_t.c[c]) for c in columns]).select_from(
+        cells_t.join(passes_t, cells_t.c.pass_id == p.id)
+    )
     fc = _field_clause(field_id)
     if fc is not None:
         q = q.where(fc)

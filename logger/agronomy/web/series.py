@@ -17,7 +17,7 @@ import os
 import threading
 import time
 from collections import OrderedDict
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -94,8 +94,10 @@ class Recordings:
 
     def where(self) -> str:
         """Where files are looked for, for messages."""
-        return f"in {self.folder} (--recordings) or at the path the database holds" if self.folder else (
-            "at the path the database holds (no --recordings folder given)"
+        return (
+            f"in {self.folder} (--recordings) or at the path the database holds"
+            if self.folder
+            else ("at the path the database holds (no --recordings folder given)")
         )
 
 
@@ -270,7 +272,7 @@ def downsample(t_ns: np.ndarray, v: np.ndarray, modes: Sequence[str], span: Pass
         with np.errstate(invalid="ignore", divide="ignore"):
             return [plain(x) for x in np.round(np.where(c > 0, s / np.maximum(c, 1), np.nan), 4).tolist()]
 
-    def extreme(a: np.ndarray, fn: Callable[..., Any], fill: float) -> list[Any]:
+    def extreme(a: np.ndarray, fn: np.ufunc, fill: float) -> list[Any]:
         out = np.full(k, fill)
         ok = np.isfinite(a)
         fn.at(out, b[ok], a[ok])

@@ -75,7 +75,9 @@ def read_token(token: str | None, token_file: Path | None) -> str | None:
         if not token:
             raise ServeError(f"--token-file {token_file} is empty")
     if token is not None and len(token.strip()) < MIN_TOKEN_CHARS:
-        raise ServeError(f"the token is too short: use at least {MIN_TOKEN_CHARS} characters (e.g. `openssl rand -hex 24`)")
+        raise ServeError(
+            f"the token is too short: use at least {MIN_TOKEN_CHARS} characters (e.g. `openssl rand -hex 24`)"
+        )
     return token.strip() if token else None
 
 

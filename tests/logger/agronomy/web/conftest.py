@@ -144,8 +144,19 @@ def build_season(folder: Path, db: str) -> SimpleNamespace:
         if present:
             _write_mcap(path, hitch, spans)
     engine.dispose()
-    return SimpleNamespace(folder=folder, db=db, ids=ids, info=info, soil=soil, fx_at=fx_at, lat0=LAT0, lon0=LON0,
-                           width_m=WIDTH_M, length_m=LENGTH_M, rate_hz=RATE_HZ)
+    return SimpleNamespace(
+        folder=folder,
+        db=db,
+        ids=ids,
+        info=info,
+        soil=soil,
+        fx_at=fx_at,
+        lat0=LAT0,
+        lon0=LON0,
+        width_m=WIDTH_M,
+        length_m=LENGTH_M,
+        rate_hz=RATE_HZ,
+    )
 
 
 @pytest.fixture(scope="session")

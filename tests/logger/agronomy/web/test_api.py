@@ -12,7 +12,6 @@ import pytest
 
 from processing.geo import to_local
 
-
 API = "/api/v1"
 
 
@@ -28,7 +27,7 @@ def test_fields_count_their_passes_and_list_the_passes_without_a_field(client: A
     assert f["north-7"]["passes"] == 8 and f["home"]["passes"] == 2 and f["(no field)"]["passes"] == 1
     assert f["(no field)"]["id"] == 0
     assert f["north-7"]["first_utc"].startswith("2025-06-01") and f["north-7"]["last_utc"].startswith("2026-06-02")
-    (lat_lo, lon_lo), (lat_hi, lon_hi) = f["north-7"]["bounds"]
+    (lat_lo, lon_lo), (_lat_hi, lon_hi) = f["north-7"]["bounds"]
     assert lat_lo == pytest.approx(season.lat0) and lon_lo == pytest.approx(season.lon0) and lon_hi > lon_lo
     d = client.get(f"{API}/fields/{f['north-7']['id']}").json()
     assert d["seasons"] == [2025, 2026]
@@ -102,7 +101,9 @@ def test_a_pass_comes_with_its_time_series_from_the_recording(client: Any, seaso
     fx = season.fx_at(0) + 0.01 * k
     buckets = np.array_split(fx, 10)
     assert ser["fx_kn"] == pytest.approx([b.mean() for b in buckets], abs=0.02)
-    assert ser["fx_kn_min"][0] == pytest.approx(fx[0], abs=1e-3) and ser["fx_kn_max"][-1] == pytest.approx(fx[-1], abs=1e-3)
+    assert ser["fx_kn_min"][0] == pytest.approx(fx[0], abs=1e-3) and ser["fx_kn_max"][-1] == pytest.approx(
+        fx[-1], abs=1e-3
+    )
     assert ser["depth_mm"] == pytest.approx([305.0] * 10) and ser["band_lo_mm"] == pytest.approx([280.0] * 10)
     # distance: speed x interval, season.length_m over the pass
     assert ser["distance_m"][-1] == pytest.approx(season.length_m * 0.95, rel=0.05)
@@ -186,10 +187,14 @@ def test_pass_outlines_are_one_line_per_placed_pass(client: Any, season: SimpleN
     assert fc["count"] == 8
     f0 = fc["features"][0]
     assert f0["geometry"]["type"] == "LineString" and len(f0["geometry"]["coordinates"]) == 21
-    assert {f["properties"]["id"] for f in fc["features"]} == {i for i, v in season.info.items() if v["field"] == "north-7"}
+    assert {f["properties"]["id"] for f in fc["features"]} == {
+        i for i, v in season.info.items() if v["field"] == "north-7"
+    }
 
 
-def test_compare_puts_summaries_side_by_side_with_differences_from_the_first(client: Any, season: SimpleNamespace) -> None:
+def test_compare_puts_summaries_side_by_side_with_differences_from_the_first(
+    client: Any, season: SimpleNamespace
+) -> None:
     a, b = season.ids[("north-7", 1, 1)], season.ids[("north-7", 2, 1)]
     d = client.get(f"{API}/compare", params=[("ids", a), ("ids", b)]).json()
     assert [p["id"] for p in d["passes"]] == [a, b]
@@ -269,7 +274,7 @@ def test_bad_values_get_a_4xx_with_a_message_never_a_trace(client: Any, url: str
     body = r.json()
     text = body.get("error") or body.get("detail")
     assert isinstance(text, str) and text
-    assert "Traceback" not in r.text and "File \"" not in r.text
+    assert "Traceback" not in r.text and 'File "' not in r.text
 
 
 def test_unknown_paths_and_methods_are_4xx_json(client: Any) -> None:
@@ -298,7 +303,7 @@ def test_the_database_is_opened_read_only(season: SimpleNamespace) -> None:
     engine = readonly_engine(season.db)
     with engine.connect() as c:
         assert c.execute(text("SELECT count(*) FROM pass")).scalar() == len(season.info)
-        with pytest.raises(OperationalError, match="readonly|read-only|query_only"):
+        with pytest.raises(OperationalError, match=r"readonly|read-only|query_only"):
             c.execute(text("DELETE FROM pass"))
         with pytest.raises(OperationalError):
             c.execute(text("PRAGMA journal_mode=DELETE")).all()

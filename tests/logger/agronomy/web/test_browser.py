@@ -34,7 +34,6 @@ from urllib.parse import urlsplit
 
 import pytest
 
-
 CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update",
                  "--disable-sync", "--disable-quic", "--no-first-run"]  # fmt: skip
 FIELD = "north-7"
@@ -141,7 +140,9 @@ class Requests:
 
     def outside(self, base: str) -> list[str]:
         own = urlsplit(base).netloc
-        return [u for u in self.urls if urlsplit(u).scheme not in ("data", "blob", "about") and urlsplit(u).netloc != own]
+        return [
+            u for u in self.urls if urlsplit(u).scheme not in ("data", "blob", "about") and urlsplit(u).netloc != own
+        ]
 
 
 def _launch(p: Any) -> Any:

@@ -43,7 +43,7 @@ def test_loopback_is_told_apart() -> None:
 
 
 def test_beyond_loopback_needs_a_token(season: SimpleNamespace, tmp_path: Path) -> None:
-    with pytest.raises(ServeError, match="not a loopback address.*--token"):
+    with pytest.raises(ServeError, match=r"not a loopback address.*--token"):
         options_for(season.db, "0.0.0.0:8765")
     o = options_for(season.db, "0.0.0.0:8765", token=TOKEN)
     assert (o.host, o.port, o.token) == ("0.0.0.0", 8765, TOKEN)
@@ -71,7 +71,9 @@ def test_with_a_token_every_request_carries_it(season: SimpleNamespace) -> None:
             r = c.get(path)
             assert r.status_code == 401 and "token" in r.json()["detail"], path
             assert r.headers["www-authenticate"].startswith("Bearer")
-        assert c.get("/api/v1/fields", headers={"Authorization": "Bearer wrong-token-of-some-length"}).status_code == 401
+        assert (
+            c.get("/api/v1/fields", headers={"Authorization": "Bearer wrong-token-of-some-length"}).status_code == 401
+        )
         ok = c.get("/api/v1/fields", headers={"Authorization": f"Bearer {TOKEN}"})
         assert ok.status_code == 200 and ok.json()
         doc = c.get("/api/v1/openapi.json", headers={"Authorization": f"Bearer {TOKEN}"}).json()

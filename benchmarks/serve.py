@@ -1,0 +1,317 @@
+"""`tlog serve` benchmarks: the web API over a season, served by its own
+process on a loopback port, asked by this one.
+
+    .venv/bin/python benchmarks/serve.py [--json] [--quick]
+
+The season: 1,000 passes and 100,000 cells (20 fields of 50 passes of 500 m
+cut every 5 m; 25 sessions), written into SQLite, then PostgreSQL where its
+server binaries are installed (a throwaway cluster on a loopback port, as the
+tests start one). For each database the server (`python -m logger.agronomy.web`,
+uvicorn, one process) is started and measured over HTTP/1.1 keep-alive from
+this process, one request at a time, asking for gzip as a browser does:
+
+- <db>_pass_list_p50_ms / _p99_ms: GET /api/v1/passes (the page's first page:
+  100 passes sorted by start, with the total). Target p99 <= 50 ms.
+- <db>_pass_list_1000_p99_ms: the same with limit=1000 (every pass), for information.
+- <db>_pass_p50_ms / _p99_ms: GET /api/v1/passes/{id} (its full summary; the
+  recording files are not there, so no time series: that cost is the MCAP
+  read, measured by the pass page's first load).
+- <db>_layer_p50_ms / _p99_ms: GET /api/v1/fields/{id}/layers/soil-resistance
+  (a field's 5,000 cells as GeoJSON, 1.3 MB, gzip-compressed as the browser
+  asks: <db>_layer_kb_gzip). Target p99 <= 300 ms.
+- <db>_load_req_s: requests per second under load: a second process keeps 8
+  connections busy with the pass list for a few seconds.
+
+--quick: fewer requests and a shorter load (the same season).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import http.client
+import multiprocessing as mp
+import os
+import shutil
+import socket
+import statistics
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from _common import parse, report
+
+from processing.geo import to_wgs84
+from processing.passes import CELL_FIELDS, PassSummary
+from storage import summary_db as db
+
+FIELDS, PASSES_PER_FIELD, CELLS_PER_PASS, SESSIONS = 20, 50, 100, 25
+WIDTH_M, CELL_M = 3.3, 5.0
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def build_season(url: str) -> dict[str, Any]:
+    """Write the season into a new database at ``url``; its pass and field ids."""
+    from sqlalchemy import insert, select
+
+    engine = db.open_db(url)
+    rng = np.random.default_rng(7)
+    n_pass = FIELDS * PASSES_PER_FIELD
+    per_session = n_pass // SESSIONS
+    with engine.begin() as c:
+        c.execute(insert(db.fields_t), [{"name": f"field-{i:02d}"} for i in range(FIELDS)])
+        fids = [r[0] for r in c.execute(select(db.fields_t.c.id).order_by(db.fields_t.c.id))]
+        recs = []
+        for s in range(SESSIONS):
+            f = s * per_session // PASSES_PER_FIELD
+            t0 = 1_780_000_000 * 10**9 + s * 86_400 * 10**9
+            recs.append({"path": f"/season/s{s:02d}.mcap", "name": f"s{s:02d}.mcap", "session_id": f"session-{s:02d}",
+                         "file_index": 0, "tractor": "mf8480", "implement": "sub-soiler", "operator": "",
+                         "field_id": fids[f], "source": "bench", "config_identity": "", "start_ns": t0,
+                         "end_ns": t0 + 8 * 3600 * 10**9})  # fmt: skip
+        c.execute(insert(db.recordings_t), recs)
+        rids = [r[0] for r in c.execute(select(db.recordings_t.c.id).order_by(db.recordings_t.c.id))]
+        rows = []
+        for i in range(n_pass):
+            f, line = divmod(i, PASSES_PER_FIELD)
+            s = i // per_session
+            vals: dict[str, Any] = {}
+            for fl in dataclasses.fields(PassSummary):
+                vals[fl.name] = 0 if fl.type == "int" else ("" if fl.type == "str" else float(rng.normal(30, 5)))
+            t0 = recs[s]["start_ns"] + (i % per_session) * 600 * 10**9
+            lat0, lon0 = 52.0 + 0.01 * f, -0.6
+            la, lo = to_wgs84(np.array([0.0, 500.0]), np.array([line * WIDTH_M] * 2), lat0, lon0)
+            vals.update(number=i % per_session + 1, t_start_ns=t0, t_end_ns=t0 + 360 * 10**9,
+                        work_mode=("depth", "fuel", "work-rate")[i % 3], set_depth_mm=(300.0, 350.0, 400.0)[i % 3],
+                        ended_by="raised", fault_names="", samples=18000, gnss_fixes=3600, distance_m=500.0,
+                        area_ha=500 * WIDTH_M / 10_000, start_lat_deg=float(la[0]), start_lon_deg=float(lo[0]),
+                        end_lat_deg=float(la[1]), end_lon_deg=float(lo[1]), cell_m=CELL_M)  # fmt: skip
+            vals.update(session_id=recs[s]["session_id"], recording_id=rids[s], end_recording_id=rids[s],
+                        field_id=fids[f], tractor="mf8480")  # fmt: skip
+            rows.append(vals)
+        c.execute(insert(db.passes_t), rows)
+        pids = [r[0] for r in c.execute(select(db.passes_t.c.id).order_by(db.passes_t.c.id))]
+    cols = ["pass_id", "cell_index", *[f for f in CELL_FIELDS if f != "index"]]
+    e = np.arange(CELLS_PER_PASS + 1) * CELL_M
+    cells: list[tuple[Any, ...]] = []
+    for i in range(n_pass):
+        f, line = divmod(i, PASSES_PER_FIELD)
+        la, lo = to_wgs84(e, np.full(e.shape, line * WIDTH_M), 52.0 + 0.01 * f, -0.6)
+        v = rng.normal(35, 5, size=(CELLS_PER_PASS, len(CELL_FIELDS))).tolist()
+        t0 = rows[i]["t_start_ns"]
+        for j in range(CELLS_PER_PASS):
+            cell = dict(zip(CELL_FIELDS, v[j], strict=True))
+            cell.update(t_start_ns=t0 + j * 3 * 10**9, t_end_ns=t0 + (j + 1) * 3 * 10**9, samples=150,
+                        lat0_deg=float(la[j]), lon0_deg=float(lo[j]), lat1_deg=float(la[j + 1]),
+                        lon1_deg=float(lo[j + 1]))  # fmt: skip
+            cell["pass_id"], cell["cell_index"] = pids[i], j
+            cells.append(tuple(cell[k] for k in cols))
+    _bulk(engine, "cell", cols, cells)
+    engine.dispose()
+    return {"passes": pids, "fields": fids}
+
+
+def _bulk(engine: Any, table: str, cols: list[str], rows: list[tuple[Any, ...]]) -> None:
+    """Rows in bulk through the driver: COPY on PostgreSQL, executemany on SQLite; then ANALYZE."""
+    raw = engine.raw_connection()
+    try:
+        cur = raw.cursor()
+        if engine.dialect.name == "postgresql":
+            with cur.copy(f"COPY {table} ({', '.join(cols)}) FROM STDIN") as cp:
+                for r in rows:
+                    cp.write_row(r)
+        else:
+            cur.executemany(f"INSERT INTO {table} ({', '.join(cols)}) VALUES ({', '.join('?' * len(cols))})", rows)
+        cur.execute("ANALYZE")
+        raw.commit()
+    finally:
+        raw.close()
+
+
+class Server:
+    """The web app in a process of its own (as `tlog serve` runs it)."""
+
+    def __init__(self, url: str) -> None:
+        self.port = _free_port()
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "logger.agronomy.web", "--db", url, "--listen", f"127.0.0.1:{self.port}"],
+            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+        )  # fmt: skip
+        deadline = time.monotonic() + 60
+        while True:
+            try:
+                c = http.client.HTTPConnection("127.0.0.1", self.port, timeout=5)
+                c.request("GET", "/api/v1/info")
+                if c.getresponse().status == 200:
+                    c.close()
+                    break
+            except OSError:
+                pass
+            if self.proc.poll() is not None or time.monotonic() > deadline:
+                raise SystemExit(f"the server did not start: {self.proc.stdout.read() if self.proc.stdout else ''}")
+            time.sleep(0.2)
+
+    def stop(self) -> None:
+        self.proc.terminate()
+        try:
+            self.proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait()
+
+
+#: as the page's browser asks (the server compresses large answers)
+HEADERS = {"Accept-Encoding": "gzip"}
+
+
+def _latencies_ms(port: int, paths: list[str], sizes: list[int] | None = None) -> list[float]:
+    """Each request's time to the last byte of its answer, ms (one keep-alive connection, one at a time)."""
+    conn = http.client.HTTPConnection("127.0.0.1", port, timeout=30)
+    out = []
+    for p in paths:
+        t = time.perf_counter()
+        conn.request("GET", p, headers=HEADERS)
+        r = conn.getresponse()
+        body = r.read()
+        out.append((time.perf_counter() - t) * 1000)
+        if r.status != 200:
+            raise SystemExit(f"GET {p}: {r.status} {body[:200]!r}")
+        if sizes is not None:
+            sizes.append(len(body))
+    conn.close()
+    return out
+
+
+def _pct(v: list[float], q: float) -> float:
+    return float(np.percentile(np.asarray(v), q))
+
+
+def _load_worker(port: int, path: str, seconds: float, conns: int, q: Any) -> None:
+    """The load: ``conns`` keep-alive connections, each a thread, for ``seconds``; puts (requests, errors)."""
+    done = [0] * conns
+    errors = [0] * conns
+    end = time.monotonic() + seconds
+
+    def run(k: int) -> None:
+        c = http.client.HTTPConnection("127.0.0.1", port, timeout=30)
+        while time.monotonic() < end:
+            c.request("GET", path, headers=HEADERS)
+            r = c.getresponse()
+            r.read()
+            done[k] += 1
+            errors[k] += r.status != 200
+        c.close()
+
+    ts = [threading.Thread(target=run, args=(k,)) for k in range(conns)]
+    for t in ts:
+        t.start()
+    for t in ts:
+        t.join()
+    q.put((sum(done), sum(errors)))
+
+
+def measure(name: str, url: str, quick: bool) -> list[tuple[str, float, str, str]]:
+    t = time.perf_counter()
+    ids = build_season(url)
+    build_s = time.perf_counter() - t
+    srv = Server(url)
+    rows: list[tuple[str, float, str, str]] = []
+    try:
+        n = 60 if quick else 300
+        rng = np.random.default_rng(1)
+        _latencies_ms(srv.port, ["/api/v1/passes"] * 10)  # warm-up: imports, pool, page cache
+        lat = _latencies_ms(srv.port, ["/api/v1/passes"] * n)
+        all_ = _latencies_ms(srv.port, ["/api/v1/passes?limit=1000"] * (n // 3))
+        one = _latencies_ms(srv.port, [f"/api/v1/passes/{int(rng.choice(ids['passes']))}" for _ in range(n)])
+        fields = [int(rng.choice(ids["fields"])) for _ in range(n // 5 if quick else n // 3)]
+        _latencies_ms(srv.port, ["/api/v1/fields/1/layers/soil-resistance"] * 2)
+        sizes: list[int] = []
+        layer = _latencies_ms(srv.port, [f"/api/v1/fields/{f}/layers/soil-resistance" for f in fields], sizes)
+        q: Any = mp.get_context("spawn").Queue()
+        seconds = 3.0 if quick else 10.0
+        p = mp.get_context("spawn").Process(target=_load_worker, args=(srv.port, "/api/v1/passes", seconds, 8, q))
+        p.start()
+        done, errors = q.get(timeout=seconds + 60)
+        p.join()
+        if errors:
+            raise SystemExit(f"{errors} requests of the load failed")
+        p99 = _pct(lat, 99)
+        lp99 = _pct(layer, 99)
+        rows += [
+            (f"{name}_season_build_s", build_s, "", ""),
+            (f"{name}_pass_list_p50_ms", _pct(lat, 50), "", ""),
+            (f"{name}_pass_list_p99_ms", p99, "<= 50", "PASS" if p99 <= 50 else "FAIL"),
+            (f"{name}_pass_list_1000_p99_ms", _pct(all_, 99), "", ""),
+            (f"{name}_pass_p50_ms", _pct(one, 50), "", ""),
+            (f"{name}_pass_p99_ms", _pct(one, 99), "", ""),
+            (f"{name}_layer_p50_ms", _pct(layer, 50), "", ""),
+            (f"{name}_layer_p99_ms", lp99, "<= 300", "PASS" if lp99 <= 300 else "FAIL"),
+            (f"{name}_layer_kb_gzip", statistics.median(sizes) / 1024, "", ""),
+            (f"{name}_load_req_s", done / seconds, "", ""),
+        ]
+    finally:
+        srv.stop()
+    return rows
+
+
+def _pg_bindir() -> Path | None:
+    found = sorted(Path("/usr/lib/postgresql").glob("*/bin/initdb"), key=lambda p: int(p.parts[-3]))
+    if found:
+        return found[-1].parent
+    w = shutil.which("initdb")
+    return Path(w).parent if w else None
+
+
+class Postgres:
+    """A throwaway PostgreSQL cluster on a loopback port (as tests/conftest.py starts one)."""
+
+    def __init__(self, bindir: Path) -> None:
+        self.bindir = bindir
+        self.root = Path(tempfile.mkdtemp(prefix="tlog-bench-pg-"))
+        self.as_user: list[str] = []
+        if os.geteuid() == 0:
+            self.as_user = ["runuser", "-u", "postgres", "--"]
+            shutil.chown(self.root, "postgres")
+        self.port = _free_port()
+        data = self.root / "data"
+        subprocess.run([*self.as_user, str(bindir / "initdb"), "-D", str(data), "-A", "trust", "-U", "tlog", "-E",
+                        "UTF8"], check=True, capture_output=True)  # fmt: skip
+        opts = f"-p {self.port} -k {self.root} -c listen_addresses=127.0.0.1 -c fsync=off"
+        subprocess.run([*self.as_user, str(bindir / "pg_ctl"), "-D", str(data), "-o", opts, "-l",
+                        str(self.root / "log"), "-w", "start"], check=True, capture_output=True)  # fmt: skip
+        self.url = f"postgresql+psycopg://tlog@127.0.0.1:{self.port}/postgres"
+
+    def stop(self) -> None:
+        subprocess.run([*self.as_user, str(self.bindir / "pg_ctl"), "-D", str(self.root / "data"), "-m", "fast",
+                        "stop"], capture_output=True)  # fmt: skip
+        shutil.rmtree(self.root, ignore_errors=True)
+
+
+def main() -> None:
+    args = parse(__doc__.splitlines()[0])
+    rows: list[tuple[str, float, str, str]] = []
+    with tempfile.TemporaryDirectory(prefix="tlog-bench-serve-") as d:
+        rows += measure("sqlite", str(Path(d) / "season.sqlite"), args.quick)
+    bindir = _pg_bindir()
+    if bindir is not None:
+        pg = Postgres(bindir)
+        try:
+            rows += measure("postgresql", pg.url, args.quick)
+        finally:
+            pg.stop()
+    elif not args.json:
+        print("PostgreSQL is not installed: its figures are left out", file=sys.stderr)
+    report("tlog serve: the web API over a season of 1,000 passes and 100,000 cells", rows, args.json)
+
+
+if __name__ == "__main__":
+    main()
