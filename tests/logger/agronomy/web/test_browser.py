@@ -171,8 +171,9 @@ def _cell_point(page: Any) -> dict[str, float] | None:
     }""")
 
 
-def _save_screenshot(page: Any, tmp: Path, name: str) -> Path:
-    """A screenshot; copied as a small PNG (256 colours) into $TLOG_WEB_SCREENSHOTS when set (the README's)."""
+def _save_screenshot(page: Any, tmp: Path, name: str, publish: bool = False) -> Path:
+    """A screenshot; the README's (``publish``) also copied as a small PNG (256 colours) into
+    $TLOG_WEB_SCREENSHOTS when that is set (docs/ is where the README takes them from)."""
     from PIL import Image
 
     p = tmp / f"{name}.png"
@@ -180,8 +181,8 @@ def _save_screenshot(page: Any, tmp: Path, name: str) -> Path:
     img = Image.open(p)
     assert img.size[0] >= 800 and len(img.convert("RGB").getcolors(1 << 20) or []) > 50, "a blank screenshot"
     dest = os.environ.get("TLOG_WEB_SCREENSHOTS")
-    if dest:
-        img.convert("RGB").quantize(colors=256, method=Image.Quantize.MEDIANCUT).save(Path(dest) / f"{name}.png",
+    if dest and publish:
+        img.convert("RGB").quantize(colors=256, method=Image.Quantize.MEDIANCUT).save(Path(dest) / f"tlog-serve-{name}.png",
                                                                                     optimize=True)  # fmt: skip
     return p
 
@@ -228,7 +229,7 @@ def test_the_walk_field_layers_pass_compare_download_on_desktop_and_tablet(
         page.mouse.move(pt["x"], pt["y"], steps=5)
         tip = page.wait_for_selector(".leaflet-tooltip.cell-tip", timeout=5000)
         assert "kN" in tip.inner_text() and "samples" in tip.inner_text()
-        _save_screenshot(page, tmp_path, "field-map")
+        _save_screenshot(page, tmp_path, "field", publish=True)
 
         # download the field's GeoPackage and read it back with GDAL
         with page.expect_download() as dl:
@@ -253,7 +254,7 @@ def test_the_walk_field_layers_pass_compare_download_on_desktop_and_tablet(
         assert page.locator("[data-testid=chart-depth] path[data-role=band]").get_attribute("d")
         summary = page.inner_text("[data-testid=summary]")
         assert "work mode" in summary and "tlog" in summary  # the hitch, from the recording's metadata
-        _save_screenshot(page, tmp_path, "pass")
+        _save_screenshot(page, tmp_path, "pass", publish=True)
         page.click("[data-testid=pick-this]")
 
         # pick the second in the pass table, compare the two
