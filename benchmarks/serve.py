@@ -143,7 +143,7 @@ class Server:
     def __init__(self, url: str) -> None:
         self.port = _free_port()
         self.proc = subprocess.Popen(
-            [sys.executable, "-m", "logger.agronomy.web", "--db", url, "--listen", f"127.0.0.1:{self.port}"],
+            [sys.executable, "-P", "-m", "logger.agronomy.web", "--db", url, "--listen", f"127.0.0.1:{self.port}"],
             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
         )  # fmt: skip
         deadline = time.monotonic() + 60

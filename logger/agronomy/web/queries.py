@@ -15,7 +15,7 @@ from datetime import UTC, datetime
 from typing import Any
 
 import numpy as np
-from sqlalchemy import Engine, Float, and_, func, select
+from sqlalchemy import BigInteger, Engine, Float, Integer, and_, func, select
 from sqlalchemy.sql import ColumnElement
 
 from storage.summary_db import CELL_COLUMNS, cells_t, fields_t, passes_t, recordings_t
@@ -341,6 +341,10 @@ CONFIDENCE_CANDIDATES = ("samples", "value_std", "spread", "depth_source", "fix_
 CONFIDENCE_COLUMNS = tuple(c for c in CONFIDENCE_CANDIDATES if c in cells_t.c)
 
 
+_INT_CELL = frozenset(k for k, c in cells_t.c.items() if isinstance(c.type, (Integer, BigInteger)))
+_NUMERIC_CELL = _INT_CELL | frozenset(k for k, c in cells_t.c.items() if isinstance(c.type, Float))
+
+
 def cells(
     engine: Engine,
     value_columns: Sequence[str],
@@ -368,18 +372,28 @@ def cells(
         q = q.where(p.t_start_ns < until_ns)
     q = q.order_by(cells_t.c.pass_id, cells_t.c.cell_index)
     with engine.connect() as conn:
-        rows = conn.execute(q).all()
+        res = conn.execute(q)
+        # the driver's plain tuples: numpy converts them in C (SQLAlchemy's rows it would ask key by key)
+        raw = getattr(res, "cursor", None)
+        rows = raw.fetchall() if raw is not None else [tuple(r) for r in res]
+        res.close()
+    all_names = [*names, "width_m"]
+    numeric = all(n == "width_m" or n in _NUMERIC_CELL for n in names)
     out: dict[str, np.ndarray] = {}
-    cols = list(zip(*rows, strict=True)) if rows else [() for _ in [*names, "width_m"]]
-    for n, c in zip([*names, "width_m"], cols, strict=True):
-        col = cells_t.c.get(n)
-        if col is not None and not isinstance(col.type, Float):
-            try:
+    if numeric:
+        # every column a number: one conversion of the whole result (None becomes NaN), then columns
+        a = np.array(rows, dtype=np.float64).reshape(len(rows), len(all_names))
+        for i, n in enumerate(all_names):
+            out[n] = a[:, i].astype(np.int64) if n in _INT_CELL else a[:, i].copy()
+    else:
+        cols = list(zip(*rows, strict=True)) if rows else [() for _ in all_names]
+        for n, c in zip(all_names, cols, strict=True):
+            if n in _INT_CELL:
                 out[n] = np.array(c, dtype=np.int64)
-            except (TypeError, ValueError):
+            elif n == "width_m" or n in _NUMERIC_CELL:
+                out[n] = np.array(c, dtype=np.float64)  # None becomes NaN
+            else:
                 out[n] = np.array(c, dtype=object)
-        else:
-            out[n] = np.array(c, dtype=np.float64)  # None becomes NaN
     w = out["width_m"]
     out["width_m"] = np.where(np.isfinite(w) & (w > 0), w, 3.0)
     return out

@@ -63,7 +63,7 @@ def _free_port() -> int:
 
 
 def _serve_cmd(db: Path, recordings: Path, port: int) -> list[str]:
-    return [sys.executable, "-m", "logger.agronomy.web", "--db", str(db), "--recordings", str(recordings),
+    return [sys.executable, "-P", "-m", "logger.agronomy.web", "--db", str(db), "--recordings", str(recordings),
             "--listen", f"127.0.0.1:{port}"]  # fmt: skip
 
 

@@ -90,7 +90,7 @@ def test_with_a_token_every_request_carries_it(season: SimpleNamespace) -> None:
 
 
 def _serve(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([sys.executable, "-m", "logger.agronomy.web", *args], capture_output=True, text=True,
+    return subprocess.run([sys.executable, "-P", "-m", "logger.agronomy.web", *args], capture_output=True, text=True,
                           timeout=60)  # fmt: skip
 
 
@@ -115,7 +115,7 @@ def test_a_token_server_on_loopback_refuses_requests_without_it(season: SimpleNa
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
     proc = subprocess.Popen(
-        [sys.executable, "-m", "logger.agronomy.web", "--db", season.db, "--listen", f"127.0.0.1:{port}",
+        [sys.executable, "-P", "-m", "logger.agronomy.web", "--db", season.db, "--listen", f"127.0.0.1:{port}",
          "--token", TOKEN], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
     )  # fmt: skip
     try:
