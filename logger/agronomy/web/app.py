@@ -355,6 +355,10 @@ def create_app(options: ServeOptions, engine: Engine | None = None) -> Any:
         """Every field with its passes counted, area worked, first and last pass and bounds."""
         return JSONBody(_clean(queries.list_fields(st.engine)))
 
+    def field_known(field_id: int) -> None:
+        if not queries.field_exists(st.engine, field_id):
+            raise not_found(f"no field {field_id} (GET {API}/fields lists them)")
+
     def field_row(field_id: int) -> dict[str, Any]:
         for f in queries.list_fields(st.engine):
             if f["id"] == field_id:
@@ -386,7 +390,7 @@ def create_app(options: ServeOptions, engine: Engine | None = None) -> Any:
     ) -> Response:
         """One layer of a field's cells as GeoJSON polygons (the rectangles the implement worked), with each
         cell's value, pass, and confidence (samples and whatever else the database holds per cell)."""
-        field_row(field_id)
+        field_known(field_id)
         return layer_response(LAYERS[layer.value], field_id, tuple(pass_id or ()), _ns(since), _ns(until))
 
     def layer_response(lay: Layer, field_id: int | None, ids: tuple[int, ...], since: int | None,
@@ -406,7 +410,7 @@ def create_app(options: ServeOptions, engine: Engine | None = None) -> Any:
     )
     def field_outlines(field_id: _FieldId, since: _Since = None, until: _Until = None) -> Response:
         """Each pass's track across the field (LineStrings), with the pass's id, number, start and work mode."""
-        field_row(field_id)
+        field_known(field_id)
         _total, rows = queries.list_passes(
             st.engine, queries.PassQuery(field_id=field_id, since_ns=_ns(since), until_ns=_ns(until), limit=10**6)
         )
@@ -429,8 +433,7 @@ def create_app(options: ServeOptions, engine: Engine | None = None) -> Any:
         found = [s for s in queries.list_sessions(st.engine) if s["session_id"] == session_id]
         if not found:
             raise not_found(f"no session {session_id!r} (GET {API}/sessions lists them)")
-        _t, rows = queries.list_passes(st.engine, queries.PassQuery(limit=10**6))
-        mine = [r for r in rows if r["session_id"] == session_id]
+        _t, mine = queries.list_passes(st.engine, queries.PassQuery(session_id=session_id, limit=10**6))
         hitch_of(mine)
         return JSONBody(_clean({"session": found[0], "passes": mine}))
 
@@ -554,7 +557,7 @@ def create_app(options: ServeOptions, engine: Engine | None = None) -> Any:
             if absent:
                 raise not_found(f"no pass {', '.join(map(str, absent))}")
         elif field_id is not None and a_year is not None and b_year is not None:
-            field_row(field_id)
+            field_known(field_id)
             sets = [dict(field_id=field_id, since_ns=_ns(datetime(y, 1, 1)), until_ns=_ns(datetime(y + 1, 1, 1)))
                     for y in (a_year, b_year)]  # fmt: skip
             label_a, label_b = f"season {a_year}", f"season {b_year}"
@@ -599,7 +602,7 @@ def create_app(options: ServeOptions, engine: Engine | None = None) -> Any:
         if pass_id and any(not 1 <= i <= MAX_ID for i in pass_id):
             raise HTTPException(400, f"pass ids are between 1 and {MAX_ID}")
         if field_id is not None:
-            field_row(field_id)
+            field_known(field_id)
         rows = select_passes(st.engine, Selection(field_id, tuple(pass_id or ()), _ns(since), _ns(until)))
         if not rows:
             raise not_found("no passes match: nothing to export")

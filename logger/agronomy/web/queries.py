@@ -92,6 +92,7 @@ class PassQuery:
     depth_max_mm: float | None = None
     in_band_min: float | None = None
     ids: tuple[int, ...] = ()
+    session_id: str | None = None
     sort: str = "t_start_ns"
     descending: bool = False
     limit: int = 100
@@ -134,6 +135,8 @@ def _where(q: PassQuery) -> list[ColumnElement[bool]]:
         w.append(c.in_band_share >= q.in_band_min)
     if q.ids:
         w.append(c.id.in_(list(q.ids)))
+    if q.session_id is not None:
+        w.append(c.session_id == q.session_id)
     return w
 
 

@@ -129,6 +129,7 @@ def test_a_token_server_on_loopback_refuses_requests_without_it(season: SimpleNa
                 break
             except urllib.error.HTTPError as e:
                 code = e.code
+                e.close()
                 break
             except OSError:
                 time.sleep(0.2)
