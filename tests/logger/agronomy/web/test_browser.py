@@ -24,6 +24,7 @@ import subprocess
 import sys
 import threading
 import time
+import urllib.error
 import urllib.request
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -62,17 +63,17 @@ def _free_port() -> int:
         return int(s.getsockname()[1])
 
 
-def _serve_cmd(db: Path, recordings: Path, port: int) -> list[str]:
+def _serve_cmd(db: Path, recordings: Path, port: int, *extra: str) -> list[str]:
     return [sys.executable, "-P", "-m", "logger.agronomy.web", "--db", str(db), "--recordings", str(recordings),
-            "--listen", f"127.0.0.1:{port}"]  # fmt: skip
+            "--listen", f"127.0.0.1:{port}", *extra]  # fmt: skip
 
 
 @contextmanager
-def serving(db: Path, recordings: Path) -> Iterator[str]:
+def serving(db: Path, recordings: Path, *extra: str) -> Iterator[str]:
     """The web app in a process of its own on a free loopback port: its base URL; stopped at the end."""
     port = _free_port()
-    proc = subprocess.Popen(_serve_cmd(db, recordings, port), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                            text=True)  # fmt: skip
+    proc = subprocess.Popen(_serve_cmd(db, recordings, port, *extra), stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)  # fmt: skip
     base = f"http://127.0.0.1:{port}"
     try:
         deadline = time.monotonic() + 30
@@ -83,6 +84,10 @@ def serving(db: Path, recordings: Path) -> Iterator[str]:
                 with urllib.request.urlopen(base + "/api/v1/info", timeout=2) as r:
                     if r.status == 200:
                         break
+            except urllib.error.HTTPError as e:
+                e.close()
+                if e.code == 401:  # a token server: up
+                    break
             except OSError:
                 pass
             if time.monotonic() > deadline:
@@ -182,8 +187,8 @@ def _save_screenshot(page: Any, tmp: Path, name: str, publish: bool = False) -> 
     assert img.size[0] >= 800 and len(img.convert("RGB").getcolors(1 << 20) or []) > 50, "a blank screenshot"
     dest = os.environ.get("TLOG_WEB_SCREENSHOTS")
     if dest and publish:
-        img.convert("RGB").quantize(colors=256, method=Image.Quantize.MEDIANCUT).save(Path(dest) / f"tlog-serve-{name}.png",
-                                                                                    optimize=True)  # fmt: skip
+        small = img.convert("RGB").quantize(colors=256, method=Image.Quantize.MEDIANCUT)
+        small.save(Path(dest) / f"tlog-serve-{name}.png", optimize=True)
     return p
 
 
@@ -297,6 +302,33 @@ def test_the_walk_field_layers_pass_compare_download_on_desktop_and_tablet(
         browser.close()
     assert not errors, errors
     assert reqs.urls and not reqs.outside(base), reqs.outside(base)
+
+
+def test_behind_a_token_the_page_signs_in_and_then_works(recorded: SimpleNamespace) -> None:
+    from playwright.sync_api import sync_playwright
+
+    token = "browser-test-token-0123456789"
+    with serving(recorded.db, recorded.out, "--token", token) as base, sync_playwright() as p:
+        browser = _launch(p)
+        page = browser.new_page()
+        reqs = Requests()
+        page.on("request", reqs)
+        r = page.goto(base + "/")
+        assert r is not None and r.status == 401 and page.is_visible("input#token")
+        page.fill("input#token", "not-the-token-at-all")
+        page.click("button[type=submit]")
+        assert "not this server's token" in page.inner_text("body")
+        page.fill("input#token", token)
+        page.click("button[type=submit]")
+        _ready(page, "fields")
+        assert not page.is_visible("#banner")
+        page.click(f"[data-testid=field][data-field='{FIELD}']")
+        page.wait_for_selector("[data-testid=map][data-layer='soil-resistance']")
+        with page.expect_download() as dl:
+            page.click("[data-testid=download-geojson]")
+        assert dl.value.failure() is None
+        browser.close()
+    assert not reqs.outside(base)
 
 
 def test_recording_while_the_page_is_used_never_blocks_or_corrupts_the_writer(tmp_path: Path) -> None:
