@@ -110,7 +110,7 @@ def run(options: ServeOptions, app: Any | None = None, on_ready: Any = None) -> 
     app = app if app is not None else build(options)
     config = uvicorn.Config(
         app, host=options.host, port=options.port, log_level="warning", access_log=False, lifespan="off",
-        server_header=False, proxy_headers=False,
+        server_header=False, proxy_headers=False, timeout_graceful_shutdown=3,
     )  # fmt: skip
     server = uvicorn.Server(config)
     if on_ready is not None:
