@@ -6,16 +6,19 @@ process on a loopback port, asked by this one.
 The season: 1,000 passes and 100,000 cells (20 fields of 50 passes of 500 m
 cut every 5 m; 25 sessions), written into SQLite, then PostgreSQL where its
 server binaries are installed (a throwaway cluster on a loopback port, as the
-tests start one). For each database the server (`python -m logger.agronomy.web`,
-uvicorn, one process) is started and measured over HTTP/1.1 keep-alive from
-this process, one request at a time, asking for gzip as a browser does:
+tests start one). For each database the server (`tlog serve`, uvicorn, one
+process) is started and measured over HTTP/1.1 keep-alive from this process,
+one request at a time, asking for gzip as a browser does:
 
 - <db>_pass_list_p50_ms / _p99_ms: GET /api/v1/passes (the page's first page:
   100 passes sorted by start, with the total). Target p99 <= 50 ms.
 - <db>_pass_list_1000_p99_ms: the same with limit=1000 (every pass), for information.
 - <db>_pass_p50_ms / _p99_ms: GET /api/v1/passes/{id} (its full summary; the
-  recording files are not there, so no time series: that cost is the MCAP
-  read, measured by the pass page's first load).
+  season's recording files are not there, so no time series).
+- series_cold_p50_ms / series_warm_p50_ms (not with --quick): the same for a
+  pass of a real recording (the offline simulator through the recorder: four
+  150 m passes), its time series read from the MCAP file and down-sampled
+  (cold: a new number of points each time, so nothing cached; warm: cached).
 - <db>_layer_p50_ms / _p99_ms: GET /api/v1/fields/{id}/layers/soil-resistance
   (a field's 5,000 cells as GeoJSON, 1.3 MB, gzip-compressed as the browser
   asks: <db>_layer_kb_gzip). Target p99 <= 300 ms.
@@ -138,12 +141,13 @@ def _bulk(engine: Any, table: str, cols: list[str], rows: list[tuple[Any, ...]])
 
 
 class Server:
-    """The web app in a process of its own (as `tlog serve` runs it)."""
+    """`tlog serve` in a process of its own."""
 
-    def __init__(self, url: str) -> None:
+    def __init__(self, url: str, *extra: str) -> None:
         self.port = _free_port()
         self.proc = subprocess.Popen(
-            [sys.executable, "-P", "-m", "logger.agronomy.web", "--db", url, "--listen", f"127.0.0.1:{self.port}"],
+            [sys.executable, "-P", "-m", "logger.cli", "serve", "--db", url, "--listen", f"127.0.0.1:{self.port}",
+             *extra],
             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
         )  # fmt: skip
         deadline = time.monotonic() + 60
@@ -263,6 +267,30 @@ def measure(name: str, url: str, quick: bool) -> list[tuple[str, float, str, str
     return rows
 
 
+def series_figures() -> list[tuple[str, float, str, str]]:
+    """A pass's time series from its MCAP file: cold (read and down-sampled) and cached."""
+    from logger.agronomy.feed import open_summary_log
+    from logger.offline.simfile import write_simulated_recording
+    from logger.runtime.record import RecordOptions
+    from processing.config import load_preset
+    from processing.simulator import FieldSpec, SimSpec
+    from storage.mcap_io import WriterOptions
+
+    with tempfile.TemporaryDirectory(prefix="tlog-bench-series-") as d:
+        out = Path(d)
+        opts = RecordOptions(out, writer=WriterOptions(fsync=False), min_free_bytes=0, field_name="f",
+                             db=str(out / "tlog.sqlite"), summary_log=open_summary_log)  # fmt: skip
+        spec = SimSpec(seed=5, field=FieldSpec(passes=4, length_m=150.0))
+        write_simulated_recording(load_preset("mf8480"), spec, 560.0, opts)
+        srv = Server(str(out / "tlog.sqlite"), "--recordings", str(out))
+        try:
+            cold = _latencies_ms(srv.port, [f"/api/v1/passes/2?points={600 + i}" for i in range(10)])
+            warm = _latencies_ms(srv.port, ["/api/v1/passes/2?points=600"] * 20)
+        finally:
+            srv.stop()
+    return [("series_cold_p50_ms", _pct(cold, 50), "", ""), ("series_warm_p50_ms", _pct(warm, 50), "", "")]
+
+
 def _pg_bindir() -> Path | None:
     found = sorted(Path("/usr/lib/postgresql").glob("*/bin/initdb"), key=lambda p: int(p.parts[-3]))
     if found:
@@ -310,6 +338,8 @@ def main() -> None:
             pg.stop()
     elif not args.json:
         print("PostgreSQL is not installed: its figures are left out", file=sys.stderr)
+    if not args.quick:
+        rows += series_figures()
     report("tlog serve: the web API over a season of 1,000 passes and 100,000 cells", rows, args.json)
 
 

@@ -1,1 +1,1 @@
-"""The agronomist's side: passes, maps, exports and the web app."""
+"""The agronomists' side: the live pass feed, reindex, maps and their exports."""

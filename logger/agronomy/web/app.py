@@ -36,7 +36,7 @@ from starlette.exceptions import HTTPException
 from starlette.middleware.gzip import GZipMiddleware
 from starlette.staticfiles import StaticFiles
 
-from logger import __version__
+from processing import __version__
 from processing.control import band_mm
 
 from . import geojson, queries

@@ -22,10 +22,11 @@ from urllib.parse import quote
 
 from sqlalchemy import Engine, create_engine, event, inspect
 
+from processing.errors import TlogError
 from storage import summary_db
 
 
-class ServeError(RuntimeError):
+class ServeError(TlogError, RuntimeError):
     """The server cannot start or serve: says what and why."""
 
 

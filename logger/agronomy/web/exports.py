@@ -27,7 +27,8 @@ from typing import Any
 import numpy as np
 from sqlalchemy import Engine
 
-from logger.maps import map_data, write_geojson
+from logger.agronomy.exports import write_geojson
+from logger.agronomy.maps import map_data
 from storage.summary_db import CELL_COLUMNS, PassFilter, cells_for, list_passes
 
 from .geojson import placed, rectangles

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from logger.maps import LAYERS as MAP_LAYERS
+from logger.agronomy.maps import LAYERS as MAP_LAYERS
 from storage.summary_db import cells_t
 
 

@@ -79,7 +79,7 @@ def _cells(line: int, season: int, t0: int, placed: bool) -> list[Cell]:
 
 def _write_mcap(path: Path, hitch: str, spans: list[tuple[int, int, str, float]]) -> None:
     """A recording: metadata and derived state at 50 Hz over each (t0, t1, mode, set depth)."""
-    with McapWriter(path, fsync=False) as w:
+    with McapWriter(path, fsync=False, schema_for=schemas.schema_for) as w:
         w.metadata("tlog.recording", {"tractor_id": TRACTOR, "sim_hitch": hitch, "session_id": path.stem})
         topic = f"tlog/{TRACTOR}/derived/state"
         k = 0

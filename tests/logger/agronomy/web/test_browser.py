@@ -64,7 +64,7 @@ def _free_port() -> int:
 
 
 def _serve_cmd(db: Path, recordings: Path, port: int, *extra: str) -> list[str]:
-    return [sys.executable, "-P", "-m", "logger.agronomy.web", "--db", str(db), "--recordings", str(recordings),
+    return [str(BIN / "tlog"), "serve", "--db", str(db), "--recordings", str(recordings),
             "--listen", f"127.0.0.1:{port}", *extra]  # fmt: skip
 
 
@@ -115,8 +115,9 @@ def recorded(tmp_path_factory: pytest.TempPathFactory, preset: Any) -> SimpleNam
     """A fresh database: one session recorded by `tlog record` (a 60 m pass), and a second session of three
     passes on the same field (the offline simulator through the recorder, which is quicker), its first on the
     same line as the recorded one, so two passes cover the same ground."""
-    from logger.record import RecordOptions
-    from logger.simfile import write_simulated_recording
+    from logger.agronomy.feed import open_summary_log
+    from logger.offline.simfile import write_simulated_recording
+    from logger.runtime.record import RecordOptions
     from processing.simulator import FieldSpec, SimSpec
     from storage.mcap_io import WriterOptions
 
@@ -128,7 +129,7 @@ def recorded(tmp_path_factory: pytest.TempPathFactory, preset: Any) -> SimpleNam
     assert p.returncode == 0, log
     # both start at the simulator's epoch: another name prefix, or the second file would replace the first
     opts = RecordOptions(out, writer=WriterOptions(fsync=False), min_free_bytes=0, field_name=FIELD, db=str(db),
-                         prefix="tlog_again")  # fmt: skip
+                         prefix="tlog_again", summary_log=open_summary_log)  # fmt: skip
     s = write_simulated_recording(preset, SimSpec(seed=1, field=FieldSpec(passes=3, length_m=60.0)), 170.0, opts)
     assert not s.error and not s.db_error and s.passes == 3
     return SimpleNamespace(root=root, out=out, db=db)
@@ -335,7 +336,7 @@ def test_recording_while_the_page_is_used_never_blocks_or_corrupts_the_writer(tm
     from playwright.sync_api import sync_playwright
     from sqlalchemy import text
 
-    from logger.passes import reindex
+    from logger.agronomy.reindex import reindex
     from storage import summary_db as sdb
 
     _chromium()

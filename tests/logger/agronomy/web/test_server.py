@@ -89,20 +89,25 @@ def test_with_a_token_every_request_carries_it(season: SimpleNamespace) -> None:
         assert c.get("/api/v1/fields").status_code == 200
 
 
-def _serve(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([sys.executable, "-P", "-m", "logger.agronomy.web", *args], capture_output=True, text=True,
-                          timeout=60)  # fmt: skip
+def _serve(*args: str) -> Any:
+    from typer.testing import CliRunner
+
+    from logger.cli import app
+
+    return CliRunner().invoke(app, ["serve", *args])
 
 
 def test_the_command_refuses_to_serve_beyond_loopback_without_a_token(season: SimpleNamespace) -> None:
     r = _serve("--db", season.db, "--listen", "0.0.0.0:0")
-    assert r.returncode == 2 and "not a loopback address" in r.stderr and "--token" in r.stderr
+    assert r.exit_code == 2 and "not a loopback address" in r.output and "--token" in r.output
 
 
 def test_the_command_says_what_is_wrong_with_the_database(tmp_path: Path) -> None:
     r = _serve("--db", str(tmp_path / "none.sqlite"))
-    assert r.returncode == 2 and "no summary database at" in r.stderr
-    assert "Traceback" not in r.stderr
+    assert r.exit_code == 2 and "tlog serve: no summary database at" in r.output
+    assert "Traceback" not in r.output
+    r = _serve("--db", str(tmp_path / "none.sqlite"), "--recordings", str(tmp_path / "nowhere"))
+    assert r.exit_code == 2 and "no such folder" in r.output
 
 
 def test_a_token_server_on_loopback_refuses_requests_without_it(season: SimpleNamespace) -> None:
@@ -115,7 +120,7 @@ def test_a_token_server_on_loopback_refuses_requests_without_it(season: SimpleNa
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
     proc = subprocess.Popen(
-        [sys.executable, "-P", "-m", "logger.agronomy.web", "--db", season.db, "--listen", f"127.0.0.1:{port}",
+        [str(Path(sys.executable).parent / "tlog"), "serve", "--db", season.db, "--listen", f"127.0.0.1:{port}",
          "--token", TOKEN], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
     )  # fmt: skip
     try:
