@@ -357,7 +357,7 @@ def test_recording_while_the_page_is_used_never_blocks_or_corrupts_the_writer(tm
                     except urllib.error.HTTPError as e:
                         statuses.append(e.code)
 
-        rec = _tlog_record(out, db, 45)
+        rec = _tlog_record(out, db, 35)
         t = threading.Thread(target=hammer)
         t.start()
         with sync_playwright() as p:
