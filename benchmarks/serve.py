@@ -230,7 +230,7 @@ def measure(name: str, url: str, quick: bool) -> list[tuple[str, float, str, str
     srv = Server(url)
     rows: list[tuple[str, float, str, str]] = []
     try:
-        n = 60 if quick else 300
+        n = 40 if quick else 300
         rng = np.random.default_rng(1)
         _latencies_ms(srv.port, ["/api/v1/passes"] * 10)  # warm-up: imports, pool, page cache
         lat = _latencies_ms(srv.port, ["/api/v1/passes"] * n)
@@ -241,7 +241,7 @@ def measure(name: str, url: str, quick: bool) -> list[tuple[str, float, str, str
         sizes: list[int] = []
         layer = _latencies_ms(srv.port, [f"/api/v1/fields/{f}/layers/soil-resistance" for f in fields], sizes)
         q: Any = mp.get_context("spawn").Queue()
-        seconds = 3.0 if quick else 10.0
+        seconds = 2.0 if quick else 10.0
         p = mp.get_context("spawn").Process(target=_load_worker, args=(srv.port, "/api/v1/passes", seconds, 8, q))
         p.start()
         done, errors = q.get(timeout=seconds + 60)
@@ -327,15 +327,33 @@ class Postgres:
 def main() -> None:
     args = parse(__doc__.splitlines()[0])
     rows: list[tuple[str, float, str, str]] = []
-    with tempfile.TemporaryDirectory(prefix="tlog-bench-serve-") as d:
-        rows += measure("sqlite", str(Path(d) / "season.sqlite"), args.quick)
     bindir = _pg_bindir()
-    if bindir is not None:
-        pg = Postgres(bindir)
+    # the PostgreSQL cluster starts (its own processes) while SQLite is measured
+    started: dict[str, Any] = {}
+
+    def start_pg() -> None:
+        try:
+            started["pg"] = Postgres(bindir)  # type: ignore[arg-type]
+        except Exception as exc:  # reported below; SQLite's figures stand
+            started["error"] = exc
+
+    starter = threading.Thread(target=start_pg) if bindir is not None else None
+    if starter is not None:
+        starter.start()
+    try:
+        with tempfile.TemporaryDirectory(prefix="tlog-bench-serve-") as d:
+            rows += measure("sqlite", str(Path(d) / "season.sqlite"), args.quick)
+    finally:
+        if starter is not None:
+            starter.join()
+    pg = started.get("pg")
+    if pg is not None:
         try:
             rows += measure("postgresql", pg.url, args.quick)
         finally:
             pg.stop()
+    elif "error" in started:
+        print(f"PostgreSQL did not start ({started['error']}): its figures are left out", file=sys.stderr)
     elif not args.json:
         print("PostgreSQL is not installed: its figures are left out", file=sys.stderr)
     if not args.quick:
