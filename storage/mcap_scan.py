@@ -28,6 +28,7 @@ from mcap.data_stream import ReadDataStream
 from mcap.opcode import Opcode
 from mcap.reader import make_reader
 from mcap.records import Attachment, Channel, Metadata, Schema
+from mcap.summary import Summary
 
 from processing.errors import TlogError
 from storage.mcap_io import MAGIC, META_ACCOUNTING, McapWriter
@@ -102,6 +103,53 @@ def scan_raw(
     accepts (asked once per channel): what a reader that wants a few topics of
     a long file needs, at a fraction of the cost."""
     return _scan(path, report, keep)
+
+
+def read_summary(path: str | os.PathLike[str]) -> Summary | None:
+    """A finished file's summary (schemas, channels, chunk indexes), or None (no summary: unfinished or cut off)."""
+    with open(os.fspath(path), "rb") as fh:
+        try:
+            return make_reader(fh).get_summary()
+        except Exception:
+            return None
+
+
+def read_range(
+    path: str | os.PathLike[str],
+    keep: Callable[[Channel], bool],
+    start_ns: int,
+    end_ns: int,
+    summary: Summary | None = None,
+) -> list[RawMessage] | None:
+    """The messages of the channels ``keep`` accepts with log times in
+    [start_ns, end_ns], in log-time order, through a finished file's chunk
+    index: only the chunks overlapping the range are read and decompressed
+    (a pass's minutes out of an hour's file). None when the file has no
+    summary to index it (still being written, or cut off: :func:`scan_raw`
+    reads those); a damaged chunk in the range raises :class:`NotMcapError`.
+    ``summary``: the file's, from :func:`read_summary`, when the caller keeps it."""
+    p = os.fspath(path)
+    if summary is None:
+        summary = read_summary(p)
+    if summary is None or not summary.chunk_indexes:
+        return None
+    with open(p, "rb") as fh:
+        rep = ScanReport(p, schemas=dict(summary.schemas), channels=dict(summary.channels), finalised=True)
+        kept: dict[int, bool] = {}
+        out: list[RawMessage] = []
+        for ci in sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset):
+            if ci.message_end_time < start_ns or ci.message_start_time > end_ns:
+                continue
+            fh.seek(ci.chunk_start_offset)
+            head = fh.read(_REC.size)
+            op, length = _REC.unpack(head) if len(head) == _REC.size else (0, 0)
+            body = fh.read(length) if op == Opcode.CHUNK else b""
+            msgs = _chunk_raw(body, rep, keep, kept) if len(body) == length and body else None
+            if msgs is None:
+                raise NotMcapError(f"{p}: the chunk at byte {ci.chunk_start_offset} cannot be read ({rep.stopped})")
+            out.extend(m for m in msgs if start_ns <= m[2] <= end_ns)
+    out.sort(key=lambda m: m[2])
+    return out
 
 
 def _scan(

@@ -28,9 +28,7 @@ import schemas
 from processing.control import band_mm
 from schemas import messages_pb2 as pb
 from storage.mcap_io import MAGIC, read_metadata
-from storage.mcap_scan import ScanReport, scan, scan_raw
-
-from .queries import plain
+from storage.mcap_scan import ScanReport, read_range, read_summary, scan, scan_raw
 
 #: what each chart point carries (derived-state fields), in order
 SERIES_FIELDS = (
@@ -176,31 +174,51 @@ class PassSpan:
     files: tuple[tuple[str, str], ...]
 
 
-def _derived_messages(path: Path, topic: str, t0: int, t1: int) -> Iterator[tuple[int, bytes]]:
-    """(log time, payload) of the topic's messages within [t0, t1], in log-time order."""
-    from mcap.reader import make_reader
+class _SummaryCache:
+    """Finished files' summaries (their chunk indexes take mcap a while to parse: 0.1 s for a 200 s file),
+    kept per (path, size, modification time)."""
 
-    with open(path, "rb") as fh:
-        summary = None
+    def __init__(self, size: int = 16) -> None:
+        self._size = size
+        self._d: OrderedDict[tuple[str, int, int], Any] = OrderedDict()
+        self._lock = threading.Lock()
+
+    def get(self, path: Path) -> Any:
         try:
-            reader = make_reader(fh)
-            summary = reader.get_summary()
-        except Exception:
-            summary = None
-        if summary is not None and summary.chunk_indexes:
-            try:  # mcap >= 1.3 names the bounds
-                it = reader.iter_messages(topics=[topic], starting_at=t0, ending_at=t1, log_time_order=True)
-            except TypeError:
-                it = reader.iter_messages(topics=[topic], start_time=t0, end_time=t1 + 1, log_time_order=True)
-            for _s, _c, m in it:
-                yield m.log_time, m.data
-            return
-    # unfinished (being recorded) or cut off: the lenient scanner, as far as the file goes
-    rep = ScanReport(str(path))
-    out = [(log, data) for _cid, _seq, log, _pub, data in scan_raw(path, rep, lambda ch: ch.topic == topic)
-           if t0 <= log <= t1]  # fmt: skip
-    out.sort(key=lambda x: x[0])
-    yield from out
+            st = path.stat()
+        except OSError:
+            return None
+        key = (str(path), st.st_size, st.st_mtime_ns)
+        with self._lock:
+            if key in self._d:
+                self._d.move_to_end(key)
+                return self._d[key]
+        s = read_summary(path)
+        if s is not None:
+            with self._lock:
+                self._d[key] = s
+                while len(self._d) > self._size:
+                    self._d.popitem(last=False)
+        return s
+
+
+_SUMMARIES = _SummaryCache()
+
+
+def _derived_messages(path: Path, topic: str, t0: int, t1: int) -> Iterator[tuple[int, bytes]]:
+    """(log time, payload) of the topic's messages within [t0, t1], in log-time order: through the chunk
+    index of a finished file (only the pass's chunks), else the lenient scanner as far as the file goes."""
+
+    def keep(ch: Any) -> bool:
+        return bool(ch.topic == topic)
+
+    found = read_range(path, keep, t0, t1, _SUMMARIES.get(path))
+    if found is None:  # being recorded, or cut off
+        rep = ScanReport(str(path))
+        found = [m for m in scan_raw(path, rep, keep) if t0 <= m[2] <= t1]
+        found.sort(key=lambda m: m[2])
+    for _cid, _seq, log, _pub, data in found:
+        yield log, data
 
 
 def read_series(span: PassSpan, recordings: Recordings, points: int) -> dict[str, Any]:
@@ -253,6 +271,11 @@ def _bands(modes: Sequence[str], set_depth: np.ndarray) -> tuple[np.ndarray, np.
     return lo, hi
 
 
+def _nulls(a: np.ndarray) -> list[Any]:
+    """A float column as a list, NaN as None (JSON null)."""
+    return [None if x != x else x for x in a.tolist()]  # NaN != NaN
+
+
 def downsample(t_ns: np.ndarray, v: np.ndarray, modes: Sequence[str], span: PassSpan, points: int) -> dict[str, Any]:
     """Bucket means (and envelopes) over equal stretches of time; distance from speed x interval."""
     n = t_ns.size
@@ -270,14 +293,14 @@ def downsample(t_ns: np.ndarray, v: np.ndarray, modes: Sequence[str], span: Pass
         s = np.bincount(b[ok], weights=a[ok], minlength=k)[used]
         c = np.bincount(b[ok], minlength=k)[used]
         with np.errstate(invalid="ignore", divide="ignore"):
-            return [plain(x) for x in np.round(np.where(c > 0, s / np.maximum(c, 1), np.nan), 4).tolist()]
+            return _nulls(np.round(np.where(c > 0, s / np.maximum(c, 1), np.nan), 4))
 
     def extreme(a: np.ndarray, fn: np.ufunc, fill: float) -> list[Any]:
         out = np.full(k, fill)
         ok = np.isfinite(a)
         fn.at(out, b[ok], a[ok])
         r = out[used]
-        return [plain(x) for x in np.round(np.where(np.isfinite(r), r, np.nan), 4).tolist()]
+        return _nulls(np.round(np.where(np.isfinite(r), r, np.nan), 4))
 
     out: dict[str, Any] = {
         "available": True,
