@@ -182,3 +182,148 @@ def sim_season(tmp_path_factory, preset):  # type: ignore[no-untyped-def]
     summary = write_simulated_recording(preset, spec, 900.0, opts)
     assert not summary.error and not summary.db_error
     return SimpleNamespace(dir=out, files=[Path(f) for f in summary.files], db=db, spec=spec, summary=summary)
+
+
+# --- a synthetic field for the maps (issue 14) ----------------------------------------------
+
+
+def cone_index_draught_kn(depth_mm, width_m: float = 3.3):  # type: ignore[no-untyped-def]
+    """Draught (kN) of a tine frame worked to ``depth_mm`` through a cone-index
+    profile, integrated over depth: CI(z) = 40 + 650 (z / 0.4 m)^1.9 kPa, with
+    a plough pan 30 % harder at 220-250 mm; draught = width x integral of CI
+    dz (trapezoid, 1 mm steps). No power law of depth anywhere."""
+    import numpy as np
+
+    z = np.arange(0.0, 0.601, 0.001)
+    ci = 40.0 + 650.0 * (z / 0.4) ** 1.9
+    ci = np.where((z >= 0.22) & (z <= 0.25), ci * 1.3, ci)
+    cum = np.concatenate(([0.0], np.cumsum(0.5 * (ci[1:] + ci[:-1]) * 0.001)))
+    return width_m * np.interp(np.asarray(depth_mm, dtype=float) / 1000.0, z, cum)
+
+
+def make_synth_field(  # type: ignore[no-untyped-def]
+    passes: int = 8,
+    length_m: float = 120.0,
+    spacing_m: float = 3.3,
+    rate_hz: float = 10.0,
+    depths_mm=(260.0, 340.0, 420.0),
+    seed: int = 1,
+    tine_behind_m: float = 2.8,
+    patch=(12.0, 60.0, 6.0, 0.6),
+    antenna_height_m: float = 3.1,
+    fault_pass: int | None = 2,
+    origin=(52.0740, -0.6270),
+):
+    """WorkSamples of a serpentine of north-south passes over a known soil, and its truth.
+
+    The soil factor at the tine, k(x, y) = 1 + 0.12 sin(2 pi x / 50) cos(2 pi y / 70)
+    + gain exp(-r^2 / 2 sigma^2) for the patch (x, y, sigma, gain); draught =
+    k x the cone-index integral of depth x a speed effect (1 + 0.012 (S^2 - 25),
+    S km/h) x 3 % noise; ground elevation 95 m + a 0.8 % slope northwards + 40 mm
+    waves in x; axle heights 6 mm rougher west of x = 8 m."""
+    import numpy as np
+
+    from processing.geo import to_wgs84
+    from processing.maps import WorkSamples
+
+    rng = np.random.default_rng(seed)
+    dt = 1.0 / rate_hz
+    xs, ys, hd, pid, depth, speed, wheel, faulted, q = [], [], [], [], [], [], [], [], []
+    for i in range(passes):
+        x = i * spacing_m
+        v = 1.4 + (0.15 if i % 4 == 3 else 0.0)
+        n = int(length_m / v / dt)
+        s = np.arange(n) * v * dt + rng.normal(0, 0.005, n)
+        north = i % 2 == 0
+        y = s if north else length_m - s
+        # lowering over the first 3 m, lifting over the last 3 m
+        ramp = np.clip(np.minimum(s, length_m - s) / 3.0, 0.0, 1.0)
+        set_d = depths_mm[i % len(depths_mm)]
+        e = np.zeros(n)
+        for k in range(1, n):
+            e[k] = 0.97 * e[k - 1] + rng.normal(0, 3.0)
+        d = ramp * (set_d + e)
+        xs.append(np.full(n, x) + rng.normal(0, 0.01, n))
+        ys.append(y)
+        hd.append(np.full(n, 0.0 if north else 180.0))
+        pid.append(np.full(n, i))
+        depth.append(d)
+        speed.append(v + rng.normal(0, 0.02, n))
+        wheel.append(np.full(n, i != 1))
+        f = np.zeros(n, dtype=bool)
+        if fault_pass is not None and i == fault_pass:
+            f[n // 3 : n // 3 + 60] = True
+        faulted.append(f)
+        qq = np.full(n, 4)
+        if i == 3:
+            qq[n // 2 : n // 2 + 40] = 5
+        q.append(qq)
+        # a headland turn (not in a pass) to the next line
+        m = 40
+        ang = np.linspace(0, np.pi, m)
+        cx, cy = x + spacing_m / 2, (length_m + 4.0) if north else -4.0
+        xs.append(cx - spacing_m / 2 * np.cos(ang))
+        ys.append(cy + (1 if north else -1) * 4.0 * np.sin(ang))
+        hd.append(np.full(m, np.nan))
+        pid.append(np.full(m, -1))
+        depth.append(np.zeros(m))
+        speed.append(np.full(m, 1.2))
+        wheel.append(np.ones(m, dtype=bool))
+        faulted.append(np.zeros(m, dtype=bool))
+        q.append(np.full(m, 4))
+    tx, ty = np.concatenate(xs), np.concatenate(ys)
+    pid_a = np.concatenate(pid)
+    depth_a = np.concatenate(depth)
+    speed_a = np.concatenate(speed)
+    n_all = tx.size
+    heading = np.concatenate(hd)
+    # the turn's heading from its track
+    bad = ~np.isfinite(heading)
+    gx, gy = np.gradient(tx), np.gradient(ty)
+    heading[bad] = np.degrees(np.arctan2(gx[bad], gy[bad])) % 360.0
+    h = np.radians(heading)
+    ax, ay = tx + tine_behind_m * np.sin(h), ty + tine_behind_m * np.cos(h)  # the antenna ahead of the tine
+    px, py, sig, gain = patch
+    soil = 1.0 + 0.12 * np.sin(2 * np.pi * tx / 50.0) * np.cos(2 * np.pi * ty / 70.0)
+    soil += gain * np.exp(-((tx - px) ** 2 + (ty - py) ** 2) / (2 * sig**2))
+    s_kmh = speed_a * 3.6
+    draught = soil * cone_index_draught_kn(depth_a) * (1 + 0.012 * (s_kmh**2 - 25.0)) * rng.lognormal(0, 0.03, n_all)
+    faulted_a = np.concatenate(faulted)
+    draught[faulted_a] *= 3.0
+    pitch = rng.normal(0, 0.4, n_all)
+    ground = 95.0 + 0.008 * ay + 0.04 * np.sin(2 * np.pi * ax / 40.0)
+    alt = ground + antenna_height_m * np.cos(np.radians(pitch)) + rng.normal(0, 0.005, n_all)
+    t = np.arange(n_all) * dt
+    rough = np.where(ax < 8.0, 6.0, 1.0)
+    fah = 940 + rough * np.sin(2 * np.pi * t / 0.7) + rng.normal(0, 0.3, n_all)
+    rah = 704 + rough * np.sin(2 * np.pi * t / 0.9 + 1.0) + rng.normal(0, 0.3, n_all)
+    lat, lon = to_wgs84(ax, ay, origin[0], origin[1])
+    samples = WorkSamples(
+        t_ns=(1_780_000_000_000_000_000 + (t * 1e9)).astype(np.int64),
+        pass_id=pid_a,
+        lat_deg=lat,
+        lon_deg=lon,
+        alt_m=alt,
+        fix_quality=np.concatenate(q),
+        speed_m_s=speed_a,
+        draught_kn=draught,
+        depth_mm=depth_a,
+        depth_from_wheel=np.concatenate(wheel),
+        faulted=faulted_a,
+        pitch_deg=pitch,
+        fah_mm=fah,
+        rah_mm=rah,
+    )
+    truth = {"tine_x": tx, "tine_y": ty, "soil": soil, "patch": patch, "origin": origin}
+    return samples, truth
+
+
+@pytest.fixture(scope="session")
+def synth_field():  # type: ignore[no-untyped-def]
+    """make_synth_field, as a fixture (see its docstring)."""
+    return make_synth_field
+
+
+@pytest.fixture(scope="session")
+def cone_index_draught():  # type: ignore[no-untyped-def]
+    return cone_index_draught_kn
