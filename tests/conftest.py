@@ -189,13 +189,14 @@ def sim_season(tmp_path_factory, preset):  # type: ignore[no-untyped-def]
 
 def cone_index_draught_kn(depth_mm, width_m: float = 3.3):  # type: ignore[no-untyped-def]
     """Draught (kN) of a tine frame worked to ``depth_mm`` through a cone-index
-    profile, integrated over depth: CI(z) = 40 + 650 (z / 0.4 m)^1.9 kPa, with
+    profile, integrated over depth: CI(z) = 4 + 65 (z / 0.4 m)^1.9 (an effective
+    resistance, kPa), with
     a plough pan 30 % harder at 220-250 mm; draught = width x integral of CI
     dz (trapezoid, 1 mm steps). No power law of depth anywhere."""
     import numpy as np
 
     z = np.arange(0.0, 0.601, 0.001)
-    ci = 40.0 + 650.0 * (z / 0.4) ** 1.9
+    ci = 4.0 + 65.0 * (z / 0.4) ** 1.9
     ci = np.where((z >= 0.22) & (z <= 0.25), ci * 1.3, ci)
     cum = np.concatenate(([0.0], np.cumsum(0.5 * (ci[1:] + ci[:-1]) * 0.001)))
     return width_m * np.interp(np.asarray(depth_mm, dtype=float) / 1000.0, z, cum)

@@ -81,6 +81,9 @@ class WorkSamples:
     fah_mm: FloatArray | None = None
     rah_mm: FloatArray | None = None
     heading_deg: FloatArray | None = None
+    fuel_l_h: FloatArray | None = None
+    hdop: FloatArray | None = None
+    satellites: np.ndarray | None = None
 
     def __len__(self) -> int:
         return int(np.asarray(self.t_ns).size)
@@ -130,6 +133,11 @@ class FieldMaps:
     surfaces: dict[str, Surface] = field(default_factory=dict)
     zones: Zones | None = None
     reference_alt_m: float = math.nan
+    #: per sample: the cleaning's reason code (0 kept), the tine's position and the ground elevation (m)
+    sample_code: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int8))
+    tine_e_m: FloatArray = field(default_factory=lambda: np.zeros(0))
+    tine_n_m: FloatArray = field(default_factory=lambda: np.zeros(0))
+    ground_z_m: FloatArray = field(default_factory=lambda: np.zeros(0))
 
     def provenance(self) -> dict[str, str]:
         """What every export must say about how its numbers were made."""
@@ -253,7 +261,8 @@ def map_field(s: WorkSamples, p: MapParams = MapParams(), surfaces: bool = True)
     xs = np.concatenate((cells["e_m"], cells["ground_e_m"]))
     ys = np.concatenate((cells["n_m"], cells["ground_n_m"]))
     grid = grid_for(xs, ys, epsg, p.grid_m, pad_m=p.krige.max_dist_m)
-    maps = FieldMaps(epsg, p, fit, rep, cells, grid, plane, reference_alt_m=ref_alt)
+    maps = FieldMaps(epsg, p, fit, rep, cells, grid, plane, reference_alt_m=ref_alt, sample_code=code,
+                     tine_e_m=np.asarray(te), tine_n_m=np.asarray(tn), ground_z_m=z)  # fmt: skip
     if surfaces:
         add_surfaces(maps)
     return maps
