@@ -99,7 +99,9 @@ class VariogramRules:
     min_bins: int = 5  #: bins with at least min_pairs pairs
     min_pairs: int = 30
     min_r2: float = 0.5
-    min_structure: float = 0.05  #: partial sill / (partial sill + nugget)
+    #: partial sill / (partial sill + nugget): a nugget over 75 % of the sill is weak spatial
+    #: dependence (Cambardella et al. 1994)
+    min_structure: float = 0.25
 
     def describe(self) -> str:
         return (
