@@ -16,9 +16,11 @@ method and variogram, the zones) is in :meth:`FieldMaps.provenance`.
 from __future__ import annotations
 
 import math
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from processing._num import FloatArray
 from processing.maps.cells import CellInputs, ConfidenceRules, make_cells, segments
@@ -117,6 +119,7 @@ class MapParams:
     krige: KrigeParams = field(default_factory=KrigeParams)
     variogram: VariogramRules = field(default_factory=VariogramRules)
     method: str = "auto"  #: "auto" (kriging, IDW where no variogram) or "idw"
+    workers: int = 2  #: surfaces interpolated at once (threads)
 
 
 @dataclass
@@ -279,16 +282,29 @@ def add_surfaces(maps: FieldMaps) -> None:
             if ok.any()
             else np.zeros((grid.ny, grid.nx), dtype=bool)
         )
+    jobs = []
     for name, (column, unit, where) in SURFACES.items():
         if name == "relative_elevation":
             continue  # from the micro-relief below
         xk, yk = ("e_m", "n_m") if where == "tine" else ("ground_e_m", "ground_n_m")
         v = np.asarray(c[column], dtype=np.float64)
-        if not np.isfinite(v).any():
-            continue
-        maps.surfaces[name] = interpolate(
-            name, unit, c[xk], c[yk], v, grid, masks[where], p.krige, p.seed, p.variogram, p.method
-        )
+        if np.isfinite(v).any():
+            jobs.append((name, unit, c[xk], c[yk], v, masks[where]))
+
+    def one(job: tuple[str, str, FloatArray, FloatArray, FloatArray, np.ndarray]) -> Surface:
+        name, unit, x, y, v, mask = job
+        return interpolate(name, unit, x, y, v, grid, mask, p.krige, p.seed, p.variogram, p.method)
+
+    # the layers are independent: one thread each up to ``workers``, each with one BLAS thread (the
+    # per-tile systems are small; BLAS threads on top only fight for the cores)
+    with threadpool_limits(limits=1, user_api="blas"):
+        if p.workers > 1 and len(jobs) > 1:
+            with ThreadPoolExecutor(max_workers=p.workers) as ex:
+                done = list(ex.map(one, jobs))
+        else:
+            done = [one(j) for j in jobs]
+    for s in done:
+        maps.surfaces[s.name] = s
     mr = maps.surfaces.get("micro_relief")
     if mr is not None and maps.plane is not None:
         gx, gy = grid.centres()

@@ -16,12 +16,12 @@ standard error, inverse-distance weighting where no variogram can be fitted.
   precision-agriculture tools krige locally (CSIRO PAT: 90-100 neighbours).
   The nugget is taken as measurement error (the surface is the smooth
   signal, GSTools' ``exact=False, cond_err="nugget"``). The system is solved
-  in covariance form with one Cholesky factor per tile: for data covariance
-  S (partial sill covariances plus the nugget on the diagonal), target
-  covariances k and L L^T = S, a = L^-1 z, u = L^-1 1, W = L^-1 k:
-  mean m = u.a / u.u, estimate = m + W^T (a - m u), and kriging variance
-  = c(0) - |W|^2 + (1 - u.W)^2 / u.u (the ordinary-kriging variance, the
-  Lagrange term included). GSTools' own ``krige.Ordinary`` solves the same
+  in covariance form, S^-1 taken once per tile from its Cholesky factor: for
+  data covariance S (partial sill covariances plus the nugget on the
+  diagonal) and target covariances k, the GLS mean m = 1'S^-1 z / 1'S^-1 1,
+  estimate = m + k'S^-1 (z - m 1), and kriging variance = c(0) - k'S^-1 k
+  + (1 - 1'S^-1 k)^2 / 1'S^-1 1 (the ordinary-kriging variance, the Lagrange
+  term included). GSTools' own ``krige.Ordinary`` solves the same
   system for all the data at once, which cannot hold a field's 60,000
   cells; the tests check that both give the same surface and variance.
 - IDW: the ``idw_neighbours`` nearest points, weights 1/d^``idw_power``; its
@@ -35,8 +35,9 @@ import math
 import warnings
 from dataclasses import dataclass, field
 
+import gstools as gs
 import numpy as np
-from scipy.linalg.lapack import dpotrf, dtrtrs
+from scipy.linalg.lapack import dpotrf, dpotri
 from scipy.spatial import cKDTree
 
 from processing._num import FloatArray
@@ -161,13 +162,11 @@ def fit_variogram(
     value: FloatArray,
     max_lag_m: float | None = None,
     bins: int = 12,
-    vario_sample: int = 2000,
+    vario_sample: int = 1200,
     seed: int = 0,
     rules: VariogramRules = VariogramRules(),
 ) -> Variogram:
     """Estimate and fit the variogram of the finite values (GSTools)."""
-    import gstools as gs
-
     ok = np.isfinite(x_m) & np.isfinite(y_m) & np.isfinite(value)
     x, y, v = np.asarray(x_m)[ok], np.asarray(y_m)[ok], np.asarray(value)[ok]
     empty = np.zeros(0)
@@ -236,8 +235,8 @@ class KrigeParams:
     """The moving neighbourhood and the IDW fallback."""
 
     tile_m: float = 30.0
-    min_margin_m: float = 10.0
-    max_margin_m: float = 12.0
+    min_margin_m: float = 8.0
+    max_margin_m: float = 10.0
     max_dist_m: float = 5.0
     idw_neighbours: int = 12
     idw_power: float = 2.0
@@ -358,13 +357,17 @@ def _ok_solve(
         lo, info = dpotrf(s, lower=1, clean=0, overwrite_a=1)
         if info != 0:
             raise np.linalg.LinAlgError("kriging matrix is not positive definite")
-    sol, _info = dtrtrs(lo, rhs, lower=1, overwrite_b=1)
-    a, u, w = sol[:, 0], sol[:, 1], sol[:, 2:]
-    uu = float(u @ u)
-    mean = float(u @ a) / uu
-    est = mean + (a - mean * u) @ w
-    uw = u @ w
-    var = c0 - np.einsum("ij,ij->j", w, w) + (1.0 - uw) ** 2 / uu
+    # S^-1 from the Cholesky factor once per tile; then one matrix product for all the nodes
+    sinv, _info = dpotri(lo, lower=1)
+    sinv = np.tril(sinv) + np.tril(sinv, -1).T
+    si_k = sinv @ rhs  # columns: S^-1 z, S^-1 1, S^-1 k_j
+    a, u, w = si_k[:, 0], si_k[:, 1], si_k[:, 2:]
+    uu = float(rhs[:, 1] @ u)  # 1' S^-1 1
+    mean = float(rhs[:, 1] @ a) / uu  # the GLS mean: 1' S^-1 z / 1' S^-1 1
+    k = rhs[:, 2:]
+    est = mean + (a - mean * u) @ k
+    uw = u @ k  # 1' S^-1 k_j
+    var = c0 - np.einsum("ij,ij->j", k, w) + (1.0 - uw) ** 2 / uu
     return np.asarray(est, dtype=np.float64), np.asarray(np.maximum(var, 0.0), dtype=np.float64)
 
 
