@@ -12,9 +12,12 @@ cells at the tine: about 60,000 cells; surfaces on the 2 m grid: about
 Figures:
 - cells_season_s: samples to cells (UTM, heading, tine positions, cleaning,
   exponent fit, index, cells with confidence): map_field without surfaces.
-- surfaces_zones_100ha_s: every surface (soil resistance, depth, micro-relief
+- surfaces_zones_99ha_s: every surface (soil resistance, depth, micro-relief
   with relative elevation, roughness: variogram, kriging or IDW, standard
-  error) and the zones, for the field's 5 m cells. Target <= 10 s (for 100 ha).
+  error) and the zones, for the field's 5 m cells. Target <= 10 s (for
+  100 ha; --quick's 25 ha is held to a quarter of it). surfaces_zones_99ha_cpu_s:
+  the CPU time of it (both threads), which a machine shared with other work
+  does not inflate.
 - export_gpkg_s, export_geotiff_s, export_variograms_png_s, export_isoxml_s:
   each export of the season (ISOXML at one record a second: about 215,000
   records). For information (no target in the issue).
@@ -53,12 +56,12 @@ def season(passes: int, length_m: float = 300.0, rate_hz: float = 2.0, seed: int
     for px, py in patches:
         d2 = (x - px) ** 2 + (y - py) ** 2
         soil += 0.2 * np.exp(-d2 / 72.0)
-    depth = np.repeat(rng.choice([300.0, 350.0, 400.0], passes), per) + rng.normal(0, 12.0, n)
+    depth = 350.0 + 40.0 * np.sin(x / 90.0) * np.cos(y / 70.0) + rng.normal(0, 12.0, n)
     draught = soil * 36.0 * (depth / 400.0) ** 2.7 * rng.lognormal(0, 0.05, n)
     lat, lon = to_wgs84(x, ay, 52.07, -0.63)
     t = np.arange(n) / rate_hz + i * 60.0  # a minute's headland turn between passes
-    alt = 95.0 + 0.008 * ay + 0.04 * np.sin(x / 6.0) + 3.1 + rng.normal(0, 0.005, n)
     tt = t - t[0]
+    alt = 95.0 + 0.008 * ay + 0.04 * np.sin(x / 6.0) + 3.1 + rng.normal(0, 0.005, n)
     return WorkSamples(
         t_ns=(1_780_000_000 * 10**9 + tt * 1e9).astype(np.int64),
         pass_id=i,
@@ -72,8 +75,8 @@ def season(passes: int, length_m: float = 300.0, rate_hz: float = 2.0, seed: int
         depth_from_wheel=np.ones(n, dtype=bool),
         faulted=np.zeros(n, dtype=bool),
         pitch_deg=rng.normal(0, 0.4, n),
-        fah_mm=940 + rng.normal(0, 2.0, n),
-        rah_mm=704 + rng.normal(0, 2.0, n),
+        fah_mm=940 + (2.0 + np.sin(x / 50.0)) * np.sin(tt * 9.0) + rng.normal(0, 0.3, n),
+        rah_mm=704 + (2.0 + np.sin(x / 50.0)) * np.sin(tt * 7.0) + rng.normal(0, 0.3, n),
         heading_deg=heading,
         fuel_l_h=np.full(n, 22.0),
     )
@@ -86,9 +89,9 @@ def main() -> None:
     t = time.perf_counter()
     maps = map_field(samples, surfaces=False)
     cells_s = time.perf_counter() - t
-    t = time.perf_counter()
+    t, cpu = time.perf_counter(), time.process_time()
     add_surfaces(maps)
-    surf_s = time.perf_counter() - t
+    surf_s, surf_cpu_s = time.perf_counter() - t, time.process_time() - cpu
     ha = passes * 3.3 * 300.0 / 1e4
     rows = [
         (f"cells_season_s ({len(samples)} samples, {len(maps.cells['pass_id'])} cells)", cells_s, "-", "info"),
@@ -96,8 +99,9 @@ def main() -> None:
             f"surfaces_zones_{ha:.0f}ha_s ({maps.grid.nx * maps.grid.ny} nodes)",
             surf_s,
             "<= 10 s (100 ha)",
-            ("ok" if surf_s <= 10.0 * ha / 99.0 else "MISSED") if True else "",
+            "ok" if surf_s <= 10.0 * ha / 99.0 else "MISSED",
         ),
+        (f"surfaces_zones_{ha:.0f}ha_cpu_s (both cores' CPU time)", surf_cpu_s, "-", "info"),
     ]
     with tempfile.TemporaryDirectory() as tmp:
         d = Path(tmp)

@@ -11,8 +11,9 @@ standard error, inverse-distance weighting where no variogram can be fitted.
   a nugget, are fitted (``CovModel.fit_variogram``); the better fit (r^2) is
   kept. It is used when all of :class:`VariogramRules` hold.
 - Ordinary kriging in a moving neighbourhood: the grid is cut into tiles of
-  ``tile_m`` and each tile is kriged from the data within ``margin_m`` of it
-  (the effective range, clipped to ``min_margin_m .. max_margin_m``), as
+  ``tile_m`` (16 m) and each tile is kriged from the data within a margin of
+  it (the effective range, clipped to ``min_margin_m .. max_margin_m``: 10 m
+  by default, about 80 cells of 5 m x 3.3 m around a tile), as
   precision-agriculture tools krige locally (CSIRO PAT: 90-100 neighbours).
   The nugget is taken as measurement error (the surface is the smooth
   signal, GSTools' ``exact=False, cond_err="nugget"``). The system is solved
@@ -234,8 +235,8 @@ def fit_variogram(
 class KrigeParams:
     """The moving neighbourhood and the IDW fallback."""
 
-    tile_m: float = 30.0
-    min_margin_m: float = 8.0
+    tile_m: float = 16.0
+    min_margin_m: float = 10.0
     max_margin_m: float = 10.0
     max_dist_m: float = 5.0
     idw_neighbours: int = 12
