@@ -1,0 +1,94 @@
+"""``tlog export``'s work: a field's recordings to its maps, every export
+written into one folder:
+
+- ``<name>.gpkg``: cells, surface points, zones and the provenance table;
+- ``surfaces/<surface>.tif`` (value and standard error) and ``surfaces/zones.tif``;
+- ``variograms/<surface>.png``;
+- ``TASKDATA/`` (ISOXML: TASKDATA.XML, TLG00001.XML, TLG00001.BIN);
+- ``provenance.json``: the cleaning and its counts, the exponent, each
+  surface's method and variogram, the zones (what every export names too).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+from logger.agronomy.exports import write_geopackage, write_geotiffs, write_taskdata, write_variogram_png
+from logger.agronomy.samples import read_recordings, recording_files
+from processing.maps import FieldMaps, MapParams, map_field
+
+FORMATS = ("gpkg", "tif", "png", "isoxml")
+
+
+@dataclass
+class ExportReport:
+    """What was written, and what was noticed on the way."""
+
+    maps: FieldMaps
+    written: list[Path] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)
+    samples: int = 0
+    passes: int = 0
+
+
+def params_from_config(config: object | None, base: MapParams) -> MapParams:
+    """The implement's width and tines from a recording's configuration, where it has them."""
+    imp = getattr(config, "implement", None)
+    if imp is None:
+        return base
+    return replace(base, width_m=float(imp.width_m), tines=int(imp.tines))
+
+
+def export_field(
+    paths: Sequence[str | os.PathLike[str]],
+    out_dir: str | os.PathLike[str],
+    params: MapParams | None = None,
+    formats: Sequence[str] = FORMATS,
+    name: str = "",
+    isoxml_period_s: float = 1.0,
+) -> ExportReport:
+    """Read the recordings, map the field, write each export asked for."""
+    bad = [f for f in formats if f not in FORMATS]
+    if bad:
+        raise ValueError(f"unknown export format(s) {', '.join(bad)} (formats: {', '.join(FORMATS)})")
+    base = params or MapParams()
+    rf = read_recordings(recording_files(paths), base.cell_m)
+    p = params_from_config(rf.config, base)
+    maps = map_field(rf.samples, p)
+    field_name = name or rf.metadata.get("field", "") or "field"
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    rep = ExportReport(maps, warnings=list(rf.warnings), samples=len(rf.samples), passes=len(rf.passes))
+    stem = "".join(c if c.isalnum() or c in "-_" else "_" for c in field_name)
+    if "gpkg" in formats:
+        path = out / f"{stem}.gpkg"
+        write_geopackage(maps, path)
+        rep.written.append(path)
+    if "tif" in formats:
+        rep.written.extend(write_geotiffs(maps, out / "surfaces"))
+    if "png" in formats:
+        for sname, s in maps.surfaces.items():
+            rep.written.append(write_variogram_png(s, out / "variograms" / f"{sname}.png"))
+    if "isoxml" in formats:
+        tdir = out / "TASKDATA"
+        write_taskdata(rf.samples, maps, tdir, field_name=field_name, period_s=isoxml_period_s)
+        rep.written.extend(sorted(tdir.iterdir()))
+    prov = out / "provenance.json"
+    doc = {
+        **maps.provenance(),
+        "cleaning_counts": maps.cleaning.counts,
+        "zones": [
+            {"zone": z.zone, "area_ha": z.area_ha, "mean": z.mean, "sd": z.sd}
+            for z in (maps.zones.stats if maps.zones else [])
+        ],
+        "field": field_name,
+        "passes": rep.passes,
+        "samples": rep.samples,
+    }
+    prov.write_text(json.dumps(doc, indent=2, allow_nan=True) + "\n", encoding="utf-8")
+    rep.written.append(prov)
+    return rep
