@@ -24,7 +24,7 @@ from threadpoolctl import threadpool_limits
 
 from processing._num import FloatArray
 from processing.maps.cells import CellInputs, ConfidenceRules, make_cells, segments
-from processing.maps.cleaning import CleaningReport, CleaningRules, clean, report, trim
+from processing.maps.cleaning import CODE, CleaningReport, CleaningRules, clean, report, trim
 from processing.maps.lever import heading_from_track, tine_position, yaw_rate_deg_s
 from processing.maps.projection import to_utm, utm_epsg
 from processing.maps.resistance import (
@@ -205,7 +205,7 @@ def map_field(s: WorkSamples, p: MapParams = MapParams(), surfaces: bool = True)
     pitch, roll = _opt(s.pitch_deg, n, 0.0), _opt(s.roll_deg, n, 0.0)
     faulted = np.asarray(s.faulted, dtype=bool)
     code = clean(pid, s.depth_mm, faulted, yaw, s.speed_m_s, np.asarray(s.fix_quality), p.cleaning)
-    code[~placed & (code == 0)] = 7  # no position: no value on a map
+    code[~placed & (code == 0)] = CODE["no_value"]  # no position: no value on a map
     kept = code == 0
     bx = np.floor(np.asarray(te) / p.exponent_block_m)
     by = np.floor(np.asarray(tn) / p.exponent_block_m)
