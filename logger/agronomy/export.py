@@ -50,14 +50,16 @@ def export_field(
     formats: Sequence[str] = FORMATS,
     name: str = "",
     isoxml_period_s: float = 1.0,
+    overrides: dict[str, float] | None = None,
 ) -> ExportReport:
-    """Read the recordings, map the field, write each export asked for."""
+    """Read the recordings, map the field, write each export asked for;
+    ``overrides`` (MapParams fields) win over the recording's configuration."""
     bad = [f for f in formats if f not in FORMATS]
     if bad:
         raise ValueError(f"unknown export format(s) {', '.join(bad)} (formats: {', '.join(FORMATS)})")
     base = params or MapParams()
     rf = read_recordings(recording_files(paths), base.cell_m)
-    p = params_from_config(rf.config, base)
+    p = replace(params_from_config(rf.config, base), **(overrides or {}))
     maps = map_field(rf.samples, p)
     field_name = name or rf.metadata.get("field", "") or "field"
     out = Path(out_dir)
