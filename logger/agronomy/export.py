@@ -16,6 +16,7 @@ import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import Any
 
 from logger.agronomy.exports import write_geopackage, write_geotiffs, write_taskdata, write_variogram_png
 from logger.agronomy.samples import read_recordings, recording_files
@@ -50,7 +51,7 @@ def export_field(
     formats: Sequence[str] = FORMATS,
     name: str = "",
     isoxml_period_s: float = 1.0,
-    overrides: dict[str, float] | None = None,
+    overrides: dict[str, Any] | None = None,
 ) -> ExportReport:
     """Read the recordings, map the field, write each export asked for;
     ``overrides`` (MapParams fields) win over the recording's configuration."""

@@ -36,7 +36,6 @@ import math
 import warnings
 from dataclasses import dataclass, field
 
-import gstools as gs
 import numpy as np
 from scipy.linalg.lapack import dpotrf, dpotri
 from scipy.spatial import cKDTree
@@ -168,6 +167,8 @@ def fit_variogram(
     rules: VariogramRules = VariogramRules(),
 ) -> Variogram:
     """Estimate and fit the variogram of the finite values (GSTools)."""
+    import gstools as gs  # a second to import: only where a surface is made
+
     ok = np.isfinite(x_m) & np.isfinite(y_m) & np.isfinite(value)
     x, y, v = np.asarray(x_m)[ok], np.asarray(y_m)[ok], np.asarray(value)[ok]
     empty = np.zeros(0)
