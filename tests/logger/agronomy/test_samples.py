@@ -60,3 +60,24 @@ def test_a_file_that_is_not_mcap_is_reported(recording, tmp_path: Path) -> None:
     rf = read_recordings([bad, *files])
     assert any("not an MCAP file" in w for w in rf.warnings)
     assert len(rf.passes) == 2
+
+
+def test_export_field_writes_every_export_and_its_provenance(recording, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    import json
+
+    import pyogrio
+
+    from logger.agronomy.export import export_field
+
+    out, _files = recording
+    rep = export_field([out], tmp_path / "maps", name="North 7")
+    names = {p.relative_to(tmp_path / "maps").as_posix() for p in rep.written}
+    assert {"North_7.gpkg", "surfaces/soil_resistance.tif", "surfaces/zones.tif", "variograms/soil_resistance.png",
+            "TASKDATA/TASKDATA.XML", "TASKDATA/TLG00001.BIN", "provenance.json"} <= names  # fmt: skip
+    prov = json.loads((tmp_path / "maps" / "provenance.json").read_text())
+    assert prov["tlog_exponent"] == f"{rep.maps.exponent.exponent:.4f}"
+    assert prov["cleaning_counts"]["kept"] == rep.maps.cleaning.kept
+    assert prov["field"] == "North 7" and prov["passes"] == 2
+    assert pyogrio.read_info(tmp_path / "maps" / "North_7.gpkg", layer="cells")["features"] > 10
+    with pytest.raises(ValueError, match="unknown export format"):
+        export_field([out], tmp_path / "x", formats=["shp"])
