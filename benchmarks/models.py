@@ -35,21 +35,21 @@ def chain_rate(n: int, repeats: int) -> float:
         return rng.normal(m, s, n)
 
     ch = Channels(
-        a(20, 3),
-        a(20, 3),
-        a(-30, 5),
-        a(2, 1),
-        a(2, 1),
-        a(13, 2),
-        a(930, 5),
-        a(715, 5),
-        a(400, 20),
-        a(1.6, 0.05),
-        a(1.6, 0.05),
-        a(1.6, 0.05),
-        a(1.6, 0.05),
-        a(1.39, 0.05),
-        a(30, 2),
+        llp_kn=a(20, 3),
+        rlp_kn=a(20, 3),
+        ftl_kn=a(-30, 5),
+        llr_kn=a(2, 1),
+        rlr_kn=a(2, 1),
+        alpha_deg=a(13, 2),
+        fah_mm=a(930, 5),
+        rah_mm=a(715, 5),
+        aid_mm=a(400, 20),
+        fos_rad_s=a(1.6, 0.05),
+        fns_rad_s=a(1.6, 0.05),
+        ros_rad_s=a(1.6, 0.05),
+        rns_rad_s=a(1.6, 0.05),
+        sog_m_s=a(1.39, 0.05),
+        fuel_l_h=a(30, 2),
     )
     return n / median_time_s(lambda: evaluate(ch, p), repeats)
 
@@ -64,12 +64,39 @@ def control_step_us(steps: int) -> float:
     state = ControlState()
     t = time.perf_counter()
     for i in range(steps):
-        ch = Channels(20.0, 20.0, -30.0, 2.0, 2.0, 13.0, 930.0, 715.0, aid[i], 1.6, 1.6, 1.6, 1.6, 1.39, 30.0)
+        ch = Channels(
+            llp_kn=20.0,
+            rlp_kn=20.0,
+            ftl_kn=-30.0,
+            llr_kn=2.0,
+            rlr_kn=2.0,
+            alpha_deg=13.0,
+            fah_mm=930.0,
+            rah_mm=715.0,
+            aid_mm=aid[i],
+            fos_rad_s=1.6,
+            fns_rad_s=1.6,
+            ros_rad_s=1.6,
+            rns_rad_s=1.6,
+            sog_m_s=1.39,
+            fuel_l_h=30.0,
+        )
         d = evaluate(ch, p)
         v = smooth.push(d.aid_corr_mm)
         depth = smooth.value
         _out, state = control_step(
-            law, state, ControlInputs(depth, 400.0, "depth", True, True, False, new_value=v is not None, dt_s=0.01)
+            law,
+            state,
+            ControlInputs(
+                depth_mm=depth,
+                set_depth_mm=400.0,
+                work_mode="depth",
+                enabled=True,
+                lowered=True,
+                fault=False,
+                new_value=v is not None,
+                dt_s=0.01,
+            ),
         )
     return (time.perf_counter() - t) / steps * 1e6
 

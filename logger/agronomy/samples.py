@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from logger.passes import PassFeed, params_for
+from logger.agronomy.feed import PassFeed, params_for
 from processing.config import Config, config_from_plain
 from processing.maps import WorkSamples
 from processing.passes import PassResult

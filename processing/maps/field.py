@@ -23,6 +23,7 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 from processing._num import FloatArray
+from processing.errors import TlogError
 from processing.maps.cells import CellInputs, ConfidenceRules, make_cells, segments
 from processing.maps.cleaning import CODE, CleaningReport, CleaningRules, clean, report, trim
 from processing.maps.lever import heading_from_track, tine_position, yaw_rate_deg_s
@@ -57,7 +58,7 @@ SURFACES = {
 }
 
 
-class MapInputError(ValueError):
+class MapInputError(TlogError, ValueError):
     """Samples that cannot make a map (none in work, no position); says why."""
 
 

@@ -45,7 +45,6 @@ from xml.sax.saxutils import quoteattr
 import numpy as np
 
 from processing.maps import FieldMaps, WorkSamples
-from processing.maps.projection import from_utm
 
 #: the proprietary DDI tlog logs draught under (57344-65534 is the proprietary range)
 DRAUGHT_DDI = 0xEF00
@@ -77,6 +76,8 @@ def _records(samples: WorkSamples, maps: FieldMaps, period_s: float) -> tuple[np
 
 
 def _binary(samples: WorkSamples, maps: FieldMaps, keep: np.ndarray, vals: np.ndarray) -> bytes:
+    from processing.maps.projection import from_utm
+
     t = np.asarray(samples.t_ns, dtype=np.int64)[keep]
     since = t - int(_EPOCH_1980.timestamp()) * 1_000_000_000
     days = (since // _NS_PER_DAY).astype(np.int64)
