@@ -53,7 +53,7 @@ from processing.errors import TlogError
 from processing.passes import Cell, PassResult, PassSummary
 
 DEFAULT_DB_NAME = "tlog.sqlite"
-HEAD = "0002"
+HEAD = "0003"
 
 metadata = MetaData()
 
@@ -83,7 +83,7 @@ recordings_t = Table(
     Index("ix_recording_session", "session_id", "file_index"),
 )
 
-_INT_SUMMARY = {"number", "gnss_fixes", "faults", "samples_missing", "samples"}
+_INT_SUMMARY = {"number", "gnss_fixes", "faults", "samples_missing", "samples", "steady_samples"}
 _NS = {"t_start_ns", "t_end_ns"}
 _TEXT_SUMMARY = {"work_mode": String(32), "fault_names": Text(), "ended_by": String(16)}
 
@@ -102,13 +102,19 @@ def _summary_columns() -> list[Column[Any]]:
     return cols
 
 
+_INT_CELL = {"index", "samples", "kept_samples", "fix_quality", "faults_seen"}
+_TEXT_CELL = {"depth_source": String(16), "confidence": String(8)}
+
+
 def _cell_columns() -> list[Column[Any]]:
     cols: list[Column[Any]] = []
     for name in Cell.__dataclass_fields__:
         if name in _NS:
             cols.append(Column(name, BigInteger, nullable=False))
-        elif name in ("index", "samples"):
+        elif name in _INT_CELL:
             cols.append(Column("cell_index" if name == "index" else name, Integer, nullable=False))
+        elif name in _TEXT_CELL:
+            cols.append(Column(name, _TEXT_CELL[name], nullable=False))
         else:
             cols.append(Column(name, Float, nullable=True))
     return cols
@@ -461,8 +467,13 @@ def cells_for(engine: Engine, pass_ids: Sequence[int]) -> dict[str, np.ndarray]:
     cols = list(zip(*rows, strict=True)) if rows else [() for _ in names]
     out: dict[str, np.ndarray] = {}
     for n, c in zip(names, cols, strict=True):
-        is_int = isinstance(cells_t.c[n].type, (Integer, BigInteger))
-        out[n] = np.array(c, dtype=np.int64 if is_int else np.float64)
+        kind = cells_t.c[n].type
+        if isinstance(kind, (Integer, BigInteger)):
+            out[n] = np.array(c, dtype=np.int64)
+        elif isinstance(kind, String):
+            out[n] = np.array(c, dtype=str) if c else np.zeros(0, dtype=str)
+        else:
+            out[n] = np.array(c, dtype=np.float64)
     return out
 
 

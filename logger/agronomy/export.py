@@ -37,11 +37,19 @@ class ExportReport:
 
 
 def params_from_config(config: object | None, base: MapParams) -> MapParams:
-    """The implement's width and tines from a recording's configuration, where it has them."""
+    """The implement's width, tines and lever arm and the antenna's height from a recording's configuration."""
     imp = getattr(config, "implement", None)
-    if imp is None:
+    tractor = getattr(config, "tractor", None)
+    if imp is None or tractor is None:
         return base
-    return replace(base, width_m=float(imp.width_m), tines=int(imp.tines))
+    return replace(
+        base,
+        width_m=float(imp.width_m),
+        tines=int(imp.tines),
+        tine_behind_m=float(imp.tine_behind_antenna_m),
+        tine_right_m=float(imp.tine_right_of_antenna_m),
+        antenna_height_m=float(tractor.antenna_height_m),
+    )
 
 
 def export_field(

@@ -40,9 +40,17 @@ _DERIVED_ATTRS = DERIVED_FIELDS
 
 
 def params_for(config: Config | None, cell_m: float = 5.0, reference_depth_mm: float = 400.0) -> PassParams:
-    """Pass parameters for a recording's configuration (its implement's width)."""
-    width = config.implement.width_m if config is not None else PassParams().width_m
-    return PassParams(width_m=width, cell_m=cell_m, reference_depth_mm=reference_depth_mm)
+    """Pass parameters for a recording's configuration (its implement's width, the antenna-to-tine lever arm)."""
+    if config is None:
+        return PassParams(cell_m=cell_m, reference_depth_mm=reference_depth_mm)
+    imp = config.implement
+    return PassParams(
+        width_m=imp.width_m,
+        cell_m=cell_m,
+        reference_depth_mm=reference_depth_mm,
+        tine_behind_m=imp.tine_behind_antenna_m,
+        tine_right_m=imp.tine_right_of_antenna_m,
+    )
 
 
 class PassFeed:

@@ -93,6 +93,8 @@ class TractorConfig:
     wheel_power_share: float = num(0.3, 1.0, "")
     front_drive_share: float = num(0.0, 1.0, "")
     lift_rod_lean_deg: float = num(0, 20, "deg")
+    #: the GNSS antenna's height above the ground (for the relative elevation)
+    antenna_height_m: float = num(0.5, 6.0, "m", default=3.1)
 
     @property
     def geometry(self) -> TractorGeometry:
@@ -139,6 +141,9 @@ class ImplementConfig:
     ball_b_mm: float = num(-10000, 10000, "mm")
     depth_wheel_lever_mm: float = num(-3000, 3000, "mm")
     mast_height_mm: float = num(200, 1500, "mm")
+    #: the antenna-to-tine lever arm: the tine this far behind and to the right of the GNSS antenna
+    tine_behind_antenna_m: float = num(-20, 20, "m", default=2.77)
+    tine_right_of_antenna_m: float = num(-10, 10, "m", default=0.0)
 
 
 @dataclass(frozen=True)

@@ -14,7 +14,8 @@ speed, and its confidence:
 - ``fix_quality`` (the cell's most common GGA quality), ``fix_quality_min``
   and ``rtk_share`` (share of its samples with RTK fixed);
 - ``faults_seen``: samples of the cell with any fault active;
-- ``confidence``: "high", "medium" or "low" by :class:`ConfidenceRules`.
+- ``confidence``: "high", "medium" or "low" by :class:`ConfidenceRules`
+  (also used for the database's cells, :mod:`processing.passes.summary`).
 
 Elevation and roughness are the tractor's, not the tine's: each cell also
 holds the mean ground point and ground elevation of its RTK-fixed samples
@@ -39,6 +40,7 @@ class ConfidenceRules:
     """How a cell's confidence label is given."""
 
     high_kept: int = 20
+    high_kept_share: float = 0.5  #: of the cell's samples
     high_rtk_share: float = 0.95
     high_wheel_share: float = 0.9
     high_cv: float = 0.25
@@ -48,7 +50,8 @@ class ConfidenceRules:
 
     def describe(self) -> str:
         return (
-            f"high: >= {self.high_kept} kept samples, no fault, RTK share >= {self.high_rtk_share:g}, depth wheel "
+            f"high: >= {self.high_kept} kept samples and >= {self.high_kept_share:g} of the cell's, no fault, "
+            f"RTK share >= {self.high_rtk_share:g}, depth wheel "
             f"share >= {self.high_wheel_share:g}, CV <= {self.high_cv:g}; low: < {self.low_kept} kept samples, "
             f"RTK share < {self.low_rtk_share:g} or CV > {self.low_cv:g}; medium otherwise"
         )
@@ -173,7 +176,7 @@ def make_cells(
         se = np.where(nk > 0, res_sd / np.sqrt(nk), np.nan)
     nk_i = nk.astype(np.int64)
     high = (
-        (nk_i >= rules.high_kept) & (faults == 0) & (rtk >= rules.high_rtk_share)
+        (nk_i >= rules.high_kept) & (nk >= rules.high_kept_share * cnt) & (faults == 0) & (rtk >= rules.high_rtk_share)
         & (wheel >= rules.high_wheel_share) & (cv <= rules.high_cv)
     )  # fmt: skip
     low = (nk_i < rules.low_kept) | (rtk < rules.low_rtk_share) | ~(cv <= rules.low_cv)

@@ -18,6 +18,10 @@ import numpy as np
 
 from processing._num import Num
 from processing.control import band_mm
+from processing.geo import to_local, to_wgs84
+from processing.maps.cells import ConfidenceRules
+from processing.maps.cleaning import steady_state
+from processing.maps.lever import tine_position
 
 #: derived-state values the tracker keeps, in this order
 DERIVED_FIELDS = (
@@ -47,6 +51,11 @@ class PassParams:
     edge_rate_mm_s: float = 80.0
     edge_baseline_s: float = 0.1
     max_dt_s: float = 0.5
+    #: steady state: between the first and last sample at this fraction of the pass's median depth
+    steady_fraction: float = 0.85
+    #: the antenna-to-tine lever arm: the tine this far behind and right of the GNSS antenna
+    tine_behind_m: float = 2.8
+    tine_right_m: float = 0.0
 
 
 @dataclass
@@ -112,6 +121,34 @@ class PassSummary:
     samples: int
     ended_by: str  #: "raised" (headland) or "recording_end"
     cell_m: float
+    # the study's statistics over the steady state (the lowering and lifting edges left out, as the
+    # study's plot statistics are): NaN in a summary made before they were
+    dzr_kn_ss_mean: float = math.nan
+    dzr_kn_ss_max: float = math.nan
+    dzr_kn_ss_min: float = math.nan
+    dzr_kn_ss_std: float = math.nan
+    dzf_kn_ss_mean: float = math.nan
+    dzf_kn_ss_max: float = math.nan
+    dzf_kn_ss_min: float = math.nan
+    dzf_kn_ss_std: float = math.nan
+    aid_mm_ss_mean: float = math.nan
+    aid_mm_ss_max: float = math.nan
+    aid_mm_ss_min: float = math.nan
+    aid_mm_ss_std: float = math.nan
+    iid_mm_ss_mean: float = math.nan
+    iid_mm_ss_max: float = math.nan
+    iid_mm_ss_min: float = math.nan
+    iid_mm_ss_std: float = math.nan
+    fx_kn_ss_mean: float = math.nan
+    fx_kn_ss_max: float = math.nan
+    fx_kn_ss_min: float = math.nan
+    fx_kn_ss_std: float = math.nan
+    fy_kn_ss_mean: float = math.nan
+    fy_kn_ss_max: float = math.nan
+    fy_kn_ss_min: float = math.nan
+    fy_kn_ss_std: float = math.nan
+    steady_samples: int = 0
+    steady_distance_m: float = math.nan
 
 
 @dataclass
@@ -140,6 +177,17 @@ class Cell:
     sinkage_mm: float
     roughness_mm: float
     samples: int
+    # confidence (processing.maps.cells' rules): samples in the steady state with no fault raised
+    # in the cell, the index's spread, where the depth came from, the GNSS fix, faults raised
+    kept_samples: int = 0
+    resistance_sd_kn: float = math.nan
+    depth_wheel_share: float = math.nan
+    depth_source: str = ""
+    fix_quality: int = 0
+    rtk_share: float = math.nan
+    faults_seen: int = 0
+    confidence: str = ""
+    heading_deg: float = math.nan
 
 
 SUMMARY_FIELDS = tuple(f.name for f in fields(PassSummary))
@@ -271,6 +319,10 @@ def summarise(
     for n in STUDY_FIELDS:
         mean, mx, mn, sd = _nanstats(c[n])
         stats.update({f"{n}_mean": mean, f"{n}_max": mx, f"{n}_min": mn, f"{n}_std": sd})
+    steady = _steady(c, p)
+    for n in STUDY_FIELDS:
+        mean, mx, mn, sd = _nanstats(c[n][steady])
+        stats.update({f"{n}_ss_mean": mean, f"{n}_ss_max": mx, f"{n}_ss_min": mn, f"{n}_ss_std": sd})
     mode = Counter(modes).most_common(1)[0][0] if modes else ""
     sds = c["set_depth_mm"]
     finite_sd = sds[np.isfinite(sds)].tolist()
@@ -327,8 +379,42 @@ def summarise(
         samples=int(t.size),
         ended_by=ended_by,
         cell_m=p.cell_m,
+        steady_samples=int(steady.sum()),
+        steady_distance_m=float(np.sum(dist_each[steady])),
     )
-    return summary, _cells(t, c, dt, dist_each, gnss, axle, p, set_depth)
+    return summary, _cells(t, c, dt, dist_each, gnss, axle, p, set_depth, steady, faults)
+
+
+def _steady(c: dict[str, np.ndarray], p: PassParams) -> np.ndarray:
+    """The pass's samples between its lowering and lifting edges (on the depth the controller used)."""
+    depth = c["depth_mm"] if np.isfinite(c["depth_mm"]).any() else c["iid_mm"]
+    return steady_state(np.zeros(depth.size, dtype=np.int64), depth, p.steady_fraction)
+
+
+def _at_tine(
+    lat0: float, lon0: float, lat1: float, lon1: float, p: PassParams
+) -> tuple[float, float, float, float, float]:
+    """A cell's ends moved from the antenna to the tine by the lever arm, along the cell's own heading."""
+    if not all(math.isfinite(v) for v in (lat0, lon0, lat1, lon1)):
+        return lat0, lon0, lat1, lon1, math.nan
+    e, n = to_local(np.array([lat0, lat1]), np.array([lon0, lon1]), lat0, lon0)
+    de, dn = float(e[1] - e[0]), float(n[1] - n[0])
+    if math.hypot(de, dn) < 0.05:  # standing still: no heading, the antenna's position stays
+        return lat0, lon0, lat1, lon1, math.nan
+    heading = math.degrees(math.atan2(de, dn)) % 360.0
+    te, tn = tine_position(e, n, np.array([heading, heading]), p.tine_behind_m, p.tine_right_m)
+    la, lo = to_wgs84(np.asarray(te), np.asarray(tn), lat0, lon0)
+    return float(la[0]), float(lo[0]), float(la[1]), float(lo[1]), heading
+
+
+def _fix(gnss: np.ndarray, ta: int, tb: int) -> tuple[int, float]:
+    """The most common fix quality of the fixes in [ta, tb] (the nearest one if none) and the RTK-fixed share."""
+    if gnss.shape[0] == 0 or gnss.shape[1] < 5:
+        return 0, math.nan
+    sel = (gnss[:, 0] >= ta) & (gnss[:, 0] <= tb)
+    q = gnss[sel, 4] if sel.any() else gnss[[int(np.argmin(np.abs(gnss[:, 0] - 0.5 * (ta + tb))))], 4]
+    vals, counts = np.unique(q.astype(np.int64), return_counts=True)
+    return int(vals[int(np.argmax(counts))]), float(np.mean(q == 4))
 
 
 def _cells(
@@ -340,9 +426,14 @@ def _cells(
     axle: Axle,
     p: PassParams,
     set_depth: float,
+    steady: np.ndarray | None = None,
+    faults: list[tuple[int, str]] | None = None,
 ) -> list[Cell]:
     """Cut the pass every ``cell_m`` of travel: a sample belongs to the cell
-    its interval starts in."""
+    its interval starts in. A cell's ends are placed at the tine."""
+    rules = ConfidenceRules()
+    steady = np.ones(t.size, dtype=bool) if steady is None else steady
+    fault_t = np.sort(np.asarray([ft for ft, _n in (faults or [])], dtype=np.int64))
     before = np.cumsum(dist_each) - dist_each  # distance at the start of each sample's interval
     idx = np.floor(before / p.cell_m).astype(np.int64)
     cells: list[Cell] = []
@@ -359,9 +450,32 @@ def _cells(
         lat0, lon0, _a0 = _position(gnss, ta)
         lat1, lon1, _a1 = _position(gnss, tb)
         _la, _lo, alt = _position(gnss, 0.5 * (ta + tb))
+        lat0, lon0, lat1, lon1, heading = _at_tine(lat0, lon0, lat1, lon1, p)
         fx = _nanmean(c["fx_kn"][sl])
         depth = _nanmean(c["depth_mm"][sl])
         area_ha = length * p.width_m / 10_000.0
+        n_faults = int(np.searchsorted(fault_t, tb, "right") - np.searchsorted(fault_t, ta, "left"))
+        kept = steady[sl] if n_faults == 0 else np.zeros(e - s, dtype=bool)
+        at_work = kept & np.isfinite(c["fx_kn"][sl]) & (c["depth_mm"][sl] >= p.engage_fraction * set_depth)
+        idx_v = np.asarray(
+            soil_resistance_kn(c["fx_kn"][sl][at_work], c["depth_mm"][sl][at_work], p.reference_depth_mm)
+        )
+        idx_v = idx_v[np.isfinite(idx_v)]
+        r_sd = float(np.std(idx_v, ddof=1)) if idx_v.size > 1 else math.nan
+        r_mean = float(np.mean(idx_v)) if idx_v.size else math.nan
+        wheel = float(np.mean(np.isfinite(c["aid_mm"][sl])))
+        quality, rtk = _fix(gnss, ta, tb)
+        cv = r_sd / r_mean if r_mean > 0 else math.nan
+        n_kept = int(idx_v.size)
+        if (n_kept >= rules.high_kept and n_kept >= rules.high_kept_share * (e - s) and n_faults == 0
+                and rtk >= rules.high_rtk_share
+                and wheel >= rules.high_wheel_share and cv <= rules.high_cv):  # fmt: skip
+            confidence = "high"
+        elif n_kept < rules.low_kept or not rtk >= rules.low_rtk_share or not cv <= rules.low_cv:
+            confidence = "low"
+        else:
+            confidence = "medium"
+        source = "depth-wheel" if wheel >= 0.9 else ("predicted" if wheel <= 0.1 else "mixed")
         cells.append(
             Cell(
                 index=int(idx[s]),
@@ -386,6 +500,15 @@ def _cells(
                 sinkage_mm=_nanmean(c["sinkage_mm"][sl]),
                 roughness_mm=_roughness(axle, ta, tb),
                 samples=e - s,
+                kept_samples=n_kept,
+                resistance_sd_kn=r_sd,
+                depth_wheel_share=wheel,
+                depth_source=source,
+                fix_quality=quality,
+                rtk_share=rtk,
+                faults_seen=n_faults,
+                confidence=confidence,
+                heading_deg=heading,
             )
         )
     return cells

@@ -65,7 +65,7 @@ class PassTracker:
         self._gap = 0
         self._last_t: int | None = None
         self._dist = 0.0
-        self._gnss: list[tuple[int, float, float, float]] = []
+        self._gnss: list[tuple[int, float, float, float, int]] = []  #: t, lat, lon, alt, GGA quality
         self._axle: list[tuple[int, int, Sequence[float], Sequence[float]]] = []
         self._faults: list[tuple[int, str]] = []
         self._missing: list[tuple[int, int]] = []
@@ -82,7 +82,7 @@ class PassTracker:
             self.counts.gnss_no_fix += 1
             return
         self.counts.gnss += 1
-        self._gnss.append((t_ns, lat_deg, lon_deg, alt_m))
+        self._gnss.append((t_ns, lat_deg, lon_deg, alt_m, fix_quality))
         if self.state == IDLE and len(self._gnss) > _KEEP_IDLE:
             del self._gnss[: _KEEP_IDLE // 2]  # no pass open (or no derived state at all): bounded
 
@@ -231,7 +231,7 @@ class PassTracker:
 
     def _gnss_arrays(self) -> np.ndarray:
         if not self._gnss:
-            return np.zeros((0, 4))
+            return np.zeros((0, 5))
         return np.asarray(self._gnss, dtype=np.float64)
 
 

@@ -186,3 +186,68 @@ def test_every_statistic_the_study_tabulated_per_plot_is_a_summary_column(shared
     for m in metrics:
         stat, name, unit = m.split("_")
         assert f"{name.lower()}_{unit.lower()}_{stat}" in SUMMARY_FIELDS, m
+
+
+def _feed_with_gnss(depth: np.ndarray, params: PassParams, quality: int = 4) -> list[PassResult]:
+    """As _feed, with an RTK antenna driving due north at V from the origin, fixes at 10 Hz."""
+    from processing.geo import to_wgs84
+
+    tr = PassTracker(params)
+    out: list[PassResult] = []
+    col = {n: i for i, n in enumerate(DERIVED_FIELDS)}
+    for k, d in enumerate(depth):
+        t = 10**18 + k * DT_NS
+        if k % 5 == 0:
+            lat, lon = to_wgs84(np.array([0.0]), np.array([k * V / RATE_HZ]), 52.0, -0.6)
+            tr.gnss(t, float(lat[0]), float(lon[0]), 95.0, quality)
+        v = [math.nan] * len(DERIVED_FIELDS)
+        v[col["iid_mm"]] = v[col["depth_mm"]] = v[col["aid_mm"]] = float(d)
+        v[col["speed_m_s"]] = V
+        v[col["set_depth_mm"]] = WORK
+        v[col["fx_kn"]] = 36.0 * max(d, 0.0) ** 2 / WORK**2
+        out += tr.derived(t, tuple(v), "depth")
+    return out + tr.finish()
+
+
+def test_steady_state_statistics_leave_out_the_lowering_and_lifting_edges() -> None:
+    depth, _s, _t = _profile([("raised", 10), ("work", 60), ("raised", 25)])
+    (r,) = _feed(depth)
+    s = r.summary
+    # the pass runs from implement lowered to raised: its minimum depth is the raised linkage's
+    assert s.aid_mm_min < 0.0
+    assert s.aid_mm_ss_min >= 0.85 * WORK and s.aid_mm_ss_max == pytest.approx(WORK)
+    assert s.fx_kn_ss_mean == pytest.approx(36.0, rel=5e-3) and s.fx_kn_mean < s.fx_kn_ss_mean - 1.0
+    assert 0 < s.steady_samples < s.samples
+    assert 0 < s.steady_distance_m < s.distance_m
+
+
+def test_cells_are_placed_at_the_tine() -> None:
+    from processing.geo import to_local
+
+    depth, _s, _t = _profile([("raised", 10), ("work", 60), ("raised", 25)])
+    (at_tine,) = _feed_with_gnss(depth, PassParams(tine_behind_m=2.8, tine_right_m=0.5))
+    (at_antenna,) = _feed_with_gnss(depth, PassParams(tine_behind_m=0.0))
+    assert len(at_tine.cells) == len(at_antenna.cells) > 5
+    for a, b in zip(at_tine.cells, at_antenna.cells, strict=True):
+        ax, ay = to_local(np.array([a.lat0_deg, a.lat1_deg]), np.array([a.lon0_deg, a.lon1_deg]), 52.0, -0.6)
+        bx, by = to_local(np.array([b.lat0_deg, b.lat1_deg]), np.array([b.lon0_deg, b.lon1_deg]), 52.0, -0.6)
+        # driving north: the tine 2.8 m south of the antenna and 0.5 m east (to its right)
+        assert np.allclose(ay, by - 2.8, atol=0.01) and np.allclose(ax, bx + 0.5, atol=0.01)
+        assert a.heading_deg == pytest.approx(0.0, abs=0.1)
+    # the pass's own start and end stay the antenna's (where the tractor was)
+    assert at_tine.summary.start_lat_deg == at_antenna.summary.start_lat_deg
+
+
+def test_cells_carry_their_confidence() -> None:
+    depth, _s, _t = _profile([("raised", 10), ("work", 60), ("raised", 25)])
+    (r,) = _feed_with_gnss(depth, PassParams())
+    mid = r.cells[len(r.cells) // 2]
+    assert mid.kept_samples == mid.samples and mid.faults_seen == 0
+    assert mid.fix_quality == 4 and mid.rtk_share == 1.0
+    assert mid.depth_source == "depth-wheel" and mid.depth_wheel_share == 1.0
+    assert mid.resistance_sd_kn == pytest.approx(0.0, abs=1e-9) and mid.confidence == "high"
+    first = r.cells[0]  # the lowering: out of the steady state
+    assert first.kept_samples < first.samples and first.confidence != "high"
+    (float_fix,) = _feed_with_gnss(depth, PassParams(), quality=5)
+    assert float_fix.cells[len(r.cells) // 2].rtk_share == 0.0
+    assert float_fix.cells[len(r.cells) // 2].confidence == "low"

@@ -32,7 +32,8 @@ def _summary(number: int, **kw: object) -> PassSummary:
 
 
 def _cell(i: int) -> Cell:
-    vals: dict[str, object] = {f.name: float(i) for f in dataclasses.fields(Cell)}
+    kinds = {"int": i, "str": "high"}
+    vals: dict[str, object] = {f.name: kinds.get(str(f.type), float(i)) for f in dataclasses.fields(Cell)}
     vals.update(index=i, samples=10, t_start_ns=i, t_end_ns=i + 1, roughness_mm=math.nan)
     return Cell(**vals)  # type: ignore[arg-type]
 
@@ -70,7 +71,9 @@ def test_a_database_made_by_an_older_tlog_opens_and_keeps_its_rows(url: str) -> 
                 " 'sim', 'x')"
             )
         )
-        cols = [f.name for f in dataclasses.fields(PassSummary) if f.name not in ("ended_by", "cell_m")]
+        # the columns of revision 0001: 0002 added how a pass ended and its cell size, 0003 the steady state
+        later = ("ended_by", "cell_m", "steady_samples", "steady_distance_m")
+        cols = [f.name for f in dataclasses.fields(PassSummary) if f.name not in later and "_ss_" not in f.name]
         vals = {n: 0 for n in cols} | {"work_mode": "fuel", "fault_names": "", "number": 1, "fx_kn_mean": 30.5}
         c.execute(
             text(
@@ -88,6 +91,7 @@ def test_a_database_made_by_an_older_tlog_opens_and_keeps_its_rows(url: str) -> 
     (row,) = db.list_passes(e2)
     assert row["fx_kn_mean"] == 30.5 and row["work_mode"] == "fuel" and row["field"] == "north"
     assert row["ended_by"] == "raised" and row["cell_m"] == 5.0
+    assert row["steady_samples"] == 0 and math.isnan(row["fx_kn_ss_mean"])
 
 
 def test_sqlite_runs_in_wal_with_foreign_keys_and_full_sync(tmp_path: Path) -> None:
