@@ -12,6 +12,7 @@ from typer.core import TyperGroup
 from logger.cli import (
     can,
     config,
+    export,
     gnss,
     info,
     maps,
@@ -70,7 +71,7 @@ def main(
 
 
 # top-level commands: their modules' apps merged in (no group name)
-for _m in (record, info, replay, verify, view, reindex, maps, sources):
+for _m in (record, info, replay, verify, view, reindex, maps, export, sources):
     app.add_typer(_m.app)
 # command groups
 app.add_typer(config.app, name="config")

@@ -157,7 +157,16 @@ _SHOW: list[tuple[str, list[tuple[str, str, str]]]] = [
         ("start lat, lon", "start", "pos"), ("end lat, lon", "end", "pos"), ("GNSS fixes", "gnss_fixes", "{}"),
         ("ended by", "ended_by", "{}"), ("file", "file", "{}"),
     ]),
-    ("the study's statistics", [
+    ("the study's statistics, steady state (the plots' statistics: lowering and lifting left out)", [
+        ("steady distance m", "steady_distance_m", "{:.1f}"), ("steady samples", "steady_samples", "{}"),
+        *[
+            (f"{lab} {st}", f"{k}_ss_{st}", "{:.2f}")
+            for k, lab in (("dzr_kn", "δZR kN"), ("dzf_kn", "δZF kN"), ("aid_mm", "AID mm"), ("iid_mm", "IID mm"),
+                           ("fx_kn", "Fx kN"), ("fy_kn", "Fy kN"))
+            for st in ("mean", "max", "min", "std")
+        ],
+    ]),
+    ("the study's statistics, whole pass (lowered to raised)", [
         (f"{lab} {st}", f"{k}_{st}", "{:.2f}")
         for k, lab in (("dzr_kn", "δZR kN"), ("dzf_kn", "δZF kN"), ("aid_mm", "AID mm"), ("iid_mm", "IID mm"),
                        ("fx_kn", "Fx kN"), ("fy_kn", "Fy kN"))
