@@ -52,6 +52,11 @@ def write_html(d: MapData, path: str | os.PathLike[str], title: str) -> int:
         "pass": [int(x) for x in d.columns["pass_id"].tolist()] if n else [],
         "cell": [int(x) for x in d.columns["cell_index"].tolist()] if n else [],
     }
+    # each cell's confidence, for the tooltip (cells of a database made before it have none)
+    for key, col in (("conf", "confidence"), ("kept", "kept_samples"), ("src", "depth_source"),
+                     ("rtk", "rtk_share"), ("faults", "faults_seen")):  # fmt: skip
+        if n and col in d.columns:
+            info[key] = [clean_value(x) for x in d.columns[col].tolist()]
     scale_m = nice_step(150 * m_px)
     scale_px = scale_m / m_px
     unplaced = f" &middot; {d.unplaced} cells without a position not drawn" if d.unplaced else ""
@@ -78,7 +83,9 @@ document.getElementById("map").addEventListener("mousemove",e=>{{
  const i=e.target.dataset?e.target.dataset.i:undefined;
  if(i===undefined){{tip.style.display="none";return;}}
  const v=D.v[i];
- tip.textContent="pass "+D.pass[i]+", cell "+D.cell[i]+": "+(v===null?"no value":v.toPrecision(4));
+ tip.textContent="pass "+D.pass[i]+", cell "+D.cell[i]+": "+(v===null?"no value":v.toPrecision(4))+
+  (D.conf&&D.conf[i]?"; confidence "+D.conf[i]+" ("+D.kept[i]+" samples kept, depth "+D.src[i]+", RTK "+
+   (D.rtk[i]===null?"-":Math.round(100*D.rtk[i])+" %")+", faults "+D.faults[i]+")":"");
  tip.style.left=(e.clientX+12)+"px";tip.style.top=(e.clientY+12)+"px";tip.style.display="block";
 }});
 </script></body></html>

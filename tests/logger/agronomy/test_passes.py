@@ -224,6 +224,9 @@ def test_map_exports_read_by_gdal_html_offline_and_png(sim_season: Any, tmp_path
     info = pyogrio.read_info(gj)
     assert info["features"] == n_cells and info["geometry_type"] == "Polygon" and info["crs"] == "EPSG:4326"
     assert {"soil_resistance_kn", "depth_mm", "alt_m", "roughness_mm", "value", "pass_number"} <= set(info["fields"])
+    # each cell's confidence goes with it
+    assert {"kept_samples", "resistance_sd_kn", "depth_source", "fix_quality", "rtk_share", "faults_seen",
+            "confidence"} <= set(info["fields"])  # fmt: skip
     _meta, _fids, _geom, fields = pyogrio.raw.read(gj, columns=["value", "soil_resistance_kn"])
     assert np.allclose(fields[0], fields[1], equal_nan=True)
     f = sim_season.spec.field
@@ -242,6 +245,10 @@ def test_map_exports_read_by_gdal_html_offline_and_png(sim_season: Any, tmp_path
     assert r.exit_code == 0, r.output
     page = html_out.read_text()
     assert page.count("<path ") == n_cells and "legend" in page
+    # and in the page's tooltip
+    data = json.loads(page.split("const D=", 1)[1].split(";\n", 1)[0])
+    assert len(data["conf"]) == n_cells and set(data["conf"]) <= {"high", "medium", "low"}
+    assert "confidence " in page and len(data["kept"]) == len(data["src"]) == len(data["rtk"]) == n_cells
     assert "src=" not in page and "<link" not in page and "https://" not in page  # nothing fetched
     png = tmp_path / "m.png"
     r = runner.invoke(app, ["map", "--db", dbp, "--layer", "altitude", "--pass", "1", "--out", str(png)])
