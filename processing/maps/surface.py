@@ -17,7 +17,7 @@ standard error, inverse-distance weighting where no variogram can be fitted.
   precision-agriculture tools krige locally (CSIRO PAT: 90-100 neighbours).
   The nugget is taken as measurement error (the surface is the smooth
   signal, GSTools' ``exact=False, cond_err="nugget"``). The system is solved
-  in covariance form, S^-1 taken once per tile from its Cholesky factor: for
+  in covariance form, with one Cholesky factor of S per tile: for
   data covariance S (partial sill covariances plus the nugget on the
   diagonal) and target covariances k, the GLS mean m = 1'S^-1 z / 1'S^-1 1,
   estimate = m + k'S^-1 (z - m 1), and kriging variance = c(0) - k'S^-1 k
@@ -37,7 +37,7 @@ import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.linalg.lapack import dpotrf, dpotri
+from scipy.linalg.lapack import dpotrf, dpotrs
 from scipy.spatial import cKDTree
 
 from processing._num import FloatArray
@@ -359,10 +359,8 @@ def _ok_solve(
         lo, info = dpotrf(s, lower=1, clean=0, overwrite_a=1)
         if info != 0:
             raise np.linalg.LinAlgError("kriging matrix is not positive definite")
-    # S^-1 from the Cholesky factor once per tile; then one matrix product for all the nodes
-    sinv, _info = dpotri(lo, lower=1)
-    sinv = np.tril(sinv) + np.tril(sinv, -1).T
-    si_k = sinv @ rhs  # columns: S^-1 z, S^-1 1, S^-1 k_j
+    # one Cholesky factor per tile, then S^-1 applied to the data, the ones and every node's k at once
+    si_k, _info = dpotrs(lo, rhs, lower=1)  # columns: S^-1 z, S^-1 1, S^-1 k_j
     a, u, w = si_k[:, 0], si_k[:, 1], si_k[:, 2:]
     uu = float(rhs[:, 1] @ u)  # 1' S^-1 1
     mean = float(rhs[:, 1] @ a) / uu  # the GLS mean: 1' S^-1 z / 1' S^-1 1
