@@ -5,7 +5,8 @@ standard error, inverse-distance weighting where no variogram can be fitted.
   grid, aligned to multiples of the cell size; row 0 is the northern edge
   (as a GeoTIFF is laid out). Only nodes within ``max_dist_m`` of a data
   point (the worked area) get a value; the rest are NaN.
-- The variogram is estimated with GSTools (``vario_estimate`` on a seeded
+- The variogram is estimated with GSTools (``vario_estimate`` in 12 lag bins
+  out to a third of the field's diagonal, at most 100 m, on a seeded
   sample of at most ``vario_sample`` points, so that 60,000 cells take a
   fraction of a second) and a spherical and an exponential model, each with
   a nugget, are fitted (``CovModel.fit_variogram``); the better fit (r^2) is
@@ -185,7 +186,7 @@ def fit_variogram(
         return none("the values do not vary")
     if max_lag_m is None:
         diag = math.hypot(float(np.ptp(x)), float(np.ptp(y)))
-        max_lag_m = min(100.0, max(diag / 2.0, 10.0))
+        max_lag_m = min(100.0, max(diag / 3.0, 10.0))  # lags beyond a third of the field have few pairs
     edges = np.linspace(0.0, max_lag_m, bins + 1)
     scale = float(np.std(v))  # fitted on unit variance: the optimiser converges whatever the unit
     centres, gamma, pairs = gs.vario_estimate(
