@@ -117,7 +117,7 @@ def _field_arrays(rows: Sequence[dict[str, Any]], keys: Sequence[str]) -> tuple[
 
 def write_gpkg(engine: Engine, rows: list[dict[str, Any]], path: Path) -> None:
     """A GeoPackage of the passes: ``cells`` (polygons) and ``passes`` (tracks)."""
-    import pyogrio.raw  # type: ignore[import-untyped]
+    import pyogrio.raw
 
     cells = cells_for(engine, [r["id"] for r in rows])
     widths = _widths(rows)

@@ -340,7 +340,8 @@ def recordings(engine: Engine) -> list[tuple[int, str, str]]:
 #: cell columns a layer's GeoJSON carries besides the layer's value: where the cell is and how much to trust it
 PLACE_COLUMNS = ("pass_id", "cell_index", "lat0_deg", "lon0_deg", "lat1_deg", "lon1_deg")
 #: per-cell confidence columns the page shows in its tooltip (those the database has)
-CONFIDENCE_CANDIDATES = ("samples", "value_std", "spread", "depth_source", "fix_quality", "faults", "fault_names")
+CONFIDENCE_CANDIDATES = ("confidence", "samples", "kept_samples", "resistance_sd_kn", "depth_source",
+                         "depth_wheel_share", "fix_quality", "rtk_share", "faults_seen")  # fmt: skip
 CONFIDENCE_COLUMNS = tuple(c for c in CONFIDENCE_CANDIDATES if c in cells_t.c)
 
 
