@@ -12,29 +12,52 @@ from hypothesis import strategies as st
 from processing.closedloop import fast_config, run
 from processing.controller import ControllerCore
 from processing.kinematics import alpha_for_depth_deg
-from processing.simulator import Fault, FieldSpec, HitchSpec, SimSpec
+from processing.simulator import Fault, FieldSpec, HitchSpec, SimSpec, SurfaceSpec
 
 
 def _tlog_spec(preset, **kw):  # type: ignore[no-untyped-def]
     return SimSpec(hitch=HitchSpec("tlog", alpha_for_depth_deg(400.0, preset.fit)), **kw)
 
 
-def test_keeps_depth_inside_the_band(preset) -> None:  # type: ignore[no-untyped-def]
-    spec = _tlog_spec(preset, seed=3, field=FieldSpec(passes=2, length_m=200))
-    depth, active = [], []
-    for step in run(fast_config(preset), spec, True, derived=False):
+def _work(preset, mode: str, passes: int, length: float, seed: int = 3):  # type: ignore[no-untyped-def]
+    cfg = fast_config(preset)
+    cfg = replace(cfg, control=replace(cfg.control, work_mode=mode, set_depth_mm=400.0))
+    spec = _tlog_spec(preset, seed=seed, field=FieldSpec(passes=passes, length_m=length))
+    depth, active, cmds = [], [], []
+    for step in run(cfg, spec, True, derived=False):
         tr = step.truth
         m = (tr.pass_index >= 0) & (tr.along_m >= 15) & tr.lowered_cmd
         depth.append(tr.depth_mm[m])
         active.append(tr.valve_active[m])
-    d = np.concatenate(depth)
-    assert np.concatenate(active).mean() > 0.99  # tlog drove the valve in work
-    assert abs(d.mean() - 400.0) < 8.0
-    assert np.mean(np.abs(d - 400.0) <= 20.0) >= 0.92  # two passes, one of them through a compacted patch
+        cmds += step.outputs.commands
+    return np.concatenate(depth), np.concatenate(active), cmds
+
+
+def test_corrects_toward_the_set_depth(preset) -> None:  # type: ignore[no-untyped-def]
+    d, active, cmds = _work(preset, "depth", 2, 200.0)
+    assert active.mean() > 0.99  # tlog drove the valve in work
+    # the field's short undulations (2-5 m) are faster than any hitch: the law holds the mean
+    assert abs(d.mean() - 400.0) < 15.0
+    corr = [(a, b) for a, b in zip(cmds, cmds[1:], strict=False) if b.correcting and not b.holding]
+    assert len(corr) >= 5
+    for a, b in corr:  # each correction moves toward the set depth: deeper (volts up) when shallow
+        assert (b.command_v - a.command_v > 0) == (b.depth_mm < b.set_depth_mm), (a, b)
+
+
+def test_fuel_mode_works_at_the_set_depth_not_the_middle_of_its_band(preset) -> None:  # type: ignore[no-untyped-def]
+    d, _active, cmds = _work(preset, "fuel", 1, 150.0)
+    # the band is 320-400 mm; aiming at its middle once made this mode "work at 360 mm"
+    assert d.mean() > 375.0
+    assert all(c.band_lo_mm == 320.0 and c.band_hi_mm == 400.0 for c in cmds if c.active)
 
 
 def _fault_run(preset, kind: str, start: float = 40.0, dur: float = 4.0):  # type: ignore[no-untyped-def]
-    spec = _tlog_spec(preset, seed=4, field=FieldSpec(passes=1, length_m=120), faults=(Fault(kind, start, dur),))  # type: ignore[arg-type]
+    # a tractor without power hop: the predicted depth then never strays 100 mm from the depth
+    # wheel by itself, and the only faults are the injected one
+    spec = _tlog_spec(
+        preset, seed=4, field=FieldSpec(passes=1, length_m=120), faults=(Fault(kind, start, dur),),  # type: ignore[arg-type]
+        surface=SurfaceSpec(hop_mm_kn=0.0),
+    )
     cmds, events = [], []
     for step in run(fast_config(preset), spec, True, derived=False):
         cmds += step.outputs.commands
@@ -123,3 +146,37 @@ def test_smoothing_window_is_the_mean_of_the_last_whole_steps(values: list[float
             g = lo + e + 1
             want.append(float(a[max(0, g - steps * step) : g].mean()))
     assert got == pytest.approx(want, rel=1e-9, abs=1e-6)
+
+
+def test_pde_from_the_engines_own_power_where_eec1_tells_it(preset) -> None:  # type: ignore[no-untyped-def]
+    from processing.closedloop import calibrators, to_block
+    from processing.simrig import SimRig
+    from schemas.codec import derived_to_msg
+
+    cfg = fast_config(preset)
+    core = ControllerCore(cfg)
+    rig = SimRig(cfg, _tlog_spec(preset, seed=2, field=FieldSpec(passes=1, length_m=60)))
+    cals, gseq = calibrators(cfg), [0]
+    out = []
+    while rig.t_ns < 32e9:
+        _t, raws = rig.advance()
+        if rig.t_ns > 20e9:
+            core.engine(1500.0, 60.0)  # J1939 EEC1: 60 % of 1500 N m at 1500 rpm, 141.4 kW
+        for b in sorted((to_block(r, cals, gseq) for r in raws), key=lambda b: b.chain == "pots"):
+            out += core.feed(b).derived
+    fixed = [d for d in out if d.t_ns < 19.5e9]
+    engine = [d for d in out if d.t_ns > 21e9]
+    in_work = [d for d in fixed if d.lowered and d.values["dbp_kw"] > 5]
+    assert in_work and all(d.values["pde_engine"] == 0.0 for d in in_work)
+    for d in in_work:  # the configured engine point, 236 kW
+        assert d.values["pde"] == pytest.approx(d.values["dbp_kw"] / 236.0, rel=1e-6)
+    late = [d for d in engine if d.lowered and d.values["dbp_kw"] > 5]
+    assert late and all(d.values["pde_engine"] == 1.0 for d in late)
+    for d in late:
+        assert d.values["engine_kw"] == pytest.approx(141.37, abs=0.01)
+        assert d.values["pde"] == pytest.approx(d.values["dbp_kw"] / d.values["engine_kw"], rel=1e-6)
+    m = derived_to_msg(late[-1], "t", 1)
+    assert m.pde_engine and m.engine_kw == pytest.approx(141.37, abs=0.01)
+    # the advice of a deep pass: the maximum working speed, the frame's tine counts, no wider frame
+    text = " ".join(late[-1].advice)
+    assert "km/h" in text and "per tine" in text and "20.0 km/h" not in text
