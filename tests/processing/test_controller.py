@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import replace
 
 import numpy as np
@@ -38,7 +39,7 @@ def test_corrects_toward_the_set_depth(preset) -> None:  # type: ignore[no-untyp
     assert active.mean() > 0.99  # tlog drove the valve in work
     # the field's short undulations (2-5 m) are faster than any hitch: the law holds the mean
     assert abs(d.mean() - 400.0) < 15.0
-    corr = [(a, b) for a, b in zip(cmds, cmds[1:], strict=False) if b.correcting and not b.holding]
+    corr = [(a, b) for a, b in itertools.pairwise(cmds) if b.correcting and not b.holding]
     assert len(corr) >= 5
     for a, b in corr:  # each correction moves toward the set depth: deeper (volts up) when shallow
         assert (b.command_v - a.command_v > 0) == (b.depth_mm < b.set_depth_mm), (a, b)
