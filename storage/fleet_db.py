@@ -58,6 +58,7 @@ tractors_t = Table(
     Column("last_seen_ns", BigInteger, nullable=True),
     Column("link", String(16), nullable=False, server_default="unknown"),
     Column("link_changed_ns", BigInteger, nullable=True),
+    Column("link_downs", Integer, nullable=False, server_default="0"),
     Column("live_messages", BigInteger, nullable=False, server_default="0"),
     Column("live_missing", BigInteger, nullable=False, server_default="0"),
     Column("pending_files", Integer, nullable=True),
@@ -218,8 +219,20 @@ def open_office_db(db: str | os.PathLike[str]) -> Engine:
 
 
 def _tractor_row(conn: Connection, tractor: str, now_ns: int) -> None:
-    if conn.execute(select(tractors_t.c.tractor).where(tractors_t.c.tractor == tractor)).first() is None:
-        conn.execute(insert(tractors_t).values(tractor=tractor, first_seen_ns=now_ns, last_seen_ns=now_ns))
+    """The tractor's row, made if missing (two writers may race for it: the second does nothing)."""
+    if conn.execute(select(tractors_t.c.tractor).where(tractors_t.c.tractor == tractor)).first() is not None:
+        return
+    values = {"tractor": tractor, "first_seen_ns": now_ns, "last_seen_ns": now_ns}
+    if conn.dialect.name == "postgresql":
+        from sqlalchemy.dialects.postgresql import insert as pg_insert
+
+        conn.execute(pg_insert(tractors_t).values(**values).on_conflict_do_nothing(index_elements=["tractor"]))
+    elif conn.dialect.name == "sqlite":
+        from sqlalchemy.dialects.sqlite import insert as sqlite_insert
+
+        conn.execute(sqlite_insert(tractors_t).values(**values).on_conflict_do_nothing(index_elements=["tractor"]))
+    else:
+        conn.execute(insert(tractors_t).values(**values))
 
 
 def tractor_seen(conn: Connection, tractor: str, now_ns: int, messages: int = 0, missing: int = 0) -> None:
@@ -242,6 +255,8 @@ def tractor_link(conn: Connection, tractor: str, link: str, now_ns: int) -> None
     values: dict[str, Any] = {"link": link, "link_changed_ns": now_ns}
     if link == "up":
         values["last_seen_ns"] = now_ns
+    else:
+        values["link_downs"] = tractors_t.c.link_downs + 1
     conn.execute(update(tractors_t).where(tractors_t.c.tractor == tractor).values(**values))
 
 

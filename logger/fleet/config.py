@@ -132,6 +132,33 @@ def _auth_extra(creds: Credentials | None) -> dict[str, str]:
 
 _QUIET = {"scouting/gossip/enabled": "false"}
 
+#: a tractor router's links are its uplink: a sample the link cannot take now
+#: is dropped on it (the office's live file shows the gap; the sync sends the
+#: file), never waited for: the tractor's own nodes and recorder, served inside
+#: the session, are not held up by the field link. Everything goes up in one
+#: queue, batched (16 batches of 64 KiB ride out short bursts first).
+UPLINK_QOS = {
+    "qos/network": json.dumps(
+        [
+            {
+                "id": "uplink-never-blocks",
+                "messages": ["put", "delete"],
+                "flows": ["egress"],
+                "key_exprs": ["tlog/**"],
+                # one queue for the whole stream (in order with the announcements), batched:
+                # the office needs no valve command in real time
+                "overwrite": {"congestion_control": "drop", "priority": "data_high", "express": False},
+            }
+        ]
+    ),
+    "transport/link/tx/queue/congestion_control/drop/wait_before_drop": "100",
+    "transport/link/tx/queue/size": json.dumps(
+        {p: (2 if p == "control" else 16) for p in (
+            "control", "real_time", "interactive_high", "interactive_low", "data_high", "data", "data_low",
+            "background")}
+    ),
+}
+
 
 def _check_endpoints(endpoints: Sequence[str], what: str) -> tuple[str, ...]:
     for e in endpoints:
@@ -156,6 +183,8 @@ def tractor_bus(
     if connect and credentials is None:
         raise FleetError(f"tractor {tractor}: --user and --password-file are needed to connect to {connect[0]}")
     extra = {**_QUIET, **_auth_extra(credentials), **_tls_extra(tls, listening=False)}
+    if connect and mode == "router":
+        extra |= UPLINK_QOS
     if mode == "client":
         listen = ()
     return BusConfig(

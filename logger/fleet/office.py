@@ -441,15 +441,15 @@ class OfficeNode:
                 lv.reported = KeyCount(*(getattr(tot, f) for f in lv.reported.__dataclass_fields__))
         if not jobs and not seen:
             return
-        try:
-            with sdb.transaction(self.engine) as c:
-                for t, d, m in seen:
-                    fleet_db.tractor_seen(c, t, now, d, max(0, m))
-                for job in jobs:
+        # each job in a transaction of its own: one that fails loses nothing of the others
+        work = [lambda c, now, t=t, d=d, m=m: fleet_db.tractor_seen(c, t, now, d, max(0, m)) for t, d, m in seen]
+        for job in [*work, *jobs]:
+            try:
+                with sdb.transaction(self.engine) as c:
                     job(c, now)
-        except Exception as exc:
-            self.stats.last_error = f"office database: {exc}"
-            log.error("office database: %s", exc)
+            except Exception as exc:
+                self.stats.last_error = f"office database: {exc}"
+                log.error("office database: %s", exc)
 
     def _run_ledger(self) -> None:
         while not self._stop.wait(self.flush_s):

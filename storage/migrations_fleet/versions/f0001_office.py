@@ -39,6 +39,7 @@ def upgrade() -> None:
         sa.Column("last_seen_ns", sa.BigInteger(), nullable=True),
         sa.Column("link", sa.String(16), nullable=False, server_default="unknown"),
         sa.Column("link_changed_ns", sa.BigInteger(), nullable=True),
+        sa.Column("link_downs", sa.Integer(), nullable=False, server_default="0"),
         sa.Column("live_messages", sa.BigInteger(), nullable=False, server_default="0"),
         sa.Column("live_missing", sa.BigInteger(), nullable=False, server_default="0"),
         sa.Column("pending_files", sa.Integer(), nullable=True),
