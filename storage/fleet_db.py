@@ -159,7 +159,8 @@ def office_triggers_ddl(conn: Connection) -> list[str]:
             "CREATE INDEX IF NOT EXISTS ix_cell_geom ON cell USING GIST (geom)",
             _PG_PASS_FN,
             "DROP TRIGGER IF EXISTS tlog_pass_geom ON pass",
-            "CREATE TRIGGER tlog_pass_geom BEFORE INSERT OR UPDATE ON pass FOR EACH ROW EXECUTE FUNCTION tlog_pass_geom()",
+            "CREATE TRIGGER tlog_pass_geom BEFORE INSERT OR UPDATE ON pass FOR EACH ROW "
+            "EXECUTE FUNCTION tlog_pass_geom()",
         ]
     out += [
         _PG_CELL_FN.format(geom=_PG_CELL_GEOM if gis else ""),

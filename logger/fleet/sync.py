@@ -8,8 +8,8 @@ Everything is a query from tractor X to the office's sync server on
 | --- | --- | --- |
 | ``passes/have`` | — | ``{"digests": {"<session>:<number>": sha256}}`` |
 | ``passes/put`` | ``{"passes": [pass, ...]}`` (a batch) | ``{"inserted", "updated", "unchanged", "errors"}`` |
-| ``files/offer`` | ``{name, size, sha256, session_id, file_index[, keys]}`` | ``{"state": "have"/"live"/"need", "offset", "keys"}`` |
-| ``files/chunk`` | the bytes; attachment ``{name, offset, size, sha256}`` (of the chunk) | ``{"ok", "offset"}`` |
+| ``files/offer`` | ``{name, size, sha256, session_id, file_index[, keys]}`` | ``{"state", "offset", "keys"}`` |
+| ``files/chunk`` | the bytes; attachment ``{name, offset, size, sha256}`` (the chunk's) | ``{"ok", "offset"}`` |
 | ``files/done`` | ``{name, size, sha256}`` (of the file) | ``{"ok", "error"}`` |
 | ``status`` | ``{files, bytes, passes}`` still waiting | ``{"ok"}`` |
 

@@ -27,7 +27,8 @@ def test_a_new_tractor_is_recorded_live_and_its_files_are_not_sent_again(
     office = OfficeNode(open_office(), tmp_path / "office", pg_url, flush_s=0.2)
     try:
         opts = RecordOptions(tmp_path / "t2", split=SplitPolicy(duration_ns=12 * 10**9),
-                             writer=WriterOptions(fsync=False), min_free_bytes=0, db=str(tmp_path / "t2" / "tlog.sqlite"))
+                             writer=WriterOptions(fsync=False), min_free_bytes=0,
+                             db=str(tmp_path / "t2" / "tlog.sqlite"))
         run = record_simulated(preset, SimSpec(seed=2, field=FieldSpec(passes=1, length_m=40.0)), "t2",
                                tractor_bus("t2", (router.endpoint,), creds("t2")), opts, speed=8.0,
                                duration_s=30.0, sync_every_s=None, settle_s=0.0)

@@ -17,6 +17,7 @@ from logger.fleet.config import (
     FleetError,
     RouterOptions,
     fleet_acl,
+    office_bus,
     read_users,
     router_bus,
     tractor_bus,
@@ -103,7 +104,7 @@ def test_the_users_file_and_acl_are_checked_before_anything_listens(tmp_path: Pa
     with pytest.raises(FleetError) as e:
         read_users(bad)
     assert "users.txt:2: not user:password" in str(e.value) and "users.txt:3: user 't1' a second time" in str(e.value)
-    with pytest.raises(FleetError, match="no such file|No such file"):
+    with pytest.raises(FleetError, match=r"(no such|No such) file"):
         router_bus(RouterOptions(("tcp/127.0.0.1:1",), tmp_path / "absent.txt"))
     good = tmp_path / "u.txt"
     good.write_text("t1:pw\noffice:po\n")
@@ -119,15 +120,14 @@ def test_the_users_file_and_acl_are_checked_before_anything_listens(tmp_path: Pa
 
 def test_an_acl_file_written_by_hand_is_the_one_applied(users_file: Path, tmp_path: Path) -> None:
     """A JSON5 file (comments allowed) that lets t1 put nothing: its put is dropped."""
-    from tests.logger.fleet.conftest import creds, free_port  # noqa: F401
+    from tests.logger.fleet.conftest import creds, free_port
 
     acl = fleet_acl(["t2", "t3"])
     acl_file = tmp_path / "acl.json5"
     acl_file.write_text("// t1 left out on purpose\n" + json.dumps(acl, indent=1))
     ep = f"tcp/127.0.0.1:{free_port()}"
     with FleetRouter(RouterOptions((ep,), users_file, acl_file)):
-        office = bus.open_session(bus.BusConfig(connect=(ep,), mode="client", extra={
-            "transport/auth/usrpwd/user": '"office"', "transport/auth/usrpwd/password": json.dumps(creds("office").password)}))
+        office = bus.open_session(office_bus((ep,), creds("office")))
         t1 = bus.open_session(tractor_bus("t1", (ep,), creds("t1")))
         t2 = bus.open_session(tractor_bus("t2", (ep,), creds("t2")))
         try:
