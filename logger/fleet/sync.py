@@ -535,6 +535,10 @@ class SyncClient:
                 self.sync_passes(rep)
             if files:
                 self.sync_files(rep)
+            else:  # what waits, for the status report
+                waiting = [f for f in self.local_files() if self.confirmed.get(f.name) != f.sha256]
+                rep.files_local = len(waiting)
+                rep.pending_files, rep.pending_bytes = len(waiting), sum(f.size for f in waiting)
             rep.complete = not rep.errors
             self.report_status(rep, rep.complete)
         except (FleetError, sdb.DatabaseError, OSError) as exc:

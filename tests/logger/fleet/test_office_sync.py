@@ -139,3 +139,37 @@ def test_postgis_geometry_reads_back_with_a_spatial_query(
         inside = c.execute(text("SELECT bool_and(ST_Intersects(c.geom, ST_Buffer(p.geom::geography, 10)::geometry))"
                                 " FROM cell c JOIN pass p ON p.id = c.pass_id WHERE c.geom IS NOT NULL")).scalar()
         assert inside is True
+
+
+def test_fleet_status_shows_what_waits_and_the_newest_pass(
+    office: OfficeNode, open_tractor: Callable[..., zenoh.Session], open_office: Callable[[], zenoh.Session],
+    t1_dir: Path,
+) -> None:
+    from logger.fleet.agent import FleetAgent
+    from logger.fleet.status import fleet_status, status_rows
+
+    s = open_tractor("t1")
+    agent = FleetAgent(s, "t1", t1_dir, t1_dir / "tlog.sqlite", sync_every_s=None, settle_s=0.0)
+    try:
+        assert office.engine is not None
+        asker = open_office()
+        time.sleep(0.5)
+        before = fleet_status(office.engine, asker)
+        assert [b.tractor for b in before] == ["t1"] and before[0].link == "up" and before[0].passes == 0
+        assert before[0].answer is not None and before[0].answer["recording"] == ""
+        first = agent.client.run(files=False)  # passes first: the files still wait
+        assert first.complete and first.pending_files == 3
+        time.sleep(0.5)
+        (mid,) = fleet_status(office.engine)  # from the database alone
+        assert (mid.pending_files, mid.pending_passes, mid.passes) == (3, 0, 2)
+        assert mid.pending_bytes == sum(f.stat().st_size for f in t1_dir.glob("*.mcap"))
+        assert agent.client.run().complete
+        time.sleep(0.5)
+        (after,) = fleet_status(office.engine, asker)
+        assert (after.pending_files, after.pending_passes, after.files) == (0, 0, 3)
+        newest = max(p["summary"]["t_end_ns"] for p in local_passes(sdb.open_db(t1_dir / "tlog.sqlite")))
+        assert after.newest_pass_end_ns == newest
+        row = status_rows([after], newest)[0]
+        assert row[:2] == ["t1", "up"] and row[3:7] == ["0", "0.0", "0", "2"] and row[8] == "3"
+    finally:
+        agent.close()
