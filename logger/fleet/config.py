@@ -131,6 +131,8 @@ def _auth_extra(creds: Credentials | None) -> dict[str, str]:
 
 
 _QUIET = {"scouting/gossip/enabled": "false"}
+_PRIORITIES = ("control", "real_time", "interactive_high", "interactive_low", "data_high", "data", "data_low",
+               "background")
 
 #: a tractor router's links are its uplink: a sample the link cannot take now
 #: is dropped on it (the office's live file shows the gap; the sync sends the
@@ -152,11 +154,7 @@ UPLINK_QOS = {
         ]
     ),
     "transport/link/tx/queue/congestion_control/drop/wait_before_drop": "100",
-    "transport/link/tx/queue/size": json.dumps(
-        {p: (2 if p == "control" else 16) for p in (
-            "control", "real_time", "interactive_high", "interactive_low", "data_high", "data", "data_low",
-            "background")}
-    ),
+    "transport/link/tx/queue/size": json.dumps({p: (2 if p == "control" else 16) for p in _PRIORITIES}),
 }
 
 
@@ -317,6 +315,16 @@ def load_acl(path: str | os.PathLike[str]) -> str:
     return text
 
 
+#: the office router forwards every tractor's stream into the office node's one
+#: link: deep queues (the most Zenoh allows, 16 batches of 64 KiB per priority),
+#: and a sample the tractor marked droppable may wait up to 5 ms for room there
+#: (the router's own process being scheduled late on a busy machine) before it is dropped
+ROUTER_QUEUES = {
+    "transport/link/tx/queue/size": json.dumps({p: 16 for p in _PRIORITIES}),
+    "transport/link/tx/queue/congestion_control/drop/wait_before_drop": "5000",
+}
+
+
 @dataclass(frozen=True)
 class RouterOptions:
     """The office router: where it listens, the users file, the ACL (a file or built)."""
@@ -339,6 +347,7 @@ def router_bus(opts: RouterOptions) -> BusConfig:
         raise FleetError("a tls/ endpoint needs --tls-cert and --tls-key (see the README's fleet section)")
     extra = {
         **_QUIET,
+        **ROUTER_QUEUES,
         "transport/auth/usrpwd/dictionary_file": _j(str(Path(opts.users_file).resolve())),
         "access_control": acl,
         **_tls_extra(opts.tls, listening=True),

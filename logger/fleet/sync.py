@@ -456,8 +456,8 @@ class SyncClient:
         keys: dict[str, dict[str, int]] = c["keys"]
         return keys
 
-    def sync_files(self, rep: SyncReport) -> None:
-        files = self.local_files()
+    def sync_files(self, rep: SyncReport, files: list[LocalFile] | None = None) -> None:
+        files = self.local_files() if files is None else files
         rep.files_local = len(files)
         todo = [f for f in files if self.recheck or self.confirmed.get(f.name) != f.sha256]
         rep.pending_files = len(todo)
@@ -531,12 +531,14 @@ class SyncClient:
         rep = SyncReport()
         t0 = time.monotonic()
         try:
+            # the files' checksums first: a run while the link is down prepares the next one
+            local = self.local_files()
             if passes:
                 self.sync_passes(rep)
             if files:
-                self.sync_files(rep)
+                self.sync_files(rep, local)
             else:  # what waits, for the status report
-                waiting = [f for f in self.local_files() if self.confirmed.get(f.name) != f.sha256]
+                waiting = [f for f in local if self.confirmed.get(f.name) != f.sha256]
                 rep.files_local = len(waiting)
                 rep.pending_files, rep.pending_bytes = len(waiting), sum(f.size for f in waiting)
             rep.complete = not rep.errors
