@@ -23,6 +23,7 @@ limits it); sync >= 50 MB/s on loopback.
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing as mp
 import os
 import shutil
@@ -39,6 +40,7 @@ from _common import parse, report
 
 RATE_HINT = 570
 HOUR_S = 3600.0
+UPLINK_DROP_WAIT_US = 100  # logger.fleet.config's default
 
 
 def _free_port() -> int:
@@ -75,12 +77,6 @@ def _office(ep: str, out: str, db: str | None, ready: Any, stop: Any, results: A
     ready.set()
     while not stop.wait(0.2):
         results.put(("counts", {t: lv.recorder.totals().received for t, lv in list(node.live.items())}))
-        keys: dict[str, int] = {}
-        for lv in list(node.live.values()):
-            for k, r in list(lv.recorder.routes.items()):
-                kk = k.split("/", 2)[2]
-                keys[kk] = keys.get(kk, 0) + r.received
-        results.put(("keys", keys))
     node.close()
     results.put(("counts", {t: lv.recorder.totals().received for t, lv in node.live.items()}))
     results.put(("office", {"files_synced": node.stats.files_synced, "errors": node.stats.sync_errors,
@@ -103,14 +99,14 @@ def _messages(seconds: float) -> list[tuple[str, bytes, int]]:
 
 
 def _publishers(ep: str, names: list[str], msgs: list[tuple[str, bytes, int]], loop_ns: int, start: Any,
-                duration_s: float, results: Any) -> None:
+                duration_s: float, results: Any, drop_wait_us: int) -> None:
     """Tractors ``names``, each its own router session, publishing ``msgs`` in a loop at their times."""
     from logger import bus
     from logger.fleet.config import Credentials, tractor_bus
 
     def open_(t: str) -> Any:
         i = t[1:]
-        return bus.open_session(tractor_bus(t, (ep,), Credentials(t, f"pw{i}")))
+        return bus.open_session(tractor_bus(t, (ep,), Credentials(t, f"pw{i}"), drop_wait_us=drop_wait_us))
 
     with ThreadPoolExecutor(len(names)) as ex:
         sessions = list(ex.map(open_, names))
@@ -192,19 +188,26 @@ class Office:
 
     def close(self) -> None:
         self.stop.set()
-        self.office.join(60)
+        end = time.monotonic() + 60
+        while self.office.is_alive() and time.monotonic() < end:  # it exits once what it queued is read
+            with contextlib.suppress(Exception):
+                self.results.get(timeout=0.2)
+        self.office.join(5)
         self.router.join(30)
+        for p in (self.office, self.router):
+            if p.is_alive():
+                p.kill()
 
 
 def live(office: Office, prefix: str, n: int, duration_s: float, msgs: list[tuple[str, bytes, int]],
-         loop_ns: int) -> dict[str, Any]:
+         loop_ns: int, drop_wait_us: int) -> dict[str, Any]:
     ctx = office.ctx
     start = ctx.Event()
     results: Any = ctx.Queue()
     names = [f"{prefix}{i}" for i in range(n)]
     groups = [names[0::2], names[1::2]] if n > 1 else [names]
-    pubs = [ctx.Process(target=_publishers, args=(office.ep, g, msgs, loop_ns, start, duration_s, results))
-            for g in groups]
+    pubs = [ctx.Process(target=_publishers, args=(office.ep, g, msgs, loop_ns, start, duration_s, results,
+                                                  drop_wait_us)) for g in groups]
     for p in pubs:
         p.start()
     for _ in pubs:
@@ -257,7 +260,7 @@ def _backlog(d: Path, hours: float) -> tuple[Path, float]:
 
     src = d / "src"
     s = write_simulated_recording(
-        load_preset("mf8480"), SimSpec(seed=4, field=FieldSpec(passes=1, length_m=100.0)), 60.0,
+        load_preset("mf8480"), SimSpec(seed=4, field=FieldSpec(passes=2, length_m=40.0)), 60.0,
         RecordOptions(src, writer=WriterOptions(fsync=False), min_free_bytes=0, db=str(src / "tlog.sqlite")),
         tractor="bk",
     )
@@ -312,20 +315,22 @@ def main() -> None:
     rows: list[tuple[str, float, str, str]] = []
     figures: dict[str, Any] = {}
     d = Path(tempfile.mkdtemp(prefix="tlog-bench-fleet-"))
-    sizes = {"a": 10, "b": 50}
-    office = Office(d, _users(d, [f"{p}{i}" for p, n in sizes.items() for i in range(n)]))
+    # (name, tractors, how long a tractor's sample may wait for room on its uplink, µs): the
+    # product's 100 µs, and for 50 tractors also Zenoh's default 1 ms (see the README)
+    runs = [("a", 10, UPLINK_DROP_WAIT_US), ("b", 50, UPLINK_DROP_WAIT_US), ("c", 50, 1000)]
+    office = Office(d, _users(d, [f"{p}{i}" for p, n, _w in runs for i in range(n)]))
     try:
-        for prefix, n in sizes.items():
-            r = live(office, prefix, n, 3.0 if quick else 20.0, msgs, int(loop_s * 1e9))
-            figures[f"live_{n}"] = r
+        for prefix, n, wait in runs:
+            r = live(office, prefix, n, 3.0 if quick else 20.0, msgs, int(loop_s * 1e9), wait)
+            figures[f"live_{n}_wait_{wait}us"] = r
+            tag = f"{n} tractors, uplink wait {wait} us"
             rows += [
-                (f"{n} tractors: msg/s sent per tractor", r["per_tractor_msg_s"], "about 570", ""),
-                (f"{n} tractors: msg/s received at the office", r["msg_s"], f"{n * r['per_tractor_msg_s']:.0f}",
-                 ""),
-                (f"{n} tractors: loss (fraction)", r["loss"], "0", "ok" if r["loss"] == 0.0 else "LOSS"),
-                (f"{n} tractors: router CPU (cores)", r["router_cpu"], "", ""),
-                (f"{n} tractors: office node CPU (cores)", r["office_cpu"], "", ""),
-                (f"{n} tractors: publishers' CPU (cores)", r["publishers_cpu"], "", ""),
+                (f"{tag}: msg/s sent per tractor", r["per_tractor_msg_s"], "about 570", ""),
+                (f"{tag}: msg/s received at the office", r["msg_s"], f"{n * r['per_tractor_msg_s']:.0f}", ""),
+                (f"{tag}: loss (fraction)", r["loss"], "0", "ok" if r["loss"] == 0.0 else "LOSS"),
+                (f"{tag}: router CPU (cores)", r["router_cpu"], "", ""),
+                (f"{tag}: office node CPU (cores)", r["office_cpu"], "", ""),
+                (f"{tag}: publishers' CPU (cores)", r["publishers_cpu"], "", ""),
             ]
         s = sync(office, d / "sync", 0.1 if quick else 1.0)
     finally:

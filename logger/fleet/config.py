@@ -139,6 +139,7 @@ _PRIORITIES = ("control", "real_time", "interactive_high", "interactive_low", "d
 #: file), never waited for: the tractor's own nodes and recorder, served inside
 #: the session, are not held up by the field link. Everything goes up in one
 #: queue, batched (16 batches of 64 KiB ride out short bursts first).
+UPLINK_DROP_WAIT_US = 100
 UPLINK_QOS = {
     "qos/network": json.dumps(
         [
@@ -153,7 +154,6 @@ UPLINK_QOS = {
             }
         ]
     ),
-    "transport/link/tx/queue/congestion_control/drop/wait_before_drop": "100",
     "transport/link/tx/queue/size": json.dumps({p: (2 if p == "control" else 16) for p in _PRIORITIES}),
 }
 
@@ -172,9 +172,12 @@ def tractor_bus(
     listen: Sequence[str] = (),
     tls: TlsFiles | None = None,
     mode: str = "router",
+    drop_wait_us: int = UPLINK_DROP_WAIT_US,
 ) -> BusConfig:
     """A tractor's session: its own router (default) connecting up to the office
-    as ``credentials.user``, or a client of the appliance's router (``mode="client"``)."""
+    as ``credentials.user``, or a client of the appliance's router (``mode="client"``).
+    ``drop_wait_us``: how long a sample may wait for room on the uplink before
+    it is dropped there (never longer: the field link must not slow the tractor)."""
     check_tractor_id(tractor)
     if mode not in ("router", "client", "peer"):
         raise FleetError(f"mode {mode!r}: router, client or peer")
@@ -183,6 +186,7 @@ def tractor_bus(
     extra = {**_QUIET, **_auth_extra(credentials), **_tls_extra(tls, listening=False)}
     if connect and mode == "router":
         extra |= UPLINK_QOS
+        extra["transport/link/tx/queue/congestion_control/drop/wait_before_drop"] = str(int(drop_wait_us))
     if mode == "client":
         listen = ()
     return BusConfig(
