@@ -171,16 +171,19 @@ def tractor_bus(
     credentials: Credentials | None,
     listen: Sequence[str] = (),
     tls: TlsFiles | None = None,
-    mode: str = "router",
+    mode: str = "auto",
     drop_wait_us: int = UPLINK_DROP_WAIT_US,
 ) -> BusConfig:
-    """A tractor's session: its own router (default) connecting up to the office
-    as ``credentials.user``, or a client of the appliance's router (``mode="client"``).
+    """A tractor's session: its own router connecting up to the office as
+    ``credentials.user``, or a client of the appliance's router (``mode="client"``;
+    ``"auto"``: a client when every endpoint is a ``unixsock-stream/`` one).
     ``drop_wait_us``: how long a sample may wait for room on the uplink before
     it is dropped there (never longer: the field link must not slow the tractor)."""
     check_tractor_id(tractor)
-    if mode not in ("router", "client", "peer"):
-        raise FleetError(f"mode {mode!r}: router, client or peer")
+    if mode not in ("router", "client", "peer", "auto"):
+        raise FleetError(f"mode {mode!r}: router, client, peer or auto")
+    if mode == "auto":  # the appliance's router on its unix socket: a client of it; else its own router
+        mode = "client" if connect and all(e.startswith("unixsock-stream/") for e in connect) else "router"
     if connect and credentials is None:
         raise FleetError(f"tractor {tractor}: --user and --password-file are needed to connect to {connect[0]}")
     extra = {**_QUIET, **_auth_extra(credentials), **_tls_extra(tls, listening=False)}
@@ -331,18 +334,62 @@ ROUTER_QUEUES = {
 
 @dataclass(frozen=True)
 class RouterOptions:
-    """The office router: where it listens, the users file, the ACL (a file or built)."""
+    """The office router: where it listens, the users file, the ACL (a file or built).
+
+    With ``tractor`` it is a tractor appliance's own router instead: it listens
+    for the appliance's nodes (which authenticate with the tractor's own
+    credentials), connects up to the office as the tractor's user, applies no
+    ACL of its own (the office's applies), and never lets the uplink block."""
 
     listen: tuple[str, ...]
-    users_file: Path
+    users_file: Path | None = None
     acl_file: Path | None = None
     tls: TlsFiles | None = None
-    #: other routers to connect to (a second office router); usually none
+    #: routers to connect to: the office's, for a tractor's router
     connect: tuple[str, ...] = ()
+    tractor: str | None = None
+    credentials: Credentials | None = None
+
+
+_NETWORK_LINKS = ["tcp", "tls", "quic", "udp", "ws"]
+
+
+def tractor_router_bus(opts: RouterOptions, dictionary: Path) -> BusConfig:
+    """A tractor appliance's router; ``dictionary`` is where the usrpwd dictionary
+    its local nodes authenticate against is written (the tractor's own user)."""
+    assert opts.tractor is not None
+    check_tractor_id(opts.tractor)
+    if opts.credentials is None:
+        raise FleetError(f"tractor {opts.tractor}'s router needs --user and --password-file")
+    if opts.users_file is None:
+        dictionary.write_text(f"{opts.credentials.user}:{opts.credentials.password}\n")
+        dictionary.chmod(0o600)
+    else:
+        read_users(opts.users_file)
+        dictionary = opts.users_file
+    qos = json.loads(UPLINK_QOS["qos/network"])
+    qos[0]["link_protocols"] = _NETWORK_LINKS  # the uplink; the nodes on the unix socket wait as on one machine
+    extra = {
+        **_QUIET,
+        **UPLINK_QOS,
+        "qos/network": json.dumps(qos),
+        "transport/link/tx/queue/congestion_control/drop/wait_before_drop": str(UPLINK_DROP_WAIT_US),
+        **_auth_extra(opts.credentials),
+        "transport/auth/usrpwd/dictionary_file": _j(str(Path(dictionary).resolve())),
+        **_tls_extra(opts.tls, listening=False),
+    }
+    return BusConfig(
+        listen=_check_endpoints(opts.listen, "listen"),
+        connect=_check_endpoints(opts.connect, "connect"),
+        mode="router",
+        extra=extra,
+    )
 
 
 def router_bus(opts: RouterOptions) -> BusConfig:
     """The office router's session configuration (checks the users and ACL files first)."""
+    if opts.users_file is None:
+        raise FleetError("the office router needs its users file (--users FILE: user:password a line)")
     users = read_users(opts.users_file)
     if not opts.listen:
         raise FleetError("the router needs an endpoint to listen on (--listen tcp/0.0.0.0:7447)")

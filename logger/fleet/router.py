@@ -9,12 +9,14 @@ office node is a client of this router like every other program. See
 from __future__ import annotations
 
 import logging
+import tempfile
+from pathlib import Path
 from types import TracebackType
 
 import zenoh
 
 from logger import bus
-from logger.fleet.config import FleetError, RouterOptions, router_bus
+from logger.fleet.config import FleetError, RouterOptions, router_bus, tractor_router_bus
 
 log = logging.getLogger("tlog.fleet.router")
 
@@ -24,7 +26,12 @@ class FleetRouter:
 
     def __init__(self, options: RouterOptions) -> None:
         self.options = options
-        self.bus_config = router_bus(options)  # checks the files before anything listens
+        self._private: tempfile.TemporaryDirectory[str] | None = None
+        if options.tractor is not None:
+            self._private = tempfile.TemporaryDirectory(prefix="tlog-router-")
+            self.bus_config = tractor_router_bus(options, Path(self._private.name) / "users.txt")
+        else:
+            self.bus_config = router_bus(options)  # checks the files before anything listens
         self.session: zenoh.Session | None = None
 
     def open(self) -> FleetRouter:
@@ -50,6 +57,9 @@ class FleetRouter:
         if self.session is not None:
             self.session.close()
             self.session = None
+        if self._private is not None:
+            self._private.cleanup()
+            self._private = None
 
     def __enter__(self) -> FleetRouter:
         return self.open()

@@ -141,3 +141,32 @@ def test_an_acl_file_written_by_hand_is_the_one_applied(users_file: Path, tmp_pa
         finally:
             for s in (t2, t1, office):
                 s.close()
+
+
+def test_an_appliance_router_serves_its_nodes_whether_the_office_is_there_or_not(
+    router: SimpleNamespace, open_office: Callable[[], zenoh.Session], tmp_path: Path
+) -> None:
+    """deploy/tractor: the tractor's router on a unix socket; its nodes are clients of it
+    with the tractor's credentials; their data goes up to the office and stays local when the uplink is cut."""
+    from tests.logger.fleet.conftest import creds
+
+    sock = f"unixsock-stream/{tmp_path / 'bus.sock'}"
+    with FleetRouter(RouterOptions((sock,), connect=(router.endpoint,), tractor="t3", credentials=creds("t3"))):
+        cfg = tractor_bus("t3", (sock,), creds("t3"))
+        assert cfg.mode == "client"
+        node_a, node_b = bus.open_session(cfg), bus.open_session(cfg)
+        try:
+            with pytest.raises(zenoh.ZError):  # the appliance's bus wants the tractor's credentials too
+                bus.open_session(tractor_bus("t3", (sock,), Credentials("t3", "wrong"))).close()
+            office = open_office()
+            at_office = _collect(office, "tlog/**")
+            local = _collect(node_b, "tlog/t3/**")
+            time.sleep(0.5)
+            node_a.put("tlog/t3/pots/data", b"1")
+            assert _wait(lambda: "tlog/t3/pots/data=1" in at_office and "tlog/t3/pots/data=1" in local)
+            router.router.close()  # the office goes away: the appliance goes on
+            node_a.put("tlog/t3/pots/data", b"2")
+            assert _wait(lambda: "tlog/t3/pots/data=2" in local)
+        finally:
+            node_b.close()
+            node_a.close()
