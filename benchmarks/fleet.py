@@ -67,9 +67,9 @@ def _router(users: str, ep: str, ready: Any, stop: Any) -> None:
 
 
 def _office(ep: str, out: str, db: str | None, ready: Any, stop: Any, results: Any) -> None:
-    from logger import bus
     from logger.fleet.config import Credentials, office_bus
     from logger.fleet.office import OfficeNode
+    from logger.runtime import bus
     from storage.mcap_io import WriterOptions
 
     s = bus.open_session(office_bus((ep,), Credentials("office", "pw-office")))
@@ -86,7 +86,7 @@ def _office(ep: str, out: str, db: str | None, ready: Any, stop: Any, results: A
 
 def _messages(seconds: float) -> list[tuple[str, bytes, int]]:
     """(key under tlog/<t>/, payload, time since start ns) of a simulated tractor."""
-    from logger.simfile import simulated_messages
+    from logger.offline.simfile import simulated_messages
     from processing.config import load_preset
     from processing.simrig import UTC_EPOCH_NS
     from processing.simulator import FieldSpec, SimSpec
@@ -101,8 +101,8 @@ def _messages(seconds: float) -> list[tuple[str, bytes, int]]:
 def _publishers(ep: str, names: list[str], msgs: list[tuple[str, bytes, int]], loop_ns: int, start: Any,
                 duration_s: float, results: Any, drop_wait_us: int) -> None:
     """Tractors ``names``, each its own router session, publishing ``msgs`` in a loop at their times."""
-    from logger import bus
     from logger.fleet.config import Credentials, tractor_bus
+    from logger.runtime import bus
 
     def open_(t: str) -> Any:
         i = t[1:]
@@ -252,8 +252,9 @@ def _backlog(d: Path, hours: float) -> tuple[Path, float]:
     """A tractor's recording folder holding ``hours`` of real tlog files: one
     simulated minute recorded, then linked under the names of the following
     minutes (an hour is 60 of them), and its summary database; bytes per hour."""
-    from logger.record import RecordOptions
-    from logger.simfile import write_simulated_recording
+    from logger.agronomy.feed import open_summary_log
+    from logger.offline.simfile import write_simulated_recording
+    from logger.runtime.record import RecordOptions
     from processing.config import load_preset
     from processing.simulator import FieldSpec, SimSpec
     from storage.mcap_io import WriterOptions
@@ -261,7 +262,8 @@ def _backlog(d: Path, hours: float) -> tuple[Path, float]:
     src = d / "src"
     s = write_simulated_recording(
         load_preset("mf8480"), SimSpec(seed=4, field=FieldSpec(passes=2, length_m=40.0)), 60.0,
-        RecordOptions(src, writer=WriterOptions(fsync=False), min_free_bytes=0, db=str(src / "tlog.sqlite")),
+        RecordOptions(src, writer=WriterOptions(fsync=False), min_free_bytes=0, db=str(src / "tlog.sqlite"),
+                      summary_log=open_summary_log),
         tractor="bk",
     )
     one = s.files[0]
@@ -276,9 +278,9 @@ def _backlog(d: Path, hours: float) -> tuple[Path, float]:
 
 
 def sync(office: Office, d: Path, hours: float) -> dict[str, Any]:
-    from logger import bus
     from logger.fleet.config import Credentials, tractor_bus
     from logger.fleet.sync import SyncClient
+    from logger.runtime import bus
 
     folder, per_hour = _backlog(d, hours)
     t0 = time.monotonic()

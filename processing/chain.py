@@ -15,7 +15,7 @@ from processing._num import FloatArray, N, is_scalar, polyval
 from processing.config import Config
 
 
-@dataclass(slots=True)
+@dataclass(slots=True, kw_only=True)
 class Channels(Generic[N]):
     """Calibrated channel values (a sample or arrays of samples)."""
 
@@ -186,7 +186,9 @@ def evaluate(ch: Channels[N], p: ModelParams) -> Derived[N]:
         ins = [np.asarray(getattr(ch, f), dtype=np.float64) for f in _CH_FIELDS]
         outs = [np.empty(n) for _ in _DER_FIELDS]
         for lo in range(0, n, _CHUNK):
-            part = _evaluate(Channels(*[a[lo : lo + _CHUNK] for a in ins]), p, _ArrayOps)
+            part = _evaluate(
+                Channels(**{f: a[lo : lo + _CHUNK] for f, a in zip(_CH_FIELDS, ins, strict=True)}), p, _ArrayOps
+            )
             for o, f in zip(outs, _DER_FIELDS, strict=True):
                 o[lo : lo + _CHUNK] = getattr(part, f)
         return Derived(*outs)  # type: ignore[arg-type]

@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from logger.bus import BusConfig
+from logger.runtime.bus import BusConfig
 
 #: a tractor id: one key-expression segment, as ``logger.live.tractor_id`` makes them
 TRACTOR_ID = re.compile(r"[a-z0-9][a-z0-9_-]{0,62}")

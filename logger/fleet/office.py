@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import bisect
 import contextlib
+import dataclasses
 import hashlib
 import json
 import logging
@@ -54,10 +55,11 @@ from typing import Any
 import zenoh
 from sqlalchemy import Engine
 
-from logger.clock import Clock, UtcClock
+import schemas
 from logger.fleet.config import TRACTOR_ID
 from logger.fleet.sync import FILE_NAME, dumps, file_sha256, sequenced
-from logger.recorder import KeyCount, Recorder
+from logger.runtime.clock import Clock, UtcClock
+from logger.runtime.recorder import KeyCount, Recorder
 from processing.passes import Cell, PassResult, PassSummary
 from storage import fleet_db
 from storage import summary_db as sdb
@@ -323,7 +325,9 @@ class OfficeNode:
         self.out_dir = Path(out_dir)
         self.out_dir.mkdir(parents=True, exist_ok=True)
         self.split = split or SplitPolicy(duration_ns=3600 * 10**9)
-        self.writer = writer or WriterOptions()
+        w = writer or WriterOptions()
+        # every live file embeds tlog's schemas, as every recording does
+        self.writer = w if w.schema_for is not None else dataclasses.replace(w, schema_for=schemas.schema_for)
         self.clock = clock or UtcClock()
         self.flush_s = flush_s
         self.office_session = uuid.uuid4().hex

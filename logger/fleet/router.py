@@ -15,8 +15,8 @@ from types import TracebackType
 
 import zenoh
 
-from logger import bus
 from logger.fleet.config import FleetError, RouterOptions, router_bus, tractor_router_bus
+from logger.runtime import bus
 
 log = logging.getLogger("tlog.fleet.router")
 

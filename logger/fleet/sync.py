@@ -49,7 +49,7 @@ import zenoh
 from sqlalchemy import Engine, select
 
 from logger.fleet.config import FleetError, check_tractor_id
-from logger.recorder import route_for
+from logger.runtime.recorder import route_for
 from processing.passes import CELL_FIELDS, SUMMARY_FIELDS
 from storage import summary_db as sdb
 from storage.mcap_io import META_RECORDING

@@ -10,12 +10,12 @@ import time
 from dataclasses import dataclass, field
 from typing import Any
 
-from logger.bus import BusConfig
-from logger.clock import FollowClock
 from logger.fleet.agent import FleetAgent
 from logger.fleet.sync import SyncReport
-from logger.live import LiveSim
-from logger.record import RecordOptions, RecordSession, RecordSummary
+from logger.runtime.bus import BusConfig
+from logger.runtime.clock import FollowClock
+from logger.runtime.record import RecordOptions, RecordSession, RecordSummary
+from logger.runtime.session import LiveSim
 from processing.config import Config
 from processing.simrig import UTC_EPOCH_NS
 from processing.simulator import SimSpec

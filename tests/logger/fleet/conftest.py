@@ -12,9 +12,9 @@ from types import SimpleNamespace
 import pytest
 import zenoh
 
-from logger import bus
 from logger.fleet.config import Credentials, RouterOptions, office_bus, tractor_bus
 from logger.fleet.router import FleetRouter
+from logger.runtime import bus
 
 TRACTORS = ("t1", "t2", "t3")
 
@@ -82,8 +82,9 @@ def open_office(router: SimpleNamespace, sessions: list[zenoh.Session]) -> Calla
 def tractor_recording(tmp_path_factory: pytest.TempPathFactory, preset):  # type: ignore[no-untyped-def]
     """Tractor t1's recording folder: 120 s of simulated work (two 60 m passes)
     in three 40 s files, with its SQLite summary database."""
-    from logger.record import RecordOptions
-    from logger.simfile import write_simulated_recording
+    from logger.agronomy.feed import open_summary_log
+    from logger.offline.simfile import write_simulated_recording
+    from logger.runtime.record import RecordOptions
     from processing.simulator import FieldSpec, SimSpec
     from storage.mcap_io import WriterOptions
     from storage.recording import SplitPolicy
@@ -96,6 +97,7 @@ def tractor_recording(tmp_path_factory: pytest.TempPathFactory, preset):  # type
         min_free_bytes=0,
         field_name="long-acre",
         db=str(out / "tlog.sqlite"),
+        summary_log=open_summary_log,
     )
     s = write_simulated_recording(preset, SimSpec(seed=3, field=FieldSpec(passes=2, length_m=60.0)), 120.0, opts,
                                   tractor="t1")

@@ -12,10 +12,10 @@ import sys
 import threading
 from pathlib import Path
 
-from logger import bus
 from logger.fleet.config import Credentials, RouterOptions, office_bus
 from logger.fleet.office import OfficeNode
 from logger.fleet.router import FleetRouter
+from logger.runtime import bus
 
 
 def main() -> None:

@@ -8,9 +8,10 @@ import argparse
 import json
 from pathlib import Path
 
+from logger.agronomy.feed import open_summary_log
 from logger.fleet.config import Credentials, tractor_bus
 from logger.fleet.tractor import record_simulated
-from logger.record import RecordOptions
+from logger.runtime.record import RecordOptions
 from processing.config import load_preset
 from processing.simulator import FieldSpec, SimSpec
 from storage.mcap_io import WriterOptions
@@ -31,7 +32,8 @@ def main() -> None:
     ap.add_argument("--sync-every", type=float, default=5.0)
     a = ap.parse_args()
     opts = RecordOptions(a.out, split=SplitPolicy(duration_ns=int(a.split * 1e9)), writer=WriterOptions(fsync=False),
-                         min_free_bytes=0, field_name="fleet-field", db=str(a.out / "tlog.sqlite"))
+                         min_free_bytes=0, field_name="fleet-field", db=str(a.out / "tlog.sqlite"),
+                         summary_log=open_summary_log)
     run = record_simulated(
         load_preset("mf8480"),
         SimSpec(seed=a.seed, field=FieldSpec(passes=1, length_m=a.length)),

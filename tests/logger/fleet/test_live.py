@@ -10,10 +10,11 @@ from types import SimpleNamespace
 
 import zenoh
 
+from logger.agronomy.feed import open_summary_log
 from logger.fleet.config import tractor_bus
 from logger.fleet.office import OfficeNode
 from logger.fleet.tractor import record_simulated
-from logger.record import RecordOptions
+from logger.runtime.record import RecordOptions
 from processing.simulator import FieldSpec, SimSpec
 from storage import fleet_db
 from storage.mcap_io import META_ACCOUNTING, META_RECORDING, WriterOptions, read_metadata
@@ -28,7 +29,7 @@ def test_a_new_tractor_is_recorded_live_and_its_files_are_not_sent_again(
     try:
         opts = RecordOptions(tmp_path / "t2", split=SplitPolicy(duration_ns=12 * 10**9),
                              writer=WriterOptions(fsync=False), min_free_bytes=0,
-                             db=str(tmp_path / "t2" / "tlog.sqlite"))
+                             db=str(tmp_path / "t2" / "tlog.sqlite"), summary_log=open_summary_log)
         run = record_simulated(preset, SimSpec(seed=2, field=FieldSpec(passes=1, length_m=40.0)), "t2",
                                tractor_bus("t2", (router.endpoint,), creds("t2")), opts, speed=8.0,
                                duration_s=30.0, sync_every_s=None, settle_s=0.0)

@@ -11,7 +11,6 @@ from types import SimpleNamespace
 import pytest
 import zenoh
 
-from logger import bus
 from logger.fleet.config import (
     Credentials,
     FleetError,
@@ -23,6 +22,7 @@ from logger.fleet.config import (
     tractor_bus,
 )
 from logger.fleet.router import FleetRouter
+from logger.runtime import bus
 
 
 def _collect(session: zenoh.Session, key: str) -> list[str]:

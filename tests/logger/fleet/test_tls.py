@@ -11,9 +11,9 @@ from pathlib import Path
 import pytest
 import zenoh
 
-from logger import bus
 from logger.fleet.config import FleetError, RouterOptions, TlsFiles, office_bus, tractor_bus
 from logger.fleet.router import FleetRouter
+from logger.runtime import bus
 from tests.logger.fleet.conftest import creds, free_port
 
 pytestmark = pytest.mark.skipif(shutil.which("openssl") is None, reason="openssl is not installed")
