@@ -12,6 +12,7 @@ from typer.core import TyperGroup
 from logger.cli import (
     can,
     config,
+    fleet,
     gnss,
     info,
     maps,
@@ -70,7 +71,7 @@ def main(
 
 
 # top-level commands: their modules' apps merged in (no group name)
-for _m in (record, info, replay, verify, view, reindex, maps, sources):
+for _m in (record, info, replay, verify, view, reindex, maps, sources, fleet):
     app.add_typer(_m.app)
 # command groups
 app.add_typer(config.app, name="config")
@@ -78,6 +79,7 @@ app.add_typer(node.app, name="node")
 app.add_typer(sim.app, name="sim")
 app.add_typer(passes.app, name="passes")
 app.add_typer(gnss.app, name="gnss")
+app.add_typer(fleet.fleet_app, name="fleet")
 app.add_typer(can.app, name="can")
 
 

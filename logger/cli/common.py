@@ -150,3 +150,82 @@ def record_options(
         cell_m=cell_m,
         summary_log=open_summary_log,
     )
+
+
+# --- the fleet: a tractor connecting to the office's router --------------------------
+
+UserOption = Annotated[
+    Optional[str],
+    typer.Option(
+        "--user", help="Zenoh user to connect as (the tractor's, to the office's router; with --password-file)."
+    ),
+]
+PasswordFileOption = Annotated[
+    Optional[Path], typer.Option("--password-file", help="File holding --user's password (its first line).")
+]
+TlsRootOption = Annotated[
+    Optional[Path], typer.Option("--tls-root-ca", help="CA certificate that signed the router's (for tls/ endpoints).")
+]
+SyncEveryOption = Annotated[
+    float,
+    typer.Option("--sync-every", help="With --user: seconds between syncs to the office (and on reconnect); 0: never."),
+]
+
+
+def tractor_bus_config(
+    tractor: str,
+    listen: list[str] | None,
+    connect: list[str] | None,
+    user: str | None,
+    password_file: Path | None,
+    tls_root_ca: Path | None,
+) -> Any:
+    """The bus of a tractor's process: as before without --user; with --user and
+    --password-file, the fleet's (its own router connecting up to the office, or
+    a client of the appliance's router on a unix socket)."""
+    from logger.fleet.config import Credentials, TlsFiles, tractor_bus
+    from logger.runtime.bus import BusConfig
+
+    if user is None and password_file is None:
+        if tls_root_ca is not None:
+            raise typer.BadParameter("--tls-root-ca goes with --user and --password-file")
+        return BusConfig(tuple(listen or ()), tuple(connect or ()))
+    if user is None or password_file is None:
+        raise typer.BadParameter("--user and --password-file go together")
+    if not connect:
+        raise typer.BadParameter("--user needs --connect (the office's router, or the appliance's bus)")
+    tls = TlsFiles(root_ca=tls_root_ca) if tls_root_ca is not None else None
+    return tractor_bus(tractor, connect, Credentials.from_file(user, password_file), listen or (), tls)
+
+
+def start_fleet_agent(session: Any, tractor: str, rs: Any, user: str | None, sync_every: float) -> Any:
+    """With --user: the fleet agent beside the recording session (announcements,
+    liveliness, status, the sync timer); None without."""
+    if user is None:
+        return None
+    from logger.fleet.agent import FleetAgent
+
+    return FleetAgent(
+        session,
+        tractor,
+        rs.options.out_dir,
+        rs.options.db,
+        sink=rs.sink,
+        session_id=rs.recorder.metadata["session_id"],
+        sync_every_s=sync_every if sync_every > 0 else None,
+    )
+
+
+def stop_fleet_agent(agent: Any, console: Any) -> None:
+    """Stop the agent and sync once more what the session finished (its last file)."""
+    if agent is None:
+        return
+    agent.close()
+    rep = agent.client.run()
+    agent.client.close()
+    state = "complete" if rep.complete else f"incomplete ({rep.errors[-1] if rep.errors else '?'})"
+    console.print(
+        f"sync to the office {state}: {rep.passes_sent} pass(es) sent, {rep.files_sent} file(s) sent "
+        f"({rep.bytes_sent / 1e6:.1f} MB), {rep.files_live} held live, {rep.pending_files} file(s) waiting",
+        highlight=False,
+    )

@@ -60,6 +60,11 @@ def print_info(console: Console, path: Path) -> None:
         console.print(f"  metadata {name}: " + ", ".join(f"{k}={v}" for k, v in shown.items()), highlight=False)
     for name, media, size in i.attachments:
         console.print(f"  attachment {name} ({media}, {size} bytes)", highlight=False)
+    from logger.fleet.office import describe_copy
+
+    copy = describe_copy(path, i.metadata)
+    if copy:
+        console.print(f"  fleet copy: {copy}", highlight=False)
 
 
 def info_json(path: Path) -> dict[str, Any]:
@@ -70,6 +75,9 @@ def info_json(path: Path) -> dict[str, Any]:
     i = describe(path)
     d = dataclasses.asdict(i)
     d["duration_s"] = i.duration_s
+    from logger.fleet.office import describe_copy
+
+    d["fleet_copy"] = describe_copy(path, i.metadata)
     return d
 
 

@@ -20,13 +20,20 @@ from logger.cli.common import (
     EXIT_USAGE,
     CellMOption,
     ConfigOption,
+    PasswordFileOption,
     RecordDbOption,
     SummaryOption,
+    SyncEveryOption,
+    TlsRootOption,
+    UserOption,
     default_dial,
     load_config,
     parse_fault,
     record_options,
+    start_fleet_agent,
+    stop_fleet_agent,
     stop_on_signals,
+    tractor_bus_config,
     with_control,
 )
 from logger.cli.info import print_info
@@ -76,18 +83,29 @@ def record(
     db: RecordDbOption = None,
     write_summary: SummaryOption = True,
     cell_m: CellMOption = 5.0,
+    tractor: Annotated[
+        Optional[str], typer.Option(help="Tractor id: the key prefix tlog/ID/ (default: from the configuration).")
+    ] = None,
+    user: UserOption = None,
+    password_file: PasswordFileOption = None,
+    tls_root_ca: TlsRootOption = None,
+    sync_every: SyncEveryOption = 60.0,
 ) -> None:
     """Record every sample into MCAP with the operator display. The sources are
     --source, else those the configuration has [inputs.NAME] tables for; with no
     hardware configured, the simulated tractor (publishers, controller, valve
-    and recorder all started here). Stops cleanly on Ctrl-C, SIGTERM, q or --duration."""
-    from logger.runtime.bus import BusConfig
+    and recorder all started here). Stops cleanly on Ctrl-C, SIGTERM, q or --duration.
+    With --connect to the office's router, --user and --password-file the tractor
+    joins the fleet: its stream goes up live, and `tlog sync` runs every --sync-every
+    seconds; the recording here goes on whatever the link does."""
     from logger.runtime.clock import FollowClock
     from logger.runtime.record import RecordSession
-    from logger.runtime.session import LiveSim
+    from logger.runtime.session import LiveSim, tractor_id
     from processing.simrig import UTC_EPOCH_NS
 
     cfg = with_control(load_config(config), mode, set_depth)
+    tractor_name = tractor or tractor_id(cfg)
+    bc = tractor_bus_config(tractor_name, listen, connect, user, password_file, tls_root_ca)
     # the sources: --source, else those the configuration has [inputs] for, else the simulated tractor
     names = source or list(cfg.inputs) or ["sim"]
     if names != ["sim"] and "sim" in names:
@@ -114,8 +132,10 @@ def record(
             duration,
             no_display,
             log_every,
-            BusConfig(tuple(listen or ()), tuple(connect or ())),
+            bc,
             info,
+            tractor_name,
+            (user, sync_every),
         )
         return
     stop = threading.Event()
@@ -123,7 +143,7 @@ def record(
     console = Console()
     err = Console(stderr=True)
     try:
-        with LiveSim(cfg, spec, speed=speed, bus_config=BusConfig(tuple(listen or ()), tuple(connect or ()))) as live:
+        with LiveSim(cfg, spec, speed=speed, bus_config=bc, tractor=tractor_name) as live:
             sim = live.source
             clock = FollowClock(UTC_EPOCH_NS, lambda: sim.sim_t_ns)
             try:
@@ -144,6 +164,7 @@ def record(
             except (RuntimeError, OSError) as exc:
                 err.print(f"tlog record: {exc}")
                 raise typer.Exit(EXIT_FAILED) from None
+            agent = start_fleet_agent(live.sessions[0], live.tractor, rs, user, sync_every)
             rs.start()
             if duration is not None:
                 sim.duration_ns = int(duration * 1e9)
@@ -154,6 +175,7 @@ def record(
             live.sensors.close()
             time.sleep(0.05)  # the controller's last outputs
             summary = rs.stop()
+            stop_fleet_agent(agent, console)
             sensor_error = live.sensors.error
     finally:
         restore()
@@ -193,17 +215,18 @@ def _record_hardware(
     log_every: float,
     bc: Any,
     info: bool,
+    tractor: str,
+    fleet: tuple[str | None, float],
 ) -> None:
     """`tlog record` on real inputs: receipt times from the UTC wall clock."""
     from logger.runtime.clock import UtcClock
     from logger.runtime.record import RecordSession
-    from logger.runtime.session import LiveSession, open_sources, tractor_id
+    from logger.runtime.session import LiveSession, open_sources
 
     sources = open_sources(cfg, names, cli_opts)  # a SourceError: the app's handler, exit 2
     stop = threading.Event()
     restore = stop_on_signals(stop)
     console = Console()
-    tractor = tractor_id(cfg)
     try:
         with LiveSession(cfg, sources, bus_config=bc, tractor=tractor) as live:
             try:
@@ -211,6 +234,7 @@ def _record_hardware(
             except (RuntimeError, OSError) as exc:
                 typer.echo(f"tlog record: {exc}", err=True)
                 raise typer.Exit(EXIT_FAILED) from None
+            agent = start_fleet_agent(live.sessions[0], tractor, rs, *fleet)
             rs.start()
             live.start()
             t_end = time.monotonic() + duration if duration is not None else None
@@ -222,6 +246,7 @@ def _record_hardware(
             live.stop_sources()
             time.sleep(0.05)
             summary = rs.stop()
+            stop_fleet_agent(agent, console)
             error = live.error
     finally:
         restore()

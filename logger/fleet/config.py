@@ -31,6 +31,7 @@ from pathlib import Path
 from typing import Any
 
 from logger.runtime.bus import BusConfig
+from processing.errors import TlogError
 
 #: a tractor id: one key-expression segment, as ``logger.live.tractor_id`` makes them
 TRACTOR_ID = re.compile(r"[a-z0-9][a-z0-9_-]{0,62}")
@@ -38,7 +39,7 @@ OFFICE_USER = "office"
 DEFAULT_PORT = 7447
 
 
-class FleetError(RuntimeError):
+class FleetError(TlogError, RuntimeError):
     """A fleet setting, file or peer is not usable; the message says which and why."""
 
 

@@ -78,6 +78,26 @@ def fleet_key(tractor: str, what: str) -> str:
     return f"tlog/{tractor}/{FLEET}/{what}"
 
 
+def describe_copy(path: str | os.PathLike[str], metadata: dict[str, dict[str, str]]) -> str:
+    """What an office copy of a recording is (``tlog info``): recorded live at
+    the office, a synced byte-identical copy of a tractor's file (its sidecar),
+    or '' for neither."""
+    side = Path(path).with_name(Path(path).name + ".sync.json")
+    if side.is_file():
+        try:
+            d = json.loads(side.read_text())
+        except (OSError, ValueError) as exc:
+            return f"synced copy? its sidecar {side.name} is unreadable: {exc}"
+        return (f"synced from tractor {d.get('tractor', '?')}: a byte-identical copy of its file "
+                f"(SHA-256 {str(d.get('sha256', '?'))[:16]}…, verified {d.get('received_utc', '?')})")
+    rec = metadata.get("tlog.recording", {})
+    if rec.get("copy") == "live":
+        sid = rec.get("tractor_session_id") or "unknown"
+        return (f"live: recorded at the office from tractor {rec.get('tractor_id', '?')}'s stream "
+                f"(its recording session {sid}); gaps the link left are in its accounting")
+    return ""
+
+
 # --- coverage ---------------------------------------------------------------------------
 
 

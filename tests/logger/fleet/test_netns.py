@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 import signal
 import subprocess
 import sys
@@ -77,25 +76,35 @@ def test_three_tractors_one_cut_every_pass_and_recording_at_the_office(tmp_path:
                 pytest.skip("PostgreSQL is not installed (Debian: apt-get install postgresql, as .ci/run does)")
             sock_url = f"postgresql+psycopg://tlog@/office?host={pg.root}&port={pg.url.rsplit(':', 1)[1].split('/')[0]}"
             out = tmp_path / "office"
-            ready = tmp_path / "office.ready"
             listen = f"tcp/0.0.0.0:{port}" if fleet.namespaces else f"tcp/127.0.0.1:{port}"
+            tlog = [sys.executable, "-m", "logger.cli"]
             try:
+                r_ready, o_ready = tmp_path / "router.ready", tmp_path / "office.ready"
+                router = subprocess.Popen(
+                    [*office_prefix, *tlog, "node", "router", "--listen", listen, "--users", str(users),
+                     "--ready-file", str(r_ready)],
+                    stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                )
+                procs.append(router)
+                _wait_for(lambda: r_ready.exists() or router.poll() is not None, 60, "the office router")
                 office = subprocess.Popen(
-                    [*office_prefix, sys.executable, str(HERE / "host_office.py"), "--listen", listen,
-                     "--users", str(users), "--password-file", str(pwf["office"]), "--db", sock_url,
-                     "--out", str(out), "--ready", str(ready)],
+                    [*office_prefix, *tlog, "node", "office", "--connect", f"tcp/127.0.0.1:{port}",
+                     "--password-file", str(pwf["office"]), "--db", sock_url, "--out", str(out),
+                     "--ready-file", str(o_ready)],
                     stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                 )
                 procs.append(office)
-                _wait_for(lambda: ready.exists() or office.poll() is not None, 60, "the office host")
+                _wait_for(lambda: o_ready.exists() or office.poll() is not None, 60, "the office node")
                 assert office.poll() is None, office.communicate()[1][-3000:]
                 tractors = {}
                 for n, t in enumerate(TRACTORS, 1):
                     p = subprocess.Popen(
-                        [*fleet.run_in(fleet.links[t].ns), sys.executable, str(HERE / "host_tractor.py"),
-                         "--tractor", t, "--connect", fleet.links[t].endpoint, "--password-file", str(pwf[t]),
-                         "--out", str(tmp_path / t), "--seed", str(n), "--duration", str(DURATION_SIM_S),
-                         "--speed", str(SPEED), "--split", str(SPLIT_SIM_S)],
+                        [*fleet.run_in(fleet.links[t].ns), *tlog, "record", "--out", str(tmp_path / t),
+                         "--tractor", t, "--connect", fleet.links[t].endpoint, "--user", t,
+                         "--password-file", str(pwf[t]), "--seed", str(n), "--passes", "1", "--length", "100",
+                         "--duration", str(DURATION_SIM_S), "--speed", str(SPEED), "--split-duration",
+                         f"{SPLIT_SIM_S:g}s", "--sync-every", "5", "--field", "fleet-field", "--no-display",
+                         "--no-fsync", "--no-info", "--min-free", "0"],
                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                     )
                     procs.append(p)
@@ -109,14 +118,16 @@ def test_three_tractors_one_cut_every_pass_and_recording_at_the_office(tmp_path:
                 results = {}
                 for t, p in tractors.items():
                     o, e = p.communicate(timeout=240)
-                    assert p.returncode == 0, e[-3000:]
-                    results[t] = json.loads(o.strip().splitlines()[-1])
+                    assert p.returncode == 0, (o[-2000:], e[-3000:])
+                    assert "sync to the office complete" in o, o[-2000:]
+                    results[t] = sorted((tmp_path / t).glob("*.mcap"))
                 time.sleep(1.0)
                 office.send_signal(signal.SIGTERM)
                 o, e = office.communicate(timeout=60)
                 assert office.returncode == 0, e[-3000:]
-                office_stats = json.loads(o.strip().splitlines()[-1])
-                office_stats["log"] = [ln for ln in e.splitlines() if "tlog.fleet" in ln][-40:]
+                office_stats = {"out": o.strip().splitlines()[-1], "err": e}
+                router.send_signal(signal.SIGTERM)
+                router.communicate(timeout=30)
             finally:
                 for p in procs:
                     if p.poll() is None:
@@ -131,15 +142,15 @@ def test_three_tractors_one_cut_every_pass_and_recording_at_the_office(tmp_path:
                    for ns in fleet.made)
 
 
-def _check(engine: Any, tmp: Path, out: Path, results: dict[str, Any], office_stats: dict[str, Any]) -> None:
-    print("\n".join(office_stats.pop("log")))
-    assert not office_stats["error"], office_stats
-    for t, r in results.items():
-        assert not r["error"] and not r["db_error"], r
-        assert r["final"]["complete"], (t, r["final"]["errors"])
+def _check(engine: Any, tmp: Path, out: Path, results: dict[str, list[Path]], office_stats: dict[str, Any]) -> None:
+    assert "last error" not in office_stats["err"], office_stats["err"][-3000:]
+    assert "0 bad sync request(s)" in office_stats["out"], office_stats["out"]
+    for t, files in results.items():
+        assert len(files) >= 3, (t, files)
         # its own recorder kept writing through the cut: no message missing on the tractor
-        assert r["gaps"] == 0 and r["missing"] == 0, (t, r["gaps"], r["missing"])
-        assert r["passes"] >= 1
+        for f in files:
+            acc = _accounting(f)
+            assert acc and all(v.get("missing", 0) == 0 for v in acc.values()), (t, f.name, acc)
     with engine.connect() as c:
         rows = c.execute(text("SELECT tractor, session_id, number, count(*) FROM pass "
                               "GROUP BY tractor, session_id, number")).all()
@@ -148,23 +159,24 @@ def _check(engine: Any, tmp: Path, out: Path, results: dict[str, Any], office_st
         local = sdb.list_passes(sdb.open_db(tmp / t / "tlog.sqlite"))
         want = {(t, p["session_id"], p["number"]) for p in local}
         got = {k for k in at_office if k[0] == t}
-        assert got == want and all(at_office[k] == 1 for k in want), (t, want, got)
+        assert want and got == want and all(at_office[k] == 1 for k in want), (t, want, got)
     ledger = fleet_db.files_of(engine)
     live_whole = {(f["tractor"], f["name"]): f["sha256"] for f in ledger if f["copy"] == "live" and f["sha256"]}
     synced = {(f["tractor"], f["name"]) for f in ledger if f["copy"] == "synced" and f["state"] == "complete"}
     for t in TRACTORS:
-        for f in map(Path, results[t]["files"]):
+        for f in results[t]:
             copy = out / t / "synced" / f.name
             if (t, f.name) in synced:
                 assert _sha(copy) == _sha(f), f"{copy} is not a byte-identical copy of {f}"
-                assert json.loads(copy.with_name(f.name + ".sync.json").read_text())["copy"] == "synced"
+                assert "synced from tractor" in _info(copy)
             else:
                 assert live_whole.get((t, f.name)) == _sha(f), f"{t}: {f.name} neither synced nor whole live"
     cut_synced = [n for (t, n) in synced if t == CUT]
     assert cut_synced, "the file the cut went through was not sent"
-    # the live files of the cut tractor show the gap in their accounting
+    # the live files of the cut tractor show the gap in their accounting, and say what they are
     live = sorted((out / CUT / "live").glob("*.mcap"))
     assert live and all(read_metadata(p)[META_RECORDING]["copy"] == "live" for p in live)
+    assert "fleet copy: live" in _info(live[0])
     missing = sum(v.get("missing", 0) for p in live for k, v in _accounting(p).items() if k.endswith("/data"))
     gaps = sum(v.get("gaps", 0) for p in live for k, v in _accounting(p).items() if k.endswith("/pots/data"))
     assert gaps >= 1 and missing > 100, (gaps, missing)
@@ -172,5 +184,26 @@ def _check(engine: Any, tmp: Path, out: Path, results: dict[str, Any], office_st
     assert set(states) == set(TRACTORS)
     assert states[CUT]["link_downs"] >= 1 and states[CUT]["live_missing"] > 0
     assert all(states[t]["pending_files"] == 0 and states[t]["pending_passes"] == 0 for t in TRACTORS)
-    print(json.dumps({"office": office_stats, "cut_synced": sorted(cut_synced), "live_missing": missing,
-                      "namespaces": bool(os.geteuid() == 0)}))
+    status = _status(engine.url.render_as_string(hide_password=False))
+    assert [s["tractor"] for s in status] == TRACTORS and all(s["pending_files"] == 0 for s in status)
+    print(json.dumps({"office": office_stats["out"], "cut_synced": sorted(cut_synced), "live_missing": missing}))
+
+
+def _info(path: Path) -> str:
+    from typer.testing import CliRunner
+
+    from logger.cli import app
+
+    r = CliRunner().invoke(app, ["info", str(path)])
+    assert r.exit_code == 0, r.output
+    return str(r.output)
+
+
+def _status(url: str) -> list[dict[str, Any]]:
+    from typer.testing import CliRunner
+
+    from logger.cli import app
+
+    r = CliRunner().invoke(app, ["fleet", "status", "--db", url, "--format", "json"])
+    assert r.exit_code == 0, r.output
+    return list(json.loads(r.output))
