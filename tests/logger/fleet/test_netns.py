@@ -32,8 +32,10 @@ from tests.logger.fleet.hosts import fleet_hosts, namespaces_possible, postgres_
 HERE = Path(__file__).parent
 TRACTORS = ["t1", "t2", "t3"]
 CUT = "t2"
-SPEED = 3.0  # simulated time per wall-clock time
-DURATION_SIM_S = 66.0  # one 100 m pass and its run-in
+SPEED = 3.0  # simulated time per wall-clock time (less where the CPU cannot keep up: the sims slow down)
+#: per tractor (simulated s, pass length m): the cut one a 100 m pass long enough to be cut in its
+#: middle, the others a short pass each (the machine's 2 cores run all three simulators)
+RUNS = {"t1": (36.0, 40.0), "t2": (66.0, 100.0), "t3": (36.0, 40.0)}
 SPLIT_SIM_S = 20.0  # the tractors' files: the cut spans one whole file and parts of two
 CUT_AFTER_S = 4.0  # wall seconds after the office first hears the tractor: mid-pass
 CUT_FOR_S = 12.0  # wall seconds (36 s simulated); longer than the 10 s lease
@@ -101,8 +103,8 @@ def test_three_tractors_one_cut_every_pass_and_recording_at_the_office(tmp_path:
                     p = subprocess.Popen(
                         [*fleet.run_in(fleet.links[t].ns), *tlog, "record", "--out", str(tmp_path / t),
                          "--tractor", t, "--connect", fleet.links[t].endpoint, "--user", t,
-                         "--password-file", str(pwf[t]), "--seed", str(n), "--passes", "1", "--length", "100",
-                         "--duration", str(DURATION_SIM_S), "--speed", str(SPEED), "--split-duration",
+                         "--password-file", str(pwf[t]), "--seed", str(n), "--passes", "1", "--length",
+                         str(RUNS[t][1]), "--duration", str(RUNS[t][0]), "--speed", str(SPEED), "--split-duration",
                          f"{SPLIT_SIM_S:g}s", "--sync-every", "5", "--field", "fleet-field", "--no-display",
                          "--no-fsync", "--no-info", "--min-free", "0"],
                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
@@ -110,14 +112,18 @@ def test_three_tractors_one_cut_every_pass_and_recording_at_the_office(tmp_path:
                     procs.append(p)
                     tractors[t] = p
                 # the cut, in the middle of the tractor's pass
+                t_launch = time.monotonic()
                 _wait_for(lambda: any((out / CUT / "live").glob("*.mcap")), 60, f"{CUT}'s live stream at the office")
+                t_live = time.monotonic()
                 time.sleep(CUT_AFTER_S)
                 fleet.cut(CUT)
                 time.sleep(CUT_FOR_S)
                 fleet.restore(CUT)
                 results = {}
+                t_done: dict[str, float] = {}
                 for t, p in tractors.items():
                     o, e = p.communicate(timeout=240)
+                    t_done[t] = time.monotonic() - t_launch
                     assert p.returncode == 0, (o[-2000:], e[-3000:])
                     assert "sync to the office complete" in o, o[-2000:]
                     results[t] = sorted((tmp_path / t).glob("*.mcap"))
@@ -128,6 +134,8 @@ def test_three_tractors_one_cut_every_pass_and_recording_at_the_office(tmp_path:
                 office_stats = {"out": o.strip().splitlines()[-1], "err": e}
                 router.send_signal(signal.SIGTERM)
                 router.communicate(timeout=30)
+                print(f"timing: live after {t_live - t_launch:.1f} s, tractors done {t_done}, "
+                      f"office stopped {time.monotonic() - t_launch:.1f} s")
             finally:
                 for p in procs:
                     if p.poll() is None:
@@ -146,7 +154,7 @@ def _check(engine: Any, tmp: Path, out: Path, results: dict[str, list[Path]], of
     assert "last error" not in office_stats["err"], office_stats["err"][-3000:]
     assert "0 bad sync request(s)" in office_stats["out"], office_stats["out"]
     for t, files in results.items():
-        assert len(files) >= 3, (t, files)
+        assert len(files) >= (3 if t == CUT else 2), (t, files)
         # its own recorder kept writing through the cut: no message missing on the tractor
         for f in files:
             acc = _accounting(f)
