@@ -12,6 +12,7 @@ from typer.core import TyperGroup
 from logger.cli import (
     can,
     config,
+    export,
     fleet,
     gnss,
     info,
@@ -21,6 +22,7 @@ from logger.cli import (
     record,
     reindex,
     replay,
+    serve,
     sim,
     sources,
     verify,
@@ -71,7 +73,7 @@ def main(
 
 
 # top-level commands: their modules' apps merged in (no group name)
-for _m in (record, info, replay, verify, view, reindex, maps, sources, fleet):
+for _m in (record, info, replay, verify, view, reindex, maps, export, serve, sources, fleet):
     app.add_typer(_m.app)
 # command groups
 app.add_typer(config.app, name="config")

@@ -177,11 +177,14 @@ def test_the_soil_resistance_layer_finds_the_compacted_patches(sim_season: Any, 
     inside = added >= 0.2
     assert inside.sum() >= 6, "the test field has cells on its compacted patches"
     p80 = np.nanpercentile(sr, 80)
-    assert np.all(sr[inside] > p80), (sr[inside], p80)
-    # and the index follows the simulator's soil: strongly correlated over the field
-    k = field.resistance(x, y)
     ok = np.isfinite(sr)
-    assert np.corrcoef(k[ok], sr[ok])[0, 1] > 0.7
+    # cells are placed where the tine worked (the simulator's soil is felt there): all but one of the
+    # cells on a patch are among the field's hardest fifth (one sits at a patch's edge)
+    assert np.mean(sr[inside & ok] > p80) >= 0.9, (sr[inside], p80)
+    # and the index follows the simulator's soil: strongly correlated over the field (0.85 at the
+    # tine, 0.81 were the cells left at the antenna)
+    k = field.resistance(x, y)
+    assert np.corrcoef(k[ok], sr[ok])[0, 1] > 0.83
 
 
 def test_cli_lists_shows_and_compares_passes(sim_season: Any) -> None:
@@ -221,6 +224,9 @@ def test_map_exports_read_by_gdal_html_offline_and_png(sim_season: Any, tmp_path
     info = pyogrio.read_info(gj)
     assert info["features"] == n_cells and info["geometry_type"] == "Polygon" and info["crs"] == "EPSG:4326"
     assert {"soil_resistance_kn", "depth_mm", "alt_m", "roughness_mm", "value", "pass_number"} <= set(info["fields"])
+    # each cell's confidence goes with it
+    assert {"kept_samples", "resistance_sd_kn", "depth_source", "fix_quality", "rtk_share", "faults_seen",
+            "confidence"} <= set(info["fields"])  # fmt: skip
     _meta, _fids, _geom, fields = pyogrio.raw.read(gj, columns=["value", "soil_resistance_kn"])
     assert np.allclose(fields[0], fields[1], equal_nan=True)
     f = sim_season.spec.field
@@ -239,6 +245,10 @@ def test_map_exports_read_by_gdal_html_offline_and_png(sim_season: Any, tmp_path
     assert r.exit_code == 0, r.output
     page = html_out.read_text()
     assert page.count("<path ") == n_cells and "legend" in page
+    # and in the page's tooltip
+    data = json.loads(page.split("const D=", 1)[1].split(";\n", 1)[0])
+    assert len(data["conf"]) == n_cells and set(data["conf"]) <= {"high", "medium", "low"}
+    assert "confidence " in page and len(data["kept"]) == len(data["src"]) == len(data["rtk"]) == n_cells
     assert "src=" not in page and "<link" not in page and "https://" not in page  # nothing fetched
     png = tmp_path / "m.png"
     r = runner.invoke(app, ["map", "--db", dbp, "--layer", "altitude", "--pass", "1", "--out", str(png)])
