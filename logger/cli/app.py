@@ -13,6 +13,7 @@ from logger.cli import (
     can,
     config,
     export,
+    fleet,
     gnss,
     info,
     maps,
@@ -72,7 +73,7 @@ def main(
 
 
 # top-level commands: their modules' apps merged in (no group name)
-for _m in (record, info, replay, verify, view, reindex, maps, export, serve, sources):
+for _m in (record, info, replay, verify, view, reindex, maps, export, serve, sources, fleet):
     app.add_typer(_m.app)
 # command groups
 app.add_typer(config.app, name="config")
@@ -80,6 +81,7 @@ app.add_typer(node.app, name="node")
 app.add_typer(sim.app, name="sim")
 app.add_typer(passes.app, name="passes")
 app.add_typer(gnss.app, name="gnss")
+app.add_typer(fleet.fleet_app, name="fleet")
 app.add_typer(can.app, name="can")
 
 
