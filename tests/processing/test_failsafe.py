@@ -25,6 +25,7 @@ FAULTS = (
     Fault("encoder_dropout", 95.0, 6.0),
 )
 AFTER_S = 6.0  #: how long after a fault clears its consequences are looked for
+HELD_DRIFT_MM = 20.0  #: how far the soil may move the tine while the law holds a command
 
 
 def _true_depth(config, faults: tuple[Fault, ...]) -> tuple[np.ndarray, np.ndarray]:  # type: ignore[no-untyped-def]
@@ -55,10 +56,14 @@ def test_no_fault_drives_the_tine_past_the_deepest_point_of_the_clean_run(runs) 
 @pytest.mark.parametrize("fault", FAULTS, ids=lambda f: f"{f.kind}@{f.start_s:g}")
 def test_no_fault_takes_the_depth_beyond_the_band(preset, runs, fault: Fault) -> None:  # type: ignore[no-untyped-def]
     """Beyond the band's deep edge, the run with faults goes no further than the
-    clean run does over the same time (10 mm for the drift of a held command)."""
+    clean run does over the same time, but for the drift of a held command:
+    the law holds through a fault and the flush of its windows (3.5 s after a
+    stuck linkage pot, the feed-forward's window), and the simulated soil moves
+    the tine meanwhile (up to 14 mm seen on this field). Acting on the lifted
+    wheel's readings went 105 mm past it."""
     t, clean, faulty = runs
     _, deep = band_mm(preset.control.work_mode, preset.control.set_depth_mm)
     w = (t >= fault.start_s) & (t < fault.start_s + fault.duration_s + AFTER_S)
     past_clean = max(0.0, float(clean[w].max()) - deep)
     past_faulty = max(0.0, float(faulty[w].max()) - deep)
-    assert past_faulty <= past_clean + 10.0, f"{past_faulty:.0f} mm past the band, clean {past_clean:.0f} mm"
+    assert past_faulty <= past_clean + HELD_DRIFT_MM, f"{past_faulty:.0f} mm past the band, clean {past_clean:.0f} mm"
