@@ -254,3 +254,61 @@ def sim_validate(
         e = r["extra"]
         typer.echo(f"  treatment {r['treatment']}: {e['dzf_mean_kn']:.1f} / {e['published_dzf_mean_kn']:.1f} / "
                    f"{e['study_dzf_mean_kn']:.1f}")  # fmt: skip
+
+
+@app.command("truth")
+def sim_truth(
+    out: Annotated[str, typer.Option(help="The GeoJSON file to write (WGS84).")],
+    seed: Annotated[int, typer.Option(help="Simulation seed (the field of `tlog sim run` / `record` with it).")] = 1,
+    passes: Annotated[int, typer.Option(help="Passes in the field.")] = 12,
+    length: Annotated[float, typer.Option(help="Pass length, m.")] = 200.0,
+    grid_m: Annotated[float, typer.Option(help="Spacing of the sampled truth, m.")] = 2.0,
+    patches_per_ha: Annotated[
+        Optional[float], typer.Option(help="Compacted patches per ha, where the simulator was given other than its.")
+    ] = None,
+    patch_gain: Annotated[Optional[float], typer.Option(help="Their mean gain, likewise.")] = None,
+    config: ConfigOption = None,
+) -> None:
+    """The simulated field's truth for a seed, from the simulator's own physics: each
+    compacted patch as a Point (``radius_m``, ``gain``), and on a grid the soil
+    resistance at the reference depth and work speed (``soil_resistance_kn``) and
+    the surface elevation (``elevation_m``), as Points."""
+    import numpy as np
+
+    from processing.simulator.sensors import local_to_wgs84
+    from processing.simulator.tractor import TractorSim
+
+    cfg = load_config(config)
+    soil_args = {k: v for k, v in (("patches_per_ha", patches_per_ha), ("patch_gain", patch_gain)) if v is not None}
+    spec = SimSpec(seed=seed, field=FieldSpec(passes=passes, length_m=length))
+    if soil_args:
+        spec = dataclasses.replace(spec, soil=dataclasses.replace(spec.soil, **soil_args))
+    sim = TractorSim(cfg, spec)
+    field, f, soil = sim.field, spec.field, spec.soil
+    feats: list[dict[str, object]] = []
+    if field.patches.size:
+        plat, plon = local_to_wgs84(f, field.patches[:, 0], field.patches[:, 1])
+        for la, lo, g in zip(plat.tolist(), plon.tolist(), field.patch_gain.tolist(), strict=True):
+            feats.append({"type": "Feature", "geometry": {"type": "Point", "coordinates": [lo, la]},
+                          "properties": {"kind": "patch", "radius_m": soil.patch_radius_m, "gain": g}})  # fmt: skip
+    xs = np.arange(0.0, f.length_m + 1e-9, grid_m)
+    ys = np.arange(-f.spacing_m / 2, (f.passes - 0.5) * f.spacing_m + 1e-9, grid_m)
+    gx, gy = (a.ravel() for a in np.meshgrid(xs, ys))
+    # the simulator's draught at its reference depth and work speed: draught_ref_kn x the soil's factor
+    k = soil.draught_ref_kn * field.resistance(gx, gy)
+    z = f.origin_alt_m + field.height_mm(gx, gy) / 1000.0
+    lat, lon = local_to_wgs84(f, gx, gy)
+    for la, lo, kk, zz in zip(lat.tolist(), lon.tolist(), k.tolist(), z.tolist(), strict=True):
+        feats.append({"type": "Feature", "geometry": {"type": "Point", "coordinates": [round(lo, 9), round(la, 9)]},
+                      "properties": {"kind": "grid", "soil_resistance_kn": round(kk, 4),
+                                     "elevation_m": round(zz, 4)}})  # fmt: skip
+    doc = {
+        "type": "FeatureCollection",
+        "name": f"tlog_sim_truth_seed_{seed}",
+        "tlog": {"seed": seed, "passes": passes, "length_m": length, "reference_depth_mm": soil.ref_depth_mm,
+                 "work_speed_m_s": f.work_speed_m_s, "depth_exponent": soil.depth_exponent},
+        "features": feats,
+    }
+    with open(out, "w", encoding="utf-8") as fh:
+        json.dump(doc, fh)
+    typer.echo(f"{len(field.patches)} patch(es), {gx.size} grid points -> {out}")

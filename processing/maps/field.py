@@ -108,6 +108,9 @@ class MapParams:
     cell_m: float = 5.0
     grid_m: float = 2.0
     exponent_block_m: float = 10.0
+    #: the exponent is fitted on samples whose depth changes by at most this over ``steady_depth_window_s``
+    max_depth_rate_mm_s: float = 20.0
+    steady_depth_window_s: float = 1.0
     heading_window_m: float = 1.0
     yaw_window_s: float = 2.0
     zones: int = 3
@@ -208,14 +211,23 @@ def map_field(s: WorkSamples, p: MapParams = MapParams(), surfaces: bool = True)
     code = clean(pid, s.depth_mm, faulted, yaw, s.speed_m_s, np.asarray(s.fix_quality), p.cleaning)
     code[~placed & (code == 0)] = CODE["no_value"]  # no position: no value on a map
     kept = code == 0
+    # the exponent from steady depth only: while the linkage moves, the measured depth leads or lags
+    # the tine's (hydraulics, compliance), and errors in depth flatten a log-log slope
+    depth_a = np.asarray(s.depth_mm, dtype=np.float64)
+    k_idx = np.arange(n)
+    w = max(1, round(p.steady_depth_window_s / 2.0 / max(dt_s, 1e-6)))
+    hi, lo = np.minimum(k_idx + w, n - 1), np.maximum(k_idx - w, 0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rate = np.abs(depth_a[hi] - depth_a[lo]) / np.maximum(t_s[hi] - t_s[lo], 1e-9)
+    fit_ok = kept & (rate <= p.max_depth_rate_mm_s)
     bx = np.floor(np.asarray(te) / p.exponent_block_m)
     by = np.floor(np.asarray(tn) / p.exponent_block_m)
     block = np.where(np.isfinite(bx) & np.isfinite(by), (bx - np.nanmin(bx)) * 1_000_003 + (by - np.nanmin(by)), -1)
     fit = fit_depth_exponent(
-        np.asarray(s.draught_kn)[kept],
-        np.asarray(s.depth_mm)[kept],
-        np.asarray(s.speed_m_s)[kept],
-        block[kept].astype(np.int64),
+        np.asarray(s.draught_kn)[fit_ok],
+        depth_a[fit_ok],
+        np.asarray(s.speed_m_s)[fit_ok],
+        block[fit_ok].astype(np.int64),
         p.control,
         p.reference_speed_m_s,
         p.speed_term,
