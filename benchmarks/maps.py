@@ -7,7 +7,7 @@ sub-soiling), driven as a serpentine at 1.4 m/s with work samples at 2 Hz
 (430,000 samples), soil resistance varying smoothly with compacted patches,
 depth varying pass to pass, a sloping undulating surface. Cut into 5 m
 cells at the tine: about 60,000 cells; surfaces on the 2 m grid: about
-250,000 nodes. --quick takes 250 passes (25 ha).
+250,000 nodes. --quick takes 150 passes (15 ha).
 
 Figures:
 - cells_season_s: samples to cells (UTM, heading, tine positions, cleaning,
@@ -15,7 +15,7 @@ Figures:
 - surfaces_zones_99ha_s: every surface (soil resistance, depth, micro-relief
   with relative elevation, roughness: variogram, kriging or IDW, standard
   error) and the zones, for the field's 5 m cells. Target <= 10 s (for
-  100 ha; --quick's 25 ha is held to a quarter of it). surfaces_zones_99ha_cpu_s:
+  100 ha; --quick's 15 ha is held to its share of it). surfaces_zones_99ha_cpu_s:
   the CPU time of it (both threads), which a machine shared with other work
   does not inflate.
 - export_gpkg_s, export_geotiff_s, export_variograms_png_s, export_isoxml_s:
@@ -84,7 +84,7 @@ def season(passes: int, length_m: float = 300.0, rate_hz: float = 2.0, seed: int
 
 def main() -> None:
     args = parse(__doc__ or "")
-    passes = 250 if args.quick else 1000
+    passes = 150 if args.quick else 1000
     samples = season(passes)
     t = time.perf_counter()
     maps = map_field(samples, surfaces=False)
