@@ -161,8 +161,7 @@ def write_taskdata(
     ptn.update({"H": "", "I": ""})
     dlvs = "\n".join(f'  <DLV A="{ddi:04X}" B="" C="DET-1"/>' for ddi in DDIS.values())
     (out / "TLG00001.XML").write_text(
-        '<?xml version="1.0" encoding="UTF-8"?>\n'
-        f'<TIM A="" D="4">\n  <PTN {_attr(**ptn)}/>\n{dlvs}\n</TIM>\n',
+        f'<?xml version="1.0" encoding="UTF-8"?>\n<TIM A="" D="4">\n  <PTN {_attr(**ptn)}/>\n{dlvs}\n</TIM>\n',
         encoding="utf-8",
     )
     prov = maps.provenance()

@@ -15,6 +15,7 @@ import hmac
 import json
 import logging
 import math
+import tempfile
 from collections.abc import MutableMapping
 from dataclasses import dataclass, field
 from datetime import UTC, date, datetime
@@ -42,7 +43,8 @@ from processing.control import band_mm
 from . import geojson, queries
 from .db import describe, readonly_engine
 from .exports import Selection, registry, render, select_passes
-from .layers import CELL_LAYERS, LAYERS, Layer
+from .fieldmaps import FieldMapsCache, Unavailable, maps_installed, render_field_export, squares
+from .layers import CELL_LAYERS, LAYERS, SURFACE_LAYERS, Layer
 from .models import (
     Comparison,
     ExportInfo,
@@ -220,12 +222,20 @@ class State:
         self.recordings = Recordings(options.recordings)
         self.hitch = HitchIndex(self.recordings)
         self.series = SeriesCache()
-        self.exports = registry()
+        self.maps = FieldMapsCache(self.recordings)
+        self.exports = registry(maps_installed())
 
 
 def _layer_infos(st: State, field_id: int | None) -> list[dict[str, Any]]:
     cols = [layer.column for layer in CELL_LAYERS.values() if layer.column]
     cov = queries.column_coverage(st.engine, field_id, cols) if field_id is not None else {}
+    # a field's surfaces: whether its recordings are all at hand (they are made on first use, not here)
+    maps_why = maps_installed()
+    if field_id is not None and not maps_why:
+        try:
+            st.maps.locate(st.engine, field_id)
+        except Unavailable as exc:
+            maps_why = str(exc)
     out = []
     for layer in LAYERS.values():
         n = cov.get(layer.column or "", 0) if field_id is not None else 0
@@ -235,18 +245,22 @@ def _layer_infos(st: State, field_id: int | None) -> list[dict[str, Any]]:
             available, reason = False, "no cell of this field has a value for it"
         else:
             available, reason = True, ""
+        s_ok = layer.surface and not maps_why
+        s_why = "" if s_ok else maps_why if layer.surface else "no surface is made of it"
         out.append({"name": layer.name, "label": layer.label, "unit": layer.unit, "diverging": layer.diverging,
-                    "percent": layer.percent, "available": available, "reason": reason, "cells": n})  # fmt: skip
+                    "percent": layer.percent, "available": available, "reason": reason, "cells": n,
+                    "surface": layer.surface, "surface_available": s_ok, "surface_reason": s_why})  # fmt: skip
     return out
 
 
 def _export_infos(st: State) -> list[dict[str, Any]]:
     return [{"kind": e.kind, "label": e.label, "media_type": e.media_type, "available": e.available,
-             "note": e.note} for e in st.exports.values()]  # fmt: skip
+             "note": e.missing or e.note, "scope": e.scope} for e in st.exports.values()]  # fmt: skip
 
 
 LayerName = Enum("LayerName", {k.replace("-", "_"): k for k in LAYERS}, type=str)  # type: ignore[misc]
 CellLayerName = Enum("CellLayerName", {k.replace("-", "_"): k for k in CELL_LAYERS}, type=str)  # type: ignore[misc]
+SurfaceName = Enum("SurfaceName", {k.replace("-", "_"): k for k in SURFACE_LAYERS}, type=str)  # type: ignore[misc]
 SortKey = Enum("SortKey", {k: k for k in ("field", *queries.SORT_COLUMNS)}, type=str)  # type: ignore[misc]
 WorkMode = Literal["work-rate", "fuel", "depth"]
 Hitch = Literal["tlog", "position", "draught", "mixed", "unknown"]
@@ -420,6 +434,25 @@ def create_app(options: ServeOptions, engine: Engine | None = None) -> Any:
         text = geojson.tracks_collection({k: v for k, v in tracks.items() if k in keep}, {r["id"]: r for r in rows})
         return Response(text, media_type=GEOJSON)
 
+    @app.get(f"{API}/fields/{{field_id}}/surfaces/{{layer}}", responses=_geo_responses(), tags=["maps"],
+             response_class=GeoJSONBody)  # fmt: skip
+    def field_surface(field_id: _FieldId, layer: SurfaceName) -> Response:
+        """A surface of the field (the interpolated grid: soil resistance, depth, elevation, micro-relief,
+        roughness) or its management zones, as GeoJSON squares of the grid with each node's value and standard
+        error (or zone), the method and the provenance. Made from the field's recordings on first use (seconds
+        for a session) and kept while they are unchanged; 404 saying why when they cannot be."""
+        f = field_row(field_id)
+        try:
+            made = st.maps.get(st.engine, field_id, f["name"])
+            cols, about = squares(made, layer.value)
+        except Unavailable as exc:
+            raise not_found(f"the {layer.value} surface is not available: {exc}") from None
+        lay = LAYERS[layer.value]
+        members = {"layer": lay.name, "label": lay.label, "unit": about.get("unit", lay.unit),
+                   "diverging": lay.diverging, "percent": False, "kind": "zones" if lay.name == "zones" else "surface",
+                   "confidence": ["stderr"], **about}  # fmt: skip
+        return Response(geojson.surface_collection(cols, members, lay.diverging), media_type=GEOJSON)
+
     @app.get(f"{API}/sessions", responses={200: {"model": list[Session]}, **_ERR}, tags=["sessions"])
     def sessions(
         field_id: Annotated[int | None, Query(ge=0, le=MAX_ID)] = None, since: _Since = None, until: _Until = None
@@ -585,7 +618,7 @@ def create_app(options: ServeOptions, engine: Engine | None = None) -> Any:
         response_class=Response,
     )
     def export(
-        kind: Annotated[str, PathParam(max_length=40, description="geojson, gpkg, passes-csv, isoxml, geotiff")],
+        kind: Annotated[str, PathParam(max_length=40, description="an export's kind (GET /api/v1/exports lists them)")],
         field_id: Annotated[int | None, Query(ge=0, le=MAX_ID)] = None,
         pass_id: Annotated[list[PassIdItem] | None, Query(max_length=5000, description="these passes")] = None,
         since: _Since = None,
@@ -596,7 +629,22 @@ def create_app(options: ServeOptions, engine: Engine | None = None) -> Any:
         if e is None:
             raise not_found(f"no export {kind!r} (exports: {', '.join(st.exports)})")
         if not e.available:
-            raise not_found(f"the {e.label} export is not available: {e.note}")
+            raise not_found(f"the {e.label} export is not available: {e.missing}")
+        if e.scope == "field":
+            if field_id is None:
+                raise HTTPException(400, f"the {e.label} is made for a whole field: give field_id=…")
+            if pass_id or since is not None or until is not None:
+                raise HTTPException(400, f"the {e.label} covers all the field's recordings: give field_id only")
+            f = field_row(field_id)
+            try:
+                made = st.maps.get(st.engine, field_id, f["name"])
+            except Unavailable as exc:
+                raise not_found(f"the {e.label} is not available: {exc}") from None
+            with tempfile.TemporaryDirectory(prefix="tlog-export-") as d:
+                data = render_field_export(kind, made, Path(d))
+            name = f"tlog-field{field_id}-{kind}{e.suffix}"
+            return Response(data, media_type=e.media_type,
+                            headers={"Content-Disposition": f'attachment; filename="{name}"'})  # fmt: skip
         if field_id is None and not pass_id:
             raise HTTPException(400, "say what to export: field_id=… or pass_id=…")
         if pass_id and any(not 1 <= i <= MAX_ID for i in pass_id):

@@ -1,16 +1,24 @@
-"""The downloads the page offers: every export of the maps, over a field or a
-set of passes.
+"""The downloads the page offers: every export of the maps.
+
+A field's maps (``scope`` "field"; made from its recordings by
+:mod:`.fieldmaps`, as ``tlog export`` makes them, with the same writers):
+
+- ``gpkg``: the GeoPackage (cells with their confidence, surface points,
+  zones, provenance) on the field's UTM grid;
+- ``geotiff``: the GeoTIFF surfaces (value and standard error) and zones, zipped;
+- ``isoxml``: ISO 11783-10 TaskData (TASKDATA.XML, TLG00001.XML and .BIN), zipped;
+- ``variograms``: each surface's variogram picture, zipped.
+
+Any set of passes, a field's or given ones (``scope`` "selection"; from the
+summary database):
 
 - ``geojson``: the cells as ``tlog map --out x.geojson`` writes them (the same
-  writer), every cell value a property.
-- ``gpkg``: a GeoPackage through pyogrio (GDAL): a ``cells`` layer (the worked
-  rectangles with every cell value and their pass's field, number and work
-  mode) and a ``passes`` layer (each pass's track with its summary), EPSG:4326.
-  This small writer stands in until the maps work (issue 14) brings its own
-  GeoPackage export with surfaces and zones.
+  writer), every cell value a property;
+- ``cells-gpkg``: a GeoPackage through pyogrio (GDAL) in EPSG:4326: a ``cells``
+  layer (the worked rectangles with every cell value and their pass's field,
+  number and work mode) and a ``passes`` layer (each pass's track with its
+  whole summary);
 - ``passes-csv``: the passes' full summaries, as ``tlog passes list --format csv``.
-- ``isoxml`` (ISO 11783-10 TaskData) and ``geotiff`` (surfaces): listed as not
-  available until the maps work lands.
 """
 
 from __future__ import annotations
@@ -34,8 +42,6 @@ from storage.summary_db import CELL_COLUMNS, PassFilter, cells_for, list_passes
 from .geojson import placed, rectangles
 from .queries import NO_FIELD, plain
 
-_MAPS_WORK = "comes with the maps work (issue 14), not in this tlog yet"
-
 
 @dataclass(frozen=True)
 class Selection:
@@ -53,13 +59,17 @@ class Export:
     label: str
     media_type: str
     suffix: str
-    #: writes the export of the passes (full rows) to the path; None: not available
+    #: writes the export of the passes (full rows) to the path (a selection's); None for a field's maps
     write: Callable[[Engine, list[dict[str, Any]], Path], None] | None
     note: str = ""
+    #: "selection" (any set of passes, from the database) or "field" (a field's maps, from its recordings)
+    scope: str = "selection"
+    #: why it cannot be had here at all (empty: it can)
+    missing: str = ""
 
     @property
     def available(self) -> bool:
-        return self.write is not None
+        return not self.missing
 
 
 def select_passes(engine: Engine, sel: Selection) -> list[dict[str, Any]]:
@@ -171,23 +181,25 @@ def _pyogrio_ok() -> bool:
     return True
 
 
-def registry() -> dict[str, Export]:
-    """Every export, available or not (with why not)."""
-    gpkg = write_gpkg if _pyogrio_ok() else None
+def registry(maps_missing: str = "") -> dict[str, Export]:
+    """Every export, available here or not (with why not); ``maps_missing``: why a field's maps cannot be
+    made here (empty: they can)."""
+    no_ogr = "" if _pyogrio_ok() else "pyogrio (GDAL) is not installed"
+    field = "made from the field's recordings, as `tlog export` makes them"
     return {
+        "gpkg": Export("gpkg", "GeoPackage: cells, surfaces, zones", "application/geopackage+sqlite3", ".gpkg", None,
+                       field, "field", maps_missing),
+        "geotiff": Export("geotiff", "GeoTIFF surfaces (zip)", "application/zip", ".zip", None, field, "field",
+                          maps_missing),
+        "isoxml": Export("isoxml", "ISOXML TaskData (zip)", "application/zip", ".zip", None, field, "field",
+                         maps_missing),
+        "variograms": Export("variograms", "variograms (zip of PNG)", "application/zip", ".zip", None, field, "field",
+                             maps_missing),
         "geojson": Export("geojson", "GeoJSON cells", "application/geo+json", ".geojson", write_geojson_export),
-        "gpkg": Export(
-            "gpkg",
-            "GeoPackage (cells, passes)",
-            "application/geopackage+sqlite3",
-            ".gpkg",
-            gpkg,
-            "" if gpkg else "pyogrio (GDAL) is not installed",
-        ),
+        "cells-gpkg": Export("cells-gpkg", "GeoPackage: cells, passes", "application/geopackage+sqlite3", ".gpkg",
+                             write_gpkg, "", "selection", no_ogr),
         "passes-csv": Export("passes-csv", "pass summaries (CSV)", "text/csv", ".csv", write_passes_csv),
-        "isoxml": Export("isoxml", "ISOXML TaskData (ISO 11783-10)", "application/zip", ".zip", None, _MAPS_WORK),
-        "geotiff": Export("geotiff", "GeoTIFF surfaces", "image/tiff", ".tif", None, _MAPS_WORK),
-    }
+    }  # fmt: skip
 
 
 def render(export: Export, engine: Engine, rows: list[dict[str, Any]]) -> bytes:

@@ -198,3 +198,16 @@ def difference_collection(cols: dict[str, np.ndarray], members: dict[str, Any]) 
     rng = value_range(cols["diff"], True)
     props = {k: _json_col(cols[k], 4) for k in ("a", "b", "diff", "cells_a", "cells_b")}
     return features(_rings(cols["lon"], cols["lat"]), props, {**members, "range": list(rng) if rng else None})
+
+
+def surface_collection(cols: dict[str, np.ndarray], members: dict[str, Any], diverging: bool) -> str:
+    """A surface's grid squares (or the zones'), with ``value`` and ``stderr``."""
+    v = cols["value"]
+    rng = value_range(v, diverging)
+    if members.get("kind") == "zones" and v.size:
+        rng = (1.0, float(np.nanmax(v)))
+    members = {**members, "count": int(v.size), "unplaced": 0, "range": list(rng) if rng else None}
+    if not v.size:
+        return features([], {}, members)
+    props = {"value": _json_col(v, 4), "stderr": _json_col(cols["stderr"], 4)}
+    return features(_rings(cols["lon"], cols["lat"]), props, members)

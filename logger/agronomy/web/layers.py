@@ -1,9 +1,11 @@
 """The map layers the page offers, and which of them a field's data has.
 
-A cell layer is a column of the cell table (the same layers as ``tlog map``).
-Layers that need the maps work (micro-relief, zones, interpolated surfaces)
-are listed too, marked unavailable with the reason, until the database or the
-maps module provides them; the page shows them greyed out.
+A layer is drawn from the cells (a column of the cell table, the layers of
+``tlog map``) or as a surface (the field's interpolated grid of
+:mod:`processing.maps`: soil resistance, depth, elevation, micro-relief,
+roughness, and the management zones), or both. The page greys out a layer the
+data has not got (no cell with a value; no surface for a layer that has none,
+or the field's recordings not at hand), with the reason.
 """
 
 from __future__ import annotations
@@ -26,8 +28,10 @@ class Layer:
     diverging: bool = False
     #: a fraction, shown as a percentage
     percent: bool = False
-    #: why the layer cannot be had from this tlog's data, when it cannot
+    #: why the layer cannot be drawn from the cells, when it cannot
     needs: str = ""
+    #: the page layer's surface (a key of fieldmaps.SURFACE_OF), if it has one
+    surface: bool = False
 
     @property
     def from_cells(self) -> bool:
@@ -60,23 +64,20 @@ _LABELS = {
     "roughness": "axle-height roughness (RMS)",
     "sinkage": "sinkage",
 }
-_MAPS_WORK = "needs the maps work (issue 14: surfaces, undulation and zones), not in this tlog yet"
+_SURFACE_ONLY = "a surface only: show the surface"
+_SURFACES = {"soil-resistance", "depth", "altitude", "micro-relief", "roughness", "zones"}
 
 #: every layer in the page's order
 LAYERS: dict[str, Layer] = {
-    name: Layer(
-        name,
-        col,
-        _LABELS.get(name, label),
-        _UNITS.get(name, ""),
-        diverging=name == "depth-error",
-        percent=name == "slip",
-    )
+    name: Layer(name, col, _LABELS.get(name, label), _UNITS.get(name, ""), diverging=name == "depth-error",
+                percent=name == "slip", surface=name in _SURFACES)
     for name, (col, label) in MAP_LAYERS.items()
-}
-LAYERS["micro-relief"] = Layer("micro-relief", None, "micro-relief (elevation, field slope removed)", "m",
-                               diverging=True, needs=_MAPS_WORK)  # fmt: skip
-LAYERS["zones"] = Layer("zones", None, "management zones", "", needs=_MAPS_WORK)
+}  # fmt: skip
+LAYERS["micro-relief"] = Layer("micro-relief", None, "micro-relief (elevation, field slope removed)", "mm",
+                               diverging=True, needs=_SURFACE_ONLY, surface=True)  # fmt: skip
+LAYERS["zones"] = Layer("zones", None, "management zones", "", needs=_SURFACE_ONLY, surface=True)
 
 #: layers drawn from cell columns
 CELL_LAYERS = {k: v for k, v in LAYERS.items() if v.from_cells}
+#: layers drawn as surfaces
+SURFACE_LAYERS = {k: v for k, v in LAYERS.items() if v.surface}

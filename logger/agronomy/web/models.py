@@ -37,6 +37,9 @@ class LayerInfo(BaseModel):
     available: bool
     reason: str
     cells: int
+    surface: bool
+    surface_available: bool
+    surface_reason: str
 
 
 class ExportInfo(BaseModel):
@@ -45,6 +48,7 @@ class ExportInfo(BaseModel):
     media_type: str
     available: bool
     note: str
+    scope: Literal["field", "selection"]
 
 
 class FieldInfo(BaseModel):

@@ -194,12 +194,48 @@
     return box;
   }
 
+  // categorical colours for zones (colour-blind safe)
+  const ZONE = ["#1b9e77", "#d95f02", "#7570b3", "#e7298a", "#66a61e", "#e6ab02", "#a6761d", "#666666"];
+
+  function okIn(l, mode) { return mode === "surface" ? l.surface_available : l.available; }
+  function whyNot(l, mode) { return mode === "surface" ? l.surface_reason : l.reason; }
+
+  function drawSurface(m, fc, layer, group) {
+    const [lo, hi] = fc.range || [0, 1];
+    const zones = fc.kind === "zones";
+    const gj = L.geoJSON(fc, {
+      style: f => ({ stroke: false, fillOpacity: 0.85,
+        fillColor: zones ? ZONE[(f.properties.value - 1) % ZONE.length] : colour(f.properties.value, lo, hi, layer.diverging) }),
+      onEachFeature: (f, l) => {
+        const p = f.properties;
+        const u = fc.unit ? " " + fc.unit : "";
+        l.bindTooltip(zones ? `<b>zone ${p.value}</b>` : `<b>${num(p.value, 2)}${u}</b><br>standard error ${num(p.stderr, 2)}${u}`,
+          { sticky: true, className: "cell-tip" });
+      },
+    });
+    gj.addTo(group);
+    return gj;
+  }
+
+  function zoneLegend(m, fc) {
+    const d = m._legend._div;
+    d.innerHTML = "";
+    d.append(h("div", { text: "management zones" }));
+    for (const z of fc.zones || []) {
+      const means = Object.entries(z.mean).map(([k, v]) => `${k.replace(/_/g, " ")} ${num(v, 1)}`).join(", ");
+      d.append(h("div", { class: "row", style: "gap:.4rem;min-height:0" },
+        h("span", { class: "nodata", style: `background:${ZONE[(z.zone - 1) % ZONE.length]}` }),
+        `zone ${z.zone}: ${num(z.area_ha, 2)} ha · ${means}`));
+    }
+  }
+
   async function viewField(id, q) {
     const d = await api(`/fields/${id}`);
     const f = d.field;
     const layers = d.layers;
-    const firstOk = (layers.find(l => l.available) || {}).name;
-    const state = { layer: q.get("layer") || firstOk, season: q.get("season") || "", outlines: q.get("outlines") !== "0" };
+    const mode0 = q.get("show") === "surface" ? "surface" : "cells";
+    const firstOk = (layers.find(l => okIn(l, mode0)) || {}).name;
+    const state = { layer: q.get("layer") || firstOk, season: q.get("season") || "", outlines: q.get("outlines") !== "0", mode: mode0 };
     view.append(h("h1", {}, f.label, h("span", { class: "muted", text: ` · ${f.passes} passes · ${num(f.area_ha, 2)} ha` })));
     const page = h("div", { class: "field-page" });
     const panel = h("div", { class: "panel" });
@@ -207,20 +243,46 @@
     page.append(panel, mapEl);
     view.append(page);
 
-    const layerBox = h("div", { class: "card" }, h("h2", { text: "Layer" }));
+    const layerBox = h("div", { class: "card" });
     const list = h("div", { class: "layers", role: "radiogroup", dataset: { testid: "layers" } });
+    const inputs = {};
     for (const l of layers) {
-      const input = h("input", { type: "radio", name: "layer", value: l.name, disabled: !l.available, checked: l.name === state.layer });
+      const input = h("input", { type: "radio", name: "layer", value: l.name, checked: l.name === state.layer });
       input.addEventListener("change", () => { state.layer = l.name; go().catch(showError); });
-      list.append(h("label", { class: l.available ? "" : "off", title: l.available ? `${l.cells} cells` : l.reason,
-        dataset: { testid: "layer-" + l.name, available: l.available ? "1" : "0" } }, input, l.label));
+      inputs[l.name] = input;
+      list.append(h("label", { dataset: { testid: "layer-" + l.name } }, input, l.label));
     }
-    layerBox.append(list);
-    const display = h("div", { class: "row" },
-      h("label", {}, h("input", { type: "radio", name: "display", checked: true }), " cells"),
-      h("label", { class: "muted", title: "interpolated surfaces come with the maps work (issue 14)" },
-        h("input", { type: "radio", name: "display", disabled: true }), " surface"));
-    layerBox.append(h("h2", { text: "Show" }), display);
+    function markLayers() {
+      for (const l of layers) {
+        const ok = okIn(l, state.mode);
+        const lab = inputs[l.name].parentElement;
+        inputs[l.name].disabled = !ok;
+        lab.className = ok ? "" : "off";
+        lab.title = ok ? (state.mode === "surface" ? "interpolated surface" : `${l.cells} cells`) : whyNot(l, state.mode);
+        lab.dataset.available = ok ? "1" : "0";
+      }
+    }
+    const anySurface = layers.some(l => l.surface_available);
+    const surfaceWhy = (layers.find(l => l.surface) || {}).surface_reason || "";
+    const modeInput = (value, label, ok, why) => {
+      const input = h("input", { type: "radio", name: "display", value, checked: state.mode === value, disabled: !ok,
+        dataset: { testid: "show-" + value } });
+      input.addEventListener("change", () => {
+        state.mode = value;
+        const cur = layers.find(l => l.name === state.layer);
+        if (!cur || !okIn(cur, state.mode)) state.layer = (layers.find(l => okIn(l, state.mode)) || {}).name;
+        if (state.layer) inputs[state.layer].checked = true;
+        markLayers();
+        go().catch(showError);
+      });
+      return h("label", { class: ok ? "" : "muted", title: ok ? "" : why }, input, " " + label);
+    };
+    layerBox.append(h("h2", { text: "Show" }), h("div", { class: "row", dataset: { testid: "show" } },
+      modeInput("cells", "the cells", true, ""),
+      modeInput("surface", "a surface", anySurface, surfaceWhy)));
+    if (!anySurface && surfaceWhy) layerBox.append(h("p", { class: "note", text: "surfaces: " + surfaceWhy }));
+    layerBox.append(h("h2", { text: "Layer" }), list);
+    markLayers();
     const outl = h("input", { type: "checkbox", checked: state.outlines, dataset: { testid: "outlines" } });
     outl.addEventListener("change", () => { state.outlines = outl.checked; go().catch(showError); });
     layerBox.append(h("label", { class: "row" }, outl, "pass outlines"));
@@ -249,23 +311,35 @@
     const outlineGroup = L.layerGroup().addTo(m);
     let fitted = false;
     if (f.bounds) { m.fitBounds(f.bounds, { padding: [20, 20] }); }
+    let seq = 0; // the newest request wins when layers are switched quickly
 
     async function go() {
+      const mine = ++seq;
       const season = state.season;
       const since = season ? `${season}-01-01` : null, until = season ? `${+season + 1}-01-01` : null;
-      const qp = new URLSearchParams({ layer: state.layer || "", season: season, outlines: state.outlines ? "1" : "0" });
+      const qp = new URLSearchParams({ layer: state.layer || "", show: state.mode, season: season, outlines: state.outlines ? "1" : "0" });
       history.replaceState(null, "", `#/field/${id}?${qp}`);
-      dl.replaceChildren(h("h2", { text: "Download" }), exportButtons(d.exports, { field_id: id, since, until }));
+      const fieldEx = d.exports.filter(e => e.scope === "field"), selEx = d.exports.filter(e => e.scope !== "field");
+      dl.replaceChildren(h("h2", { text: "Download" }),
+        h("p", { class: "note", text: "the field's maps (from its recordings)" }), exportButtons(fieldEx, { field_id: id }, "downloads-field"),
+        h("p", { class: "note", text: "its passes" + (season ? ` in ${season}` : "") + " (from the database)" }),
+        exportButtons(selEx, { field_id: id, since, until }));
       const layer = layers.find(l => l.name === state.layer);
-      cellsGroup.clearLayers(); outlineGroup.clearLayers();
-      if (!layer || !layer.available) { status.textContent = "no layer with values for this field"; return; }
-      status.textContent = "loading " + layer.label + "…";
+      if (!layer || !okIn(layer, state.mode)) {
+        cellsGroup.clearLayers(); outlineGroup.clearLayers();
+        status.textContent = state.mode === "surface" ? "no surface for this field" : "no layer with values for this field";
+        return;
+      }
+      const surface = state.mode === "surface";
+      status.textContent = surface ? `making the field's maps from its recordings (the first time takes a while)…` : "loading " + layer.label + "…";
       mapEl.dataset.layer = "";
       const [fc, ol] = await Promise.all([
-        api(`/fields/${id}/layers/${layer.name}`, { since, until }),
+        surface ? api(`/fields/${id}/surfaces/${layer.name}`) : api(`/fields/${id}/layers/${layer.name}`, { since, until }),
         state.outlines ? api(`/fields/${id}/outlines`, { since, until }) : Promise.resolve(null),
       ]);
-      const gj = drawCells(m, fc, layer, cellsGroup);
+      if (mine !== seq) return;
+      cellsGroup.clearLayers(); outlineGroup.clearLayers();
+      const gj = surface ? drawSurface(m, fc, layer, cellsGroup) : drawCells(m, fc, layer, cellsGroup);
       if (ol) {
         L.geoJSON(ol, {
           style: { color: "#1d2327", weight: 1.5, opacity: 0.8, dashArray: "4 3" },
@@ -276,10 +350,14 @@
           },
         }).addTo(outlineGroup);
       }
-      m._legend.set(layer, fc.range, fc.unplaced ? `${fc.unplaced} cells without a position` : "");
+      if (surface && fc.kind === "zones") zoneLegend(m, fc);
+      else if (surface) m._legend.set(Object.assign({}, layer, { unit: fc.unit, percent: false }), fc.range, `${fc.grid_m} m grid`);
+      else m._legend.set(layer, fc.range, fc.unplaced ? `${fc.unplaced} cells without a position` : "");
       if (!fitted && fc.features.length) { m.fitBounds(gj.getBounds(), { padding: [20, 20] }); fitted = true; }
-      status.textContent = `${fc.count} cells · ${layer.label}` + (fc.unplaced ? ` · ${fc.unplaced} without a position, not drawn` : "");
+      status.textContent = surface ? `${fc.count} grid squares of ${fc.grid_m} m · ${fc.method}`
+        : `${fc.count} cells · ${layer.label}` + (fc.unplaced ? ` · ${fc.unplaced} without a position, not drawn` : "");
       mapEl.dataset.layer = layer.name;
+      mapEl.dataset.show = state.mode;
       mapEl.dataset.cells = fc.features.length;
     }
     await go();
@@ -474,7 +552,7 @@
     } }, picked.has(s.id) ? "Picked for comparison ✓" : "Pick for comparison");
     const exports = await api("/exports");
     side.append(h("div", { class: "card" }, h("div", { class: "row" }, pickBtn,
-      h("a", { class: "btn ghost", href: "#/compare" }, "Compare…")), h("h2", { text: "Download this pass" }), exportButtons(exports, { pass_id: s.id })), sum);
+      h("a", { class: "btn ghost", href: "#/compare" }, "Compare…")), h("h2", { text: "Download this pass" }), exportButtons(exports.filter(e => e.scope !== "field"), { pass_id: s.id })), sum);
 
     const m = newMap(mapEl);
     const fc = await api(`/passes/${id}/cells`, { layer: "depth" });

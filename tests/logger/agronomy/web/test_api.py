@@ -33,10 +33,16 @@ def test_fields_count_their_passes_and_list_the_passes_without_a_field(client: A
     assert d["seasons"] == [2025, 2026]
     layers = {x["name"]: x for x in d["layers"]}
     assert layers["soil-resistance"]["available"] and layers["soil-resistance"]["cells"] == 8 * 20
-    # no cell has a roughness: greyed out, saying why; zones and micro-relief need the maps work
+    # no cell has a roughness: greyed out, saying why; zones and micro-relief are surfaces only
     assert not layers["roughness"]["available"] and "no cell" in layers["roughness"]["reason"]
     for name in ("zones", "micro-relief"):
-        assert not layers[name]["available"] and "maps" in layers[name]["reason"]
+        assert not layers[name]["available"] and "surface only" in layers[name]["reason"]
+        assert layers[name]["surface"] and layers[name]["surface_available"]  # its recordings are at hand
+    assert not layers["draught"]["surface"] and not layers["draught"]["surface_available"]
+    # the field whose recording is absent: no surface, saying which file and where it was looked for
+    home = client.get(f"{API}/fields/{f['home']['id']}").json()
+    why = {x["name"]: x for x in home["layers"]}["zones"]["surface_reason"]
+    assert "tlog_shome.mcap not found" in why and str(season.folder) in why
 
 
 def _ids(r: Any) -> list[int]:
@@ -174,7 +180,12 @@ def test_cells_without_a_position_are_counted_not_drawn(client: Any, season: Sim
 
 def test_unavailable_layers_and_unknown_things_are_404_with_a_message(client: Any) -> None:
     r = client.get(f"{API}/fields/1/layers/zones")
-    assert r.status_code == 404 and "maps work" in r.json()["detail"]
+    assert r.status_code == 404 and "surface only" in r.json()["detail"]
+    # the synthetic recordings have no GNSS: the maps say they cannot be made, and why
+    r = client.get(f"{API}/fields/1/surfaces/soil-resistance")
+    assert r.status_code == 404 and "cannot be made from its recordings" in r.json()["detail"]
+    r = client.get(f"{API}/fields/1/surfaces/draught")
+    assert r.status_code == 422
     r = client.get(f"{API}/fields/999/layers/depth")
     assert r.status_code == 404 and "no field 999" in r.json()["detail"]
     r = client.get(f"{API}/passes/424242")
@@ -227,9 +238,9 @@ def test_exports_download_and_read_back_with_gdal(client: Any, season: SimpleNam
 
     north = _fields(client)["north-7"]["id"]
     kinds = {e["kind"]: e for e in client.get(f"{API}/exports").json()}
-    assert kinds["gpkg"]["available"] and kinds["geojson"]["available"]
-    assert not kinds["isoxml"]["available"] and "maps work" in kinds["isoxml"]["note"]
-    r = client.get(f"{API}/exports/gpkg", params={"field_id": north})
+    assert all(e["available"] for e in kinds.values())
+    assert {k for k, e in kinds.items() if e["scope"] == "field"} == {"gpkg", "geotiff", "isoxml", "variograms"}
+    r = client.get(f"{API}/exports/cells-gpkg", params={"field_id": north})
     assert r.status_code == 200 and "attachment" in r.headers["content-disposition"]
     p = tmp_path / "x.gpkg"
     p.write_bytes(r.content)
@@ -253,9 +264,14 @@ def test_exports_download_and_read_back_with_gdal(client: Any, season: SimpleNam
     assert pyogrio.read_info(tmp_path / "x.geojson")["features"] == 20
     csv_text = client.get(f"{API}/exports/passes-csv", params={"field_id": north}).text
     assert len(csv_text.strip().splitlines()) == 1 + 8
+    # a field's maps: the whole field only, and here they cannot be made (no GNSS in the synthetic files)
     r = client.get(f"{API}/exports/isoxml", params={"field_id": north})
-    assert r.status_code == 404 and "maps work" in r.json()["detail"]
-    r = client.get(f"{API}/exports/gpkg")
+    assert r.status_code == 404 and "cannot be made from its recordings" in r.json()["detail"]
+    r = client.get(f"{API}/exports/gpkg", params={"pass_id": 1})
+    assert r.status_code == 400 and "whole field" in r.json()["detail"]
+    r = client.get(f"{API}/exports/geotiff", params={"field_id": north, "since": "2026-01-01"})
+    assert r.status_code == 400 and "field_id only" in r.json()["detail"]
+    r = client.get(f"{API}/exports/cells-gpkg")
     assert r.status_code == 400 and "field_id" in r.json()["detail"]
 
 

@@ -219,9 +219,9 @@ def test_the_walk_field_layers_pass_compare_download_on_desktop_and_tablet(
         assert "kN" in page.inner_text("[data-testid=legend]")
         assert page.is_visible("[data-testid=north-arrow]")
         assert page.inner_text(".leaflet-control-scale-line").strip().endswith("m")
-        # layers the database has not got are greyed out, saying why
+        # layers the cells have not got are greyed out, saying why (the zones are a surface only)
         zones = page.locator("[data-testid=layer-zones]")
-        assert zones.get_attribute("data-available") == "0" and "maps work" in (zones.get_attribute("title") or "")
+        assert zones.get_attribute("data-available") == "0" and "surface" in (zones.get_attribute("title") or "")
         assert page.locator("[data-testid=layer-zones] input").is_disabled()
         # switch layers
         for layer, unit in (("depth", "mm"), ("slip", "%"), ("draught", "kN")):
@@ -237,15 +237,39 @@ def test_the_walk_field_layers_pass_compare_download_on_desktop_and_tablet(
         assert "kN" in tip.inner_text() and "samples" in tip.inner_text()
         _save_screenshot(page, tmp_path, "field", publish=True)
 
-        # download the field's GeoPackage and read it back with GDAL
+        # the surfaces: micro-relief and the zones, made by the server from the field's recordings
+        page.click("[data-testid=show-surface]")
+        page.click("[data-testid=layer-micro-relief]")
+        page.wait_for_selector("[data-testid=map][data-show=surface][data-layer='micro-relief']", timeout=60_000)
+        assert int(page.get_attribute("[data-testid=map]", "data-cells") or 0) > 20
+        assert "mm" in page.inner_text("[data-testid=legend]")
+        assert "kriging" in page.inner_text("[data-testid=map-status]").lower() or "IDW" in page.inner_text(
+            "[data-testid=map-status]"
+        )
+        page.click("[data-testid=layer-zones]")
+        page.wait_for_selector("[data-testid=map][data-show=surface][data-layer='zones']")
+        assert "zone 1" in page.inner_text("[data-testid=legend]")
+        assert page.locator("[data-testid=layer-draught] input").is_disabled()  # cells only
+        _save_screenshot(page, tmp_path, "zones")
+        page.click("[data-testid=show-cells]")
+        page.wait_for_selector("[data-testid=map][data-show=cells]")
+
+        # download the field's maps as a GeoPackage and read it back with GDAL
         with page.expect_download() as dl:
-            page.click("[data-testid=download-gpkg]")
+            page.click("[data-testid=downloads-field] [data-testid=download-gpkg]")
         gpkg = tmp_path / "field.gpkg"
         dl.value.save_as(gpkg)
         layers = dict(pyogrio.list_layers(gpkg).tolist())
-        assert layers == {"cells": "Polygon", "passes": "LineString"}
-        assert pyogrio.read_info(gpkg, layer="cells")["features"] >= n_cells
-        assert pyogrio.read_info(gpkg, layer="passes")["features"] == 4
+        assert {"cells", "surface_points", "zones"} <= set(layers)
+        assert pyogrio.read_info(gpkg, layer="surface_points")["features"] > 20
+        # and the passes' cells from the database
+        with page.expect_download() as dl:
+            page.click("[data-testid=download-cells-gpkg]")
+        dl.value.save_as(tmp_path / "cells.gpkg")
+        cells_layers = dict(pyogrio.list_layers(tmp_path / "cells.gpkg").tolist())
+        assert cells_layers == {"cells": "Polygon", "passes": "LineString"}
+        assert pyogrio.read_info(tmp_path / "cells.gpkg", layer="cells")["features"] >= n_cells
+        assert pyogrio.read_info(tmp_path / "cells.gpkg", layer="passes")["features"] == 4
 
         # open a pass from the field's table: charts and summary
         rows = page.locator("[data-testid=pass-row]")
