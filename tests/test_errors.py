@@ -10,6 +10,7 @@ from logger.offline.verify import VerifyError
 from logger.runtime.sources import SourceError
 from processing.config import ConfigError
 from processing.errors import TlogError
+from processing.maps import MapInputError
 from processing.nmea import NmeaError
 from schemas import DecodeError
 from storage.mcap_scan import NotMcapError
@@ -28,6 +29,7 @@ from storage.summary_db import DatabaseError
         (VerifyError, ValueError),
         (DiskSpaceLow, RuntimeError),
         (NmeaError, ValueError),
+        (MapInputError, ValueError),
     ],
 )
 def test_every_tlog_error_derives_from_tlog_error(cls: type[Exception], builtin: type[Exception]) -> None:

@@ -12,6 +12,8 @@ from typer.core import TyperGroup
 from logger.cli import (
     can,
     config,
+    export,
+    fleet,
     gnss,
     info,
     maps,
@@ -20,6 +22,7 @@ from logger.cli import (
     record,
     reindex,
     replay,
+    serve,
     sim,
     sources,
     verify,
@@ -70,7 +73,7 @@ def main(
 
 
 # top-level commands: their modules' apps merged in (no group name)
-for _m in (record, info, replay, verify, view, reindex, maps, sources):
+for _m in (record, info, replay, verify, view, reindex, maps, export, serve, sources, fleet):
     app.add_typer(_m.app)
 # command groups
 app.add_typer(config.app, name="config")
@@ -78,6 +81,7 @@ app.add_typer(node.app, name="node")
 app.add_typer(sim.app, name="sim")
 app.add_typer(passes.app, name="passes")
 app.add_typer(gnss.app, name="gnss")
+app.add_typer(fleet.fleet_app, name="fleet")
 app.add_typer(can.app, name="can")
 
 

@@ -93,6 +93,8 @@ class TractorConfig:
     wheel_power_share: float = num(0.3, 1.0, "")
     front_drive_share: float = num(0.0, 1.0, "")
     lift_rod_lean_deg: float = num(0, 20, "deg")
+    #: the GNSS antenna's height above the ground (for the relative elevation)
+    antenna_height_m: float = num(0.5, 6.0, "m", default=3.1)
     #: weight transfer by the moments of every link force about the rear contact, or the study's Eq 3.12
     weight_transfer: WeightTransfer = "free-body"
     #: a loaded tyre's rolling radius changes by this fraction of its extra deflection (radial: about 1/3)
@@ -150,6 +152,9 @@ class ImplementConfig:
     ball_b_mm: float = num(-10000, 10000, "mm")
     depth_wheel_lever_mm: float = num(-3000, 3000, "mm")
     mast_height_mm: float = num(200, 1500, "mm")
+    #: the antenna-to-tine lever arm: the tine this far behind and to the right of the GNSS antenna
+    tine_behind_antenna_m: float = num(-20, 20, "m", default=2.77)
+    tine_right_of_antenna_m: float = num(-10, 10, "m", default=0.0)
     #: the tine counts the frame takes (more tines change the spacing, not the width); empty: 1 to max_tines
     tine_options: tuple[float, ...] = ()
     #: the implement's maximum working speed (advice never goes beyond it)
