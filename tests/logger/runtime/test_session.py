@@ -16,6 +16,8 @@ import schemas
 from logger.runtime import bus
 from logger.runtime.nodes import ControllerNode, put_request
 from logger.runtime.session import LiveSim
+from processing.closedloop import run
+from processing.compare import RunStats
 from processing.kinematics import alpha_for_depth_deg
 from processing.simulator import FieldSpec, HitchSpec, SimSpec
 from schemas import pb
@@ -66,8 +68,21 @@ def test_closed_loop_across_processes(preset, endpoint: str, controller_process)
     assert live.valve is not None and live.valve.last is not None and live.valve.last.active
     # about one command per 10 ms of the run reached the valve from the other process
     assert s.valve_received >= 2400
-    # and the loop it closed kept the depth in the band once in work
-    assert s.figures["in_band_share"] > 0.85, s.figures
+    # and the loop it closed is the loop the controller closes in-process over the same simulated time:
+    # the true depth's figures agree (the simulated field is rough, so they are compared, not bounded)
+    ref = _offline_figures(preset, _spec(preset), s.figures["sim_s"])
+    assert abs(s.figures["depth_mean_mm"] - ref["depth_mean_mm"]) < 3.0, (s.figures, ref)
+    assert abs(s.figures["depth_std_mm"] - ref["depth_std_mm"]) < 3.0, (s.figures, ref)
+    assert abs(s.figures["in_band_share"] - ref["in_band_share"]) < 0.05, (s.figures, ref)
+    assert abs(s.figures["depth_mean_mm"] - 400.0) < 20.0
+
+
+def _offline_figures(preset, spec, sim_s: float) -> dict:  # type: ignore[no-untyped-def]
+    """The same field closed in-process through the controller core for ``sim_s`` (the reference)."""
+    st = RunStats("sim", preset.control.set_depth_mm, width_m=preset.implement.width_m)
+    for step in run(preset, spec, True, until=lambda tr: tr.t_ns[-1] >= sim_s * 1e9, derived=False):
+        st.add(step.truth)
+    return st.as_dict()
 
 
 def test_malformed_payload_is_counted_reported_and_changes_nothing(preset, endpoint: str) -> None:  # type: ignore[no-untyped-def]
