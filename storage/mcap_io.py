@@ -14,6 +14,12 @@ precompiled ``struct`` call into the open chunk and writes every other record
 ``mcap`` package's own record classes, so the file is the format the ``mcap``
 reader checks. The tests read every file back with that reader.
 
+A file's chunk indexes (one per chunk written, all needed for its summary
+section) are serialized as they are made into an unlinked temporary file
+beside the recording and copied into the summary when the file is finished,
+so a day in one file does not grow the recorder's memory (about 1 KiB a chunk
+as objects, two chunks a second).
+
 What is in memory, and for how long: messages go into the open chunk; the
 chunk is compressed (zstd) and written with its message indexes when it
 reaches ``chunk_size`` bytes or when its oldest message is
@@ -29,6 +35,7 @@ from __future__ import annotations
 
 import os
 import struct
+import tempfile
 import zlib
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
@@ -143,7 +150,11 @@ class McapWriter:
         # topic -> (channel id, the open chunk's (log time, offset) pairs, flattened)
         self._cids: dict[str, tuple[int, list[int]]] = {}
         self._channel_records: list[Channel] = []
-        self._chunk_indexes: list[ChunkIndex] = []
+        # the chunk indexes, serialized, in an unlinked file of their own (nothing left behind on a kill)
+        self._chunk_index_file: IO[bytes] = tempfile.TemporaryFile(  # noqa: SIM115 - closed in close()
+            dir=os.path.dirname(os.path.abspath(self.path))
+        )
+        self._chunk_index_count = 0
         self._attachment_indexes: list[AttachmentIndex] = []
         self._metadata_indexes: list[MetadataIndex] = []
         # the open chunk's record bytes
@@ -325,19 +336,20 @@ class McapWriter:
             offsets[cid] = f.offset
             k = len(flat)  # (log time, offset) pairs, flattened
             f.write(struct.pack(f"<BQHI{k}Q", Opcode.MESSAGE_INDEX, 6 + 8 * k, cid, 8 * k, *flat))
-        self._chunk_indexes.append(
-            ChunkIndex(
-                message_start_time=start,
-                message_end_time=end,
-                chunk_start_offset=chunk_start,
-                chunk_length=chunk_length,
-                message_index_offsets=offsets,
-                message_index_length=f.offset - index_start,
-                compression=self.compression,
-                compressed_size=len(packed),
-                uncompressed_size=len(body),
-            )
-        )
+        rb = RecordBuilder()
+        ChunkIndex(
+            message_start_time=start,
+            message_end_time=end,
+            chunk_start_offset=chunk_start,
+            chunk_length=chunk_length,
+            message_index_offsets=offsets,
+            message_index_length=f.offset - index_start,
+            compression=self.compression,
+            compressed_size=len(packed),
+            uncompressed_size=len(body),
+        ).write(rb)
+        self._chunk_index_file.write(rb.end())  # type: ignore[no-untyped-call]
+        self._chunk_index_count += 1
         if self.after_chunk is not None:
             self.after_chunk(f.offset)
 
@@ -383,9 +395,12 @@ class McapWriter:
                 os.fsync(self._fh.fileno())
         finally:
             self._fh.close()
+            self._chunk_index_file.close()
 
     def _write_summary(self) -> None:
-        """Data end, summary, footer."""
+        """Data end, summary, footer. The summary goes out in pieces, its CRC
+        taken as it goes: the chunk indexes are copied from their file, never
+        all in memory."""
         f = self._file
 
         def put(rec: Any) -> None:
@@ -395,15 +410,23 @@ class McapWriter:
 
         put(DataEnd(data_section_crc=0))
         summary_start = f.offset
-        rb = RecordBuilder()
         groups: list[SummaryOffset] = []
+        crc = 0
+
+        def out(data: bytes) -> None:
+            nonlocal crc
+            crc = zlib.crc32(data, crc)
+            f.write(data)
 
         def group(opcode: int, records: list[Any]) -> None:
-            start = rb.count
+            if not records:
+                return
+            rb = RecordBuilder()
             for r in records:
                 r.write(rb)
-            if records:
-                groups.append(SummaryOffset(opcode, summary_start + start, rb.count - start))
+            start = f.offset
+            out(rb.end())  # type: ignore[no-untyped-call]
+            groups.append(SummaryOffset(opcode, start, f.offset - start))
 
         group(Opcode.SCHEMA, list(self._schemas.values()))
         group(Opcode.CHANNEL, self._channel_records)
@@ -414,7 +437,7 @@ class McapWriter:
                     attachment_count=len(self._attachment_indexes),
                     channel_count=len(self._channels),
                     channel_message_counts={c.cid: c.count for c in self._channels.values()},
-                    chunk_count=len(self._chunk_indexes),
+                    chunk_count=self._chunk_index_count,
                     message_count=self.messages,
                     message_end_time=self.end_ns,
                     message_start_time=self.start_ns or 0,
@@ -423,16 +446,22 @@ class McapWriter:
                 )
             ],
         )
-        group(Opcode.CHUNK_INDEX, self._chunk_indexes)
+        if self._chunk_index_count:
+            cif = self._chunk_index_file
+            cif.flush()
+            cif.seek(0)
+            start = f.offset
+            while piece := cif.read(1 << 20):
+                out(piece)
+            groups.append(SummaryOffset(Opcode.CHUNK_INDEX, start, f.offset - start))
         group(Opcode.ATTACHMENT_INDEX, self._attachment_indexes)
         group(Opcode.METADATA_INDEX, self._metadata_indexes)
-        offsets_start = summary_start + rb.count
+        offsets_start = f.offset
+        rb = RecordBuilder()
         for g in groups:
             g.write(rb)
-        summary = rb.end()  # type: ignore[no-untyped-call]
-        crc = zlib.crc32(summary)
+        out(rb.end())  # type: ignore[no-untyped-call]
         crc = zlib.crc32(struct.pack("<BQQQ", Opcode.FOOTER, 8 + 8 + 4, summary_start, offsets_start), crc)
-        f.write(summary)
         put(Footer(summary_start=summary_start, summary_offset_start=offsets_start, summary_crc=crc))
         f.write(MAGIC)
 

@@ -39,10 +39,26 @@ _EV_FAULT = pb.FAULT_RAISED
 _DERIVED_ATTRS = DERIVED_FIELDS
 
 
-def params_for(config: Config | None, cell_m: float = 5.0, reference_depth_mm: float = 400.0) -> PassParams:
+def params_for(
+    config: Config | None,
+    cell_m: float = 5.0,
+    reference_depth_mm: float = 400.0,
+    pass_break_s: float = PassParams.gap_standstill_s,
+) -> PassParams:
     """Pass parameters for a recording's configuration (its implement's width)."""
     width = config.implement.width_m if config is not None else PassParams().width_m
-    return PassParams(width_m=width, cell_m=cell_m, reference_depth_mm=reference_depth_mm)
+    return PassParams(
+        width_m=width, cell_m=cell_m, reference_depth_mm=reference_depth_mm, gap_standstill_s=pass_break_s
+    )
+
+
+def pass_break_of(meta: dict[str, str]) -> float:
+    """The standing time that ended a recording's passes (its ``pass_break_s`` metadata; the default without)."""
+    try:
+        v = float(meta.get("pass_break_s", ""))
+    except ValueError:
+        return PassParams.gap_standstill_s
+    return v if v > 0 else PassParams.gap_standstill_s
 
 
 class PassFeed:
@@ -209,7 +225,21 @@ class PassLog:
         return self.feed.wants(key)
 
     def file_opened(self, path: str, index: int) -> None:
+        self._prune_spans()
         self._spans.append(FileSpan(recording_info(path, {**self.metadata, "file_index": str(index)}, index)))
+
+    def _prune_spans(self) -> None:
+        """Forget the files no pass can start in any more (before the oldest derived row the tracker keeps):
+        a day of split files does not grow the list."""
+        b = self.feed.tracker.b
+        if not len(b):
+            return
+        oldest = int(b.t[0])
+        keep = 0
+        for i, s in enumerate(self._spans):
+            if s.first_log_ns is not None and s.first_log_ns <= oldest:
+                keep = i  # the file holding the oldest row: start_file never picks one before it
+        del self._spans[:keep]
 
     def file_closed(self, start_ns: int | None, end_ns: int | None) -> None:
         if not self._spans:
@@ -329,7 +359,7 @@ def open_summary_log(
     return PassLog(
         open_db(options.db),
         tractor,
-        params_for(config, options.cell_m),
+        params_for(config, options.cell_m, pass_break_s=options.pass_break_s),
         meta,
         {n: c.block_samples for n, c in config.chains.items()},
         background=background,

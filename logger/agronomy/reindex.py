@@ -14,7 +14,7 @@ from typing import Any
 
 from sqlalchemy import Engine
 
-from logger.agronomy.feed import FileSpan, PassFeed, params_for, recording_info, start_file
+from logger.agronomy.feed import FileSpan, PassFeed, params_for, pass_break_of, recording_info, start_file
 from processing.config import Config, config_from_plain
 from processing.passes import PassResult
 from storage import summary_db as db
@@ -238,4 +238,4 @@ def _feed_for(rep: ScanReport, meta: dict[str, str], cell_m: float, fr: FileRepo
         parts = [t.split("/") for t in topics if t.startswith("tlog/")]
         tractor = parts[0][1] if parts else ""
     blocks = {n: c.block_samples for n, c in config.chains.items()} if config is not None else {}
-    return PassFeed(tractor, params_for(config, cell_m), blocks)
+    return PassFeed(tractor, params_for(config, cell_m, pass_break_s=pass_break_of(meta)), blocks)

@@ -104,6 +104,12 @@ SummaryOption = Annotated[
     bool, typer.Option("--summary/--no-summary", help="Write each pass's summary and map cells to the database.")
 ]
 CellMOption = Annotated[float, typer.Option("--cell-m", help="Map cell length along a pass, m.", min=0.5)]
+PassBreakOption = Annotated[
+    float,
+    typer.Option(
+        "--pass-break", help="Seconds standing still with the implement raised that end a pass.", min=1.0
+    ),
+]
 
 
 def stop_on_signals(stop: threading.Event) -> Callable[[], None]:
@@ -130,6 +136,7 @@ def record_options(
     db: str | None = None,
     summary: bool = True,
     cell_m: float = 5.0,
+    pass_break_s: float = 30.0,
 ) -> Any:
     """The recording options of `tlog record` and `tlog node recorder` from their flags."""
     from logger.agronomy.feed import open_summary_log
@@ -148,5 +155,6 @@ def record_options(
         operator,
         db=(db or str(out / DEFAULT_DB_NAME)) if summary else None,
         cell_m=cell_m,
+        pass_break_s=pass_break_s,
         summary_log=open_summary_log,
     )

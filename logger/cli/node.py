@@ -15,6 +15,7 @@ from logger.cli.common import (
     EXIT_FAILED,
     CellMOption,
     ConfigOption,
+    PassBreakOption,
     RecordDbOption,
     SummaryOption,
     load_config,
@@ -80,6 +81,7 @@ def node_recorder(
     db: RecordDbOption = None,
     write_summary: SummaryOption = True,
     cell_m: CellMOption = 5.0,
+    pass_break: PassBreakOption = 30.0,
 ) -> None:
     """The recorder alone: records tlog/<tractor>/** from the bus until SIGTERM,
     Ctrl-C or --duration, with receipt times from the UTC wall clock."""
@@ -89,7 +91,8 @@ def node_recorder(
 
     cfg = load_config(config)
     opts = record_options(
-        out, split_size, split_duration, min_free, flush_interval, fsync, field, operator, db, write_summary, cell_m
+        out, split_size, split_duration, min_free, flush_interval, fsync, field, operator, db, write_summary, cell_m,
+        pass_break,
     )
     stop = threading.Event()
     restore = stop_on_signals(stop)

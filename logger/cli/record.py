@@ -20,6 +20,7 @@ from logger.cli.common import (
     EXIT_USAGE,
     CellMOption,
     ConfigOption,
+    PassBreakOption,
     RecordDbOption,
     SummaryOption,
     default_dial,
@@ -76,6 +77,7 @@ def record(
     db: RecordDbOption = None,
     write_summary: SummaryOption = True,
     cell_m: CellMOption = 5.0,
+    pass_break: PassBreakOption = 30.0,
 ) -> None:
     """Record every sample into MCAP with the operator display. The sources are
     --source, else those the configuration has [inputs.NAME] tables for; with no
@@ -103,7 +105,8 @@ def record(
         hitch=HitchSpec(mode=hitch, dial=default_dial(cfg, hitch, cfg.control.set_depth_mm)),  # type: ignore[arg-type]
     )
     opts = record_options(
-        out, split_size, split_duration, min_free, flush_interval, fsync, field, operator, db, write_summary, cell_m
+        out, split_size, split_duration, min_free, flush_interval, fsync, field, operator, db, write_summary, cell_m,
+        pass_break,
     )
     if names != ["sim"]:
         _record_hardware(

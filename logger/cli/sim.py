@@ -81,7 +81,7 @@ def sim_run(
             f"{100 * float(f['in_band_share']):.1f} % within +-20 mm, draught {f['draught_mean_kn']:.1f} kN, "
             f"{f['drawbar_energy_kwh_per_ha']:.1f} kWh/ha, {f['fuel_l_per_ha']:.1f} L/ha (simulator truth)"
         )
-    typer.echo(f"  faults raised: {len(summary.faults_raised)}")
+    typer.echo(f"  faults raised: {summary.faults}")
     for line in summary.faults_raised[:20]:
         typer.echo(f"    {line}")
     if summary.rejected:

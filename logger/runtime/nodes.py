@@ -8,7 +8,7 @@ import contextlib
 import logging
 import threading
 import time
-from collections import Counter
+from collections import Counter, deque
 from collections.abc import Callable
 from typing import Any
 
@@ -24,6 +24,8 @@ from schemas import pb
 from schemas.codec import block_to_msg, command_to_msg, derived_to_msg, event_to_msg, msg_to_block
 
 log = logging.getLogger("tlog")
+#: events a controller node keeps for its owner (the newest; every one is published and counted)
+EVENTS_KEPT = 256
 
 
 class ChainPublisher:
@@ -150,7 +152,10 @@ class ControllerNode:
         self.event_pub = bus.data_publisher(session, bus.event_key(tractor, "controller"))
         self.rejected = Counter[str]()
         self.seq = Counter[str]()
-        self.events: list[EventOut] = []
+        #: the newest events (``EVENTS_KEPT``), the fault_raised ones apart, and how many of each kind in all
+        self.events: deque[EventOut] = deque(maxlen=EVENTS_KEPT)
+        self.faults_raised: deque[EventOut] = deque(maxlen=EVENTS_KEPT)
+        self.event_counts = Counter[str]()
         self.last_derived: pb.DerivedState | None = None
         self._lock = threading.Lock()
         self._closed = False
@@ -238,6 +243,9 @@ class ControllerNode:
             self.event_pub.put(schemas.encode(event_to_msg(e, self.tractor, self.seq["event"])))
             self.seq["event"] += 1
             self.events.append(e)
+            self.event_counts[e.kind] += 1
+            if e.kind == "fault_raised":
+                self.faults_raised.append(e)
 
     def close(self) -> None:
         if self._closed:

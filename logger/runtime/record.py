@@ -58,6 +58,8 @@ class RecordOptions:
     #: the summary database (path or SQLAlchemy URL); None: no pass summaries
     db: str | None = None
     cell_m: float = 5.0
+    #: seconds standing still, implement raised, that end a pass (PassParams.gap_standstill_s)
+    pass_break_s: float = 30.0
     #: makes the pass log into ``db`` (the runtime does not import the agronomists' side: it is handed in)
     summary_log: SummaryLogFactory | None = None
 
@@ -105,6 +107,7 @@ def recording_metadata(
         "source": source,
         "work_mode": config.control.work_mode,
         "set_depth_mm": f"{config.control.set_depth_mm:g}",
+        "pass_break_s": f"{options.pass_break_s:g}",
         **(extra or {}),
     }
 

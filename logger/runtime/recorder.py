@@ -42,6 +42,9 @@ CLOCK_CHECK_S = 1.0  #: how often the recorder looks for a step of the system cl
 M = TypeVar("M", bound=Message)
 
 REJECTED = "_rejected"
+#: keys the recorder keeps counts (and a channel) for; a key beyond them is rejected, counted under ``_other_keys``
+MAX_KEYS = 1024
+OTHER_KEYS = "_other_keys"
 _REJECTED_TYPE = pb.Rejected.DESCRIPTOR.full_name
 
 
@@ -204,6 +207,13 @@ class Recorder:
     def _route(self, key: str) -> _Route:
         r = self.routes.get(key)
         if r is None:
+            if len(self.routes) >= MAX_KEYS and key != self._rk:
+                # a publisher inventing keys must not grow the recorder without bound
+                other = f"tlog/{self.tractor}/{OTHER_KEYS}"
+                r = self.routes.get(other)
+                if r is None:
+                    r = self.routes[other] = _Route(other, None, None, False)
+                return r
             cls, stamp = route_for(self.tractor, key)
             r = _Route(key, cls, stamp, cls in (pb.DerivedState, pb.ValveCommand))
             r.observed = self.observer is not None and cls is not None and self.observer.wants(key)
@@ -216,12 +226,13 @@ class Recorder:
         r.received += 1
         cls = r.cls
         if cls is None:
-            self._reject(r, payload, log_ns, f"no tlog schema for key {key!r}")
+            why = f"no tlog schema for key {key!r}" if r.topic == key else f"more than {MAX_KEYS} keys: {key!r}"
+            self._reject(r, payload, log_ns, why, key)
             return
         try:
             msg = cls.FromString(payload)
         except Exception as exc:
-            self._reject(r, payload, log_ns, f"not a valid {r.type_name}: {exc}")
+            self._reject(r, payload, log_ns, f"not a valid {r.type_name}: {exc}", key)
             return
         stamp = r.stamp
         if stamp is _header_stamp:  # inline: the chains are most of the traffic
@@ -263,11 +274,12 @@ class Recorder:
                 return cls.FromString(payload)
         return None
 
-    def _reject(self, r: _Route, payload: bytes, log_ns: int, why: str) -> None:
+    def _reject(self, r: _Route, payload: bytes, log_ns: int, why: str, key: str = "") -> None:
         r.rejected += 1
-        m = pb.Rejected(t_ns=log_ns, key=r.topic, payload=payload, error=why)
-        self.rejects.append(f"{r.topic}: {why}")
-        log.warning("rejected payload on %s: %s", r.topic, why)
+        key = key or r.topic
+        m = pb.Rejected(t_ns=log_ns, key=key, payload=payload, error=why)
+        self.rejects.append(f"{key}: {why}")
+        log.warning("rejected payload on %s: %s", key, why)
         rk = self._route(self._rk)
         self.sink.write(self._rk, _REJECTED_TYPE, schemas.encode(m), log_ns, log_ns, rk.written)
         rk.written += 1

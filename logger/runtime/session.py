@@ -59,10 +59,12 @@ class LiveSummary:
     commands: int
     valve_received: int
     derived: int
+    #: the newest faults raised (at most ``nodes.EVENTS_KEPT``; ``faults`` counts them all)
     faults_raised: list[str]
     rejected: dict[str, int]
     figures: dict[str, Any] = field(default_factory=dict)
     error: str = ""
+    faults: int = 0
 
 
 class LiveSession:
@@ -204,12 +206,9 @@ class LiveSim(LiveSession):
             commands=c.core.counts["commands"] if c else 0,
             valve_received=self.valve.received,
             derived=c.seq["derived"] if c else 0,
-            faults_raised=[
-                f"{e.t_ns / 1e9:.2f}s {e.channel}: {e.text}"
-                for e in (c.events if c else [])
-                if e.kind == "fault_raised"
-            ],
+            faults_raised=[f"{e.t_ns / 1e9:.2f}s {e.channel}: {e.text}" for e in (c.faults_raised if c else [])],
             rejected=dict(c.rejected) if c else {},
             figures=self.source.stats.as_dict(),
             error=repr(self.sensors.error) if self.sensors.error else "",
+            faults=c.event_counts["fault_raised"] if c else 0,
         )

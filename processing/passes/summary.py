@@ -43,6 +43,12 @@ class PassParams:
     release_fraction: float = 0.4
     min_engaged_s: float = 1.0
     merge_gap_m: float = 15.0
+    #: a gap also ends after this long without travel (the tractor standing at the headland: lunch)
+    gap_standstill_s: float = 30.0
+    #: ground speed below which the tractor is standing, m/s
+    standstill_m_s: float = 0.1
+    #: a pass still in work after this long is ended (``max_duration``) and the next one starts there
+    max_pass_s: float = 1800.0
     min_length_m: float = 20.0
     edge_rate_mm_s: float = 80.0
     edge_baseline_s: float = 0.1
@@ -110,7 +116,7 @@ class PassSummary:
     fault_names: str
     samples_missing: int
     samples: int
-    ended_by: str  #: "raised" (headland) or "recording_end"
+    ended_by: str  #: "raised" (headland or a stop), "max_duration" (split at PassParams.max_pass_s) or "recording_end"
     cell_m: float
 
 

@@ -23,8 +23,8 @@ depth wheel is fitted:
 from __future__ import annotations
 
 import math
+from collections import deque
 from collections.abc import Sequence
-from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -38,41 +38,155 @@ from processing.passes.summary import (
 )
 
 IDLE, CANDIDATE, IN_PASS, GAP = range(4)
-#: GNSS fixes and axle blocks kept while no pass is open (minutes of them: the next pass's start is within)
-_KEEP_IDLE = 20_000
+#: derived rows kept while no pass is open (about 80 s at 50 Hz: a pass's start is found within them)
+_KEEP_IDLE_ROWS = 4096
+#: GNSS fixes and axle samples kept while no pass is open and no derived state trims them
+_KEEP_IDLE_FIXES = 20_000
+_KEEP_IDLE_AXLE = 200_000
+#: GNSS fixes and axle samples are kept from this long before the oldest derived row kept (ns)
+_KEEP_BEFORE_NS = 10_000_000_000
+_MIN_CAP = 1024
 
 
-@dataclass
-class _Buffers:
-    t: list[int] = field(default_factory=list)
-    rows: list[tuple[float, ...]] = field(default_factory=list)
-    modes: list[str] = field(default_factory=list)
-    dt: list[float] = field(default_factory=list)
-    dist: list[float] = field(default_factory=list)
+class _Rows:
+    """The derived rows since the oldest one still needed, in numpy arrays
+    (about 150 bytes a row, against 570 as a tuple of floats): grown by
+    doubling, shrunk again when a trim leaves them mostly empty."""
+
+    def __init__(self, width: int) -> None:
+        self.width = width
+        self.n = 0
+        self.t = np.empty(_MIN_CAP, dtype=np.int64)
+        self.v = np.empty((_MIN_CAP, width), dtype=np.float64)
+        self.dt = np.empty(_MIN_CAP, dtype=np.float64)
+        self.dist = np.empty(_MIN_CAP, dtype=np.float64)
+        self.modes: list[str] = []
+
+    def __len__(self) -> int:
+        return self.n
+
+    def _resize(self, cap: int, start: int = 0) -> None:
+        n = self.n - start
+        t, v, dt, dist = self.t, self.v, self.dt, self.dist
+        self.t = np.empty(cap, dtype=np.int64)
+        self.v = np.empty((cap, self.width), dtype=np.float64)
+        self.dt = np.empty(cap, dtype=np.float64)
+        self.dist = np.empty(cap, dtype=np.float64)
+        end = self.n
+        self.t[:n], self.v[:n] = t[start:end], v[start:end]
+        self.dt[:n], self.dist[:n] = dt[start:end], dist[start:end]
+
+    def append(self, t_ns: int, values: Sequence[float], mode: str, dt_s: float, dist_m: float) -> None:
+        i = self.n
+        if i == self.t.size:
+            self._resize(2 * i)
+        self.t[i] = t_ns
+        self.v[i] = values
+        self.dt[i] = dt_s
+        self.dist[i] = dist_m
+        self.modes.append(mode)
+        self.n = i + 1
+
+    def drop(self, i: int) -> None:
+        """Forget the first ``i`` rows."""
+        if i <= 0:
+            return
+        i = min(i, self.n)
+        left = self.n - i
+        cap = self.t.size
+        while cap > _MIN_CAP and left * 4 <= cap:
+            cap //= 2
+        if cap != self.t.size:
+            self._resize(cap, i)
+        else:
+            self.t[:left], self.v[:left] = self.t[i : self.n], self.v[i : self.n]
+            self.dt[:left], self.dist[:left] = self.dt[i : self.n], self.dist[i : self.n]
+        del self.modes[:i]
+        self.n = left
+
+
+class _AxleSamples:
+    """Axle-height samples (t_ns, front mm, rear mm) in numpy arrays, 16 bytes
+    a sample. The values are float32, as the messages carry them."""
+
+    def __init__(self) -> None:
+        self.n = 0
+        self.t = np.empty(_MIN_CAP, dtype=np.int64)
+        self.fah = np.empty(_MIN_CAP, dtype=np.float32)
+        self.rah = np.empty(_MIN_CAP, dtype=np.float32)
+
+    def __len__(self) -> int:
+        return self.n
+
+    def _resize(self, cap: int, keep: np.ndarray | slice) -> None:
+        t, f, r = self.t[: self.n][keep], self.fah[: self.n][keep], self.rah[: self.n][keep]
+        n = t.size
+        self.t = np.empty(cap, dtype=np.int64)
+        self.fah = np.empty(cap, dtype=np.float32)
+        self.rah = np.empty(cap, dtype=np.float32)
+        self.t[:n], self.fah[:n], self.rah[:n] = t, f, r
+        self.n = n
+
+    def add(self, t0_ns: int, period_ns: int, fah_mm: Sequence[float], rah_mm: Sequence[float]) -> None:
+        k = len(fah_mm)
+        i = self.n
+        if i + k > self.t.size:
+            cap = self.t.size
+            while cap < i + k:
+                cap *= 2
+            self._resize(cap, slice(None))
+        self.t[i : i + k] = t0_ns + period_ns * np.arange(k, dtype=np.int64)
+        self.fah[i : i + k] = fah_mm
+        self.rah[i : i + k] = rah_mm
+        self.n = i + k
+
+    def keep(self, mask: np.ndarray) -> None:
+        """Keep the samples where ``mask`` (over the first ``n``) is true."""
+        left = int(mask.sum())
+        cap = self.t.size
+        while cap > _MIN_CAP and left * 4 <= cap:
+            cap //= 2
+        self._resize(cap, mask)
+
+    def between(self, t0_ns: int, t1_ns: int) -> Axle:
+        """The samples from ``t0_ns`` to ``t1_ns``, in time order, as float64."""
+        t = self.t[: self.n]
+        m = (t >= t0_ns) & (t <= t1_ns)
+        ts = t[m]
+        order = np.argsort(ts, kind="stable")
+        fah = self.fah[: self.n][m][order].astype(np.float64)
+        return ts[order], fah, self.rah[: self.n][m][order].astype(np.float64)
 
 
 class PassTracker:
     """Feed messages in arrival order; completed passes come back from
-    :meth:`derived` (and :meth:`finish` at the end of a recording)."""
+    :meth:`derived` (and :meth:`finish` at the end of a recording).
+
+    Memory is bounded in every state: while no pass is open a few thousand
+    derived rows (and the GNSS fixes and axle samples from 10 s before them);
+    during a pass its rows, fixes and axle samples, a pass lasting at most
+    ``max_pass_s``; a gap ends after ``merge_gap_m`` of travel or
+    ``gap_standstill_s`` without travel, whichever comes first."""
 
     def __init__(self, params: PassParams | None = None) -> None:
         self.p = params or PassParams()
-        self.b = _Buffers()
-        self._base = 0  #: absolute index of b.t[0]
+        self.b = _Rows(len(_COL))
+        self._base = 0  #: absolute index of the first row kept
         self.state = IDLE
         self._run = 0
         self._start = 0
         self._gap = 0
+        self._still_since = 0  #: sample time since which the tractor has not travelled, in a gap
         self._last_t: int | None = None
         self._dist = 0.0
         self._gnss: list[tuple[int, float, float, float]] = []
-        self._axle: list[tuple[int, int, Sequence[float], Sequence[float]]] = []
+        self._axle = _AxleSamples()
         self._faults: list[tuple[int, str]] = []
         self._missing: list[tuple[int, int]] = []
         self.number = 0
         self.counts = TrackerCounts()
         #: (number it will have, t_ns) of passes confirmed since the caller last emptied this (live events)
-        self.started: list[tuple[int, int]] = []
+        self.started: deque[tuple[int, int]] = deque(maxlen=64)
 
     # inputs ---------------------------------------------------------------
 
@@ -83,23 +197,28 @@ class PassTracker:
             return
         self.counts.gnss += 1
         self._gnss.append((t_ns, lat_deg, lon_deg, alt_m))
-        if self.state == IDLE and len(self._gnss) > _KEEP_IDLE:
-            del self._gnss[: _KEEP_IDLE // 2]  # no pass open (or no derived state at all): bounded
+        if self.state == IDLE and len(self._gnss) > _KEEP_IDLE_FIXES:
+            del self._gnss[: _KEEP_IDLE_FIXES // 2]  # no pass open (or no derived state at all): bounded
 
     def axle(self, t0_ns: int, period_ns: int, fah_mm: Sequence[float], rah_mm: Sequence[float]) -> None:
         """A block of front and rear axle-height samples (mm) from ``t0_ns``."""
         if len(fah_mm) and len(fah_mm) == len(rah_mm):
-            self._axle.append((t0_ns, period_ns, fah_mm, rah_mm))
-            if self.state == IDLE and len(self._axle) > _KEEP_IDLE:
-                del self._axle[: _KEEP_IDLE // 2]
+            ax = self._axle
+            ax.add(t0_ns, period_ns, fah_mm, rah_mm)
+            if self.state == IDLE and len(ax) > _KEEP_IDLE_AXLE:
+                ax.keep(np.arange(ax.n) >= ax.n - _KEEP_IDLE_AXLE // 2)
 
     def fault(self, t_ns: int, name: str) -> None:
         """A fault raised at ``t_ns`` on input ``name``."""
         self._faults.append((t_ns, name))
+        if self.state == IDLE and len(self._faults) > _KEEP_IDLE_FIXES:
+            del self._faults[: _KEEP_IDLE_FIXES // 2]
 
     def missing(self, t_ns: int, samples: int) -> None:
         """``samples`` samples lost just before ``t_ns`` (a sequence gap)."""
         self._missing.append((t_ns, samples))
+        if self.state == IDLE and len(self._missing) > _KEEP_IDLE_FIXES:
+            del self._missing[: _KEEP_IDLE_FIXES // 2]
 
     def derived(self, t_ns: int, values: tuple[float, ...], work_mode: str) -> list[PassResult]:
         """One derived state (``values`` in DERIVED_FIELDS order)."""
@@ -113,12 +232,8 @@ class PassTracker:
         v = values[_COL["speed_m_s"]]
         if v == v:
             self._dist += v * dt
-        b.t.append(t_ns)
-        b.rows.append(values)
-        b.modes.append(work_mode)
-        b.dt.append(dt)
-        b.dist.append(self._dist)
-        k = self._base + len(b.t) - 1
+        b.append(t_ns, values, work_mode, dt, self._dist)
+        k = self._base + len(b) - 1
         iid, sd = values[_COL["iid_mm"]], values[_COL["set_depth_mm"]]
         on = iid >= p.engage_fraction * sd
         stay = iid >= p.release_fraction * sd
@@ -135,48 +250,73 @@ class PassTracker:
                 self.started.append((self.number + 1, self._t(self._run)))
         elif st == IN_PASS:
             if not stay:
-                self.state, self._gap = GAP, k
+                self.state, self._gap, self._still_since = GAP, k, t_ns
+            elif t_ns - self._t(self._start) >= p.max_pass_s * 1e9:
+                # a pass this long is cut here (memory stays bounded) and the next one starts at once
+                r = self._close(self._start, k, "max_duration")
+                if r is not None:
+                    out.append(r)
+                self._start = k
+                self.started.append((self.number + 1, t_ns))
         elif on:
             self.state = IN_PASS  # back in work within the merge distance: the same pass
-        elif self._dist - self._d(self._gap - 1) > p.merge_gap_m:
-            r = self._close(self._start, self._gap, "raised")
-            if r is not None:
-                out.append(r)
-            self.state = IDLE
-        if self.state == IDLE and len(b.t) > 4096:
-            self._trim(self._base + len(b.t) - 2048)
+        else:
+            if v == v and v >= p.standstill_m_s:
+                self._still_since = t_ns
+            if (
+                self._dist - self._d(self._gap - 1) > p.merge_gap_m
+                or t_ns - self._still_since >= p.gap_standstill_s * 1e9
+            ):
+                r = self._close(self._start, self._gap, "raised")
+                if r is not None:
+                    out.append(r)
+                self.state = IDLE
+        if self.state == IDLE and len(b) > _KEEP_IDLE_ROWS:
+            self._trim(self._base + len(b) - _KEEP_IDLE_ROWS // 2)
         return out
 
     def finish(self) -> list[PassResult]:
         """The end of the recording: a pass still open ends here."""
         out: list[PassResult] = []
         if self.state in (IN_PASS, GAP):
-            end = self._gap if self.state == GAP else self._base + len(self.b.t)
+            end = self._gap if self.state == GAP else self._base + len(self.b)
             r = self._close(self._start, end, "raised" if self.state == GAP else "recording_end")
             if r is not None:
                 out.append(r)
         self.state = IDLE
         return out
 
+    def buffered(self) -> dict[str, int]:
+        """How much each buffer holds now (derived rows, GNSS fixes, axle samples, faults, gaps)."""
+        return {
+            "derived": len(self.b),
+            "gnss": len(self._gnss),
+            "axle": len(self._axle),
+            "faults": len(self._faults),
+            "missing": len(self._missing),
+        }
+
     # internals ---------------------------------------------------------------
 
     def _t(self, k: int) -> int:
-        return self.b.t[k - self._base]
+        return int(self.b.t[k - self._base])
 
     def _d(self, k: int) -> float:
         i = k - self._base
-        return self.b.dist[i] if i >= 0 else 0.0
+        return float(self.b.dist[i]) if i >= 0 else 0.0
 
     def _trim(self, keep_from: int) -> None:
         i = keep_from - self._base
         if i <= 0:
             return
         b = self.b
-        del b.t[:i], b.rows[:i], b.modes[:i], b.dt[:i], b.dist[:i]
+        b.drop(i)
         self._base = keep_from
-        t_keep = b.t[0] - 10_000_000_000 if b.t else 0
+        t_keep = int(b.t[0]) - _KEEP_BEFORE_NS if len(b) else (self._last_t or 0) - _KEEP_BEFORE_NS
         self._gnss = [g for g in self._gnss if g[0] >= t_keep]
-        self._axle = [a for a in self._axle if a[0] + a[1] * len(a[2]) >= t_keep]
+        ax = self._axle
+        if ax.n:
+            ax.keep(ax.t[: ax.n] >= t_keep)
         self._faults = [f for f in self._faults if f[0] >= t_keep]
         self._missing = [m for m in self._missing if m[0] >= t_keep]
 
@@ -185,22 +325,22 @@ class PassTracker:
         b, p = self.b, self.p
         lo, hi = start - self._base, gap - self._base  # [lo, hi) in the buffers
         # with the first sample out of work, where there is one: the lift's edge is found back from it
-        t = np.asarray(b.t[: hi + 1], dtype=np.int64)
-        depth = np.asarray([r[_COL["iid_mm"]] for r in b.rows[: hi + 1]], dtype=np.float64)
+        t = b.t[: min(hi + 1, b.n)].copy()
+        depth = b.v[: t.size, _COL["iid_mm"]].copy()
         first, last = _edges(t, depth, lo, hi - 1, p)
         result = None
         if last > first:
             sl = slice(first, last + 1)
-            cols = np.asarray(b.rows[sl], dtype=np.float64)
-            dt = np.asarray(b.dt[sl], dtype=np.float64)
+            cols = b.v[sl]
+            dt = b.dt[sl].copy()
             dt[0] = 0.0  # the interval before the first sample is not in the pass
             summary, cells = summarise(
                 t[sl],
-                {n: cols[:, i] for n, i in _COL.items()},
+                {n: cols[:, i].copy() for n, i in _COL.items()},
                 dt,
                 b.modes[sl],
                 self._gnss_arrays(),
-                self._axle_arrays(int(t[first]), int(t[last])),
+                self._axle.between(int(t[first]) - 1_000_000_000, int(t[last])),
                 self._faults,
                 self._missing,
                 p,
@@ -216,18 +356,6 @@ class PassTracker:
             self.counts.short_runs += 1
         self._trim(gap)
         return result
-
-    def _axle_arrays(self, t0: int, t1: int) -> Axle:
-        """The axle-height samples from ``t0`` - 1 s to ``t1``, as (t_ns, fah_mm, rah_mm) arrays in time order."""
-        blocks = [a for a in self._axle if a[0] <= t1 and a[0] + a[1] * len(a[2]) >= t0 - 1_000_000_000]
-        if not blocks:
-            z = np.zeros(0)
-            return np.zeros(0, dtype=np.int64), z, z
-        t = np.concatenate([a[0] + a[1] * np.arange(len(a[2]), dtype=np.int64) for a in blocks])
-        fah = np.fromiter((v for a in blocks for v in a[2]), dtype=np.float64, count=t.size)
-        rah = np.fromiter((v for a in blocks for v in a[3]), dtype=np.float64, count=t.size)
-        order = np.argsort(t, kind="stable")
-        return t[order], fah[order], rah[order]
 
     def _gnss_arrays(self) -> np.ndarray:
         if not self._gnss:

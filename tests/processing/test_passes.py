@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 from pathlib import Path
 
@@ -186,3 +187,83 @@ def test_every_statistic_the_study_tabulated_per_plot_is_a_summary_column(shared
     for m in metrics:
         stat, name, unit = m.split("_")
         assert f"{name.lower()}_{unit.lower()}_{stat}" in SUMMARY_FIELDS, m
+
+
+# --- a stop, and bounded buffers ----------------------------------------------------------------
+
+
+def _row(d: float, speed: float) -> tuple[float, ...]:
+    col = {n: i for i, n in enumerate(DERIVED_FIELDS)}
+    v = [math.nan] * len(DERIVED_FIELDS)
+    v[col["iid_mm"]] = v[col["depth_mm"]] = v[col["aid_mm"]] = d
+    v[col["speed_m_s"]] = speed
+    v[col["set_depth_mm"]] = WORK
+    v[col["fx_kn"]] = 36.0 * max(d, 0.0) ** 2 / WORK**2
+    return tuple(v)
+
+
+def _drive(tr: PassTracker, segments: list[tuple[str, float, float]], t_ns: int = 10**18) -> tuple[list, int]:
+    """Feed ('work'|'raised', seconds, speed m/s) segments at 50 Hz with axle blocks at 100 Hz;
+    returns (passes with the sample time each came back at, the end time), checking buffers as it goes."""
+    out = []
+    d = RAISED
+    for kind, seconds, speed in segments:
+        target = WORK if kind == "work" else RAISED
+        for k in range(round(seconds * RATE_HZ)):
+            d += float(np.clip(target - d, -EDGE_MM_S / RATE_HZ, EDGE_MM_S / RATE_HZ))
+            t_ns += DT_NS
+            if k % 2 == 0:
+                tr.axle(t_ns, 1_000_000, [500.0] * 10, [600.0] * 10)
+                tr.axle(t_ns + 10_000_000, 1_000_000, [500.0] * 10, [600.0] * 10)
+            if k % 5 == 0:
+                tr.gnss(t_ns, 52.0, -0.6, 95.0, 4)
+            out += [(r, t_ns) for r in tr.derived(t_ns, _row(d, speed), "depth")]
+            _BUFFERED.append(tr.buffered())
+    return out, t_ns
+
+
+_BUFFERED: list[dict[str, int]] = []
+
+
+def test_a_stop_at_the_headland_ends_the_pass_after_the_standstill_time_and_buffers_stay_bounded() -> None:
+    p = PassParams()
+    tr = PassTracker(p)
+    _BUFFERED.clear()
+    # a 100 s pass, a lift, then ten minutes standing at the headland (lunch), then the next pass
+    res, t_end = _drive(tr, [("raised", 5, V), ("work", 100, V), ("raised", 3, V), ("raised", 600, 0.0),
+                             ("work", 60, V), ("raised", 20, V)])
+    res += [(r, t_end) for r in tr.finish()]
+    assert [r.summary.ended_by for r, _t in res] == ["raised", "raised"]
+    first, came_at = res[0]
+    # PASS_ENDED comes once the tractor has stood for gap_standstill_s, not after the break
+    lift_t = 10**18 + int((5 + 100) * 1e9)
+    assert came_at - lift_t <= (3 + p.gap_standstill_s + 1) * 1e9
+    assert abs(first.summary.distance_m - 100 * V) < 2.0
+    during_stop = _BUFFERED[round((5 + 100 + 3 + 60) * RATE_HZ) : round((5 + 100 + 3 + 600) * RATE_HZ)]
+    assert max(b["derived"] for b in during_stop) <= 4096
+    # axle samples: no more than the derived rows' span plus 10 s, at 1 kHz
+    assert max(b["axle"] for b in during_stop) <= (4096 / RATE_HZ + 10 + 1) * 1000
+    assert max(b["gnss"] for b in during_stop) <= (4096 / RATE_HZ + 10 + 1) * 10
+
+
+def test_a_short_stop_in_a_gap_does_not_split_the_pass() -> None:
+    tr = PassTracker(PassParams())
+    res, _t_end = _drive(tr, [("raised", 5, V), ("work", 40, V), ("raised", 10, 0.0), ("work", 40, V),
+                             ("raised", 30, V)])
+    assert len(res) == 1 and res[0][0].summary.distance_m > 100
+
+
+def test_a_pass_longer_than_the_limit_is_split_where_the_next_one_starts() -> None:
+    p = PassParams(max_pass_s=60.0)
+    tr = PassTracker(p)
+    _BUFFERED.clear()
+    res, _t_end = _drive(tr, [("raised", 5, V), ("work", 150, V), ("raised", 30, V)])
+    passes = [r for r, _t in res]
+    assert [r.summary.ended_by for r in passes] == ["max_duration", "max_duration", "raised"]
+    assert [r.summary.number for r in passes] == [1, 2, 3]
+    for a, b in itertools.pairwise(passes):
+        assert 0 < b.summary.t_start_ns - a.summary.t_end_ns <= DT_NS  # back to back
+    assert abs(sum(r.summary.distance_m for r in passes) - 150 * V) < 2.0
+    # at most the rows kept before a pass (4096) and one pass's
+    assert max(b["derived"] for b in _BUFFERED) <= 4096 + (p.max_pass_s + 2) * RATE_HZ
+    assert [n for n, _t in tr.started] == [1, 2, 3]

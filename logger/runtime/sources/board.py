@@ -13,6 +13,7 @@ the encoders and the fuel meter, in tlog's channel order).
 from __future__ import annotations
 
 import time
+from collections import deque
 from typing import Any
 
 import numpy as np
@@ -67,7 +68,7 @@ class BoardSplitter:
         self._supply = (np.nan, np.nan)
         self._received_ns: int | None = None
         #: (sample time ns, text) of each restart, for the source to publish as events
-        self.restarts: list[tuple[int, str]] = []
+        self.restarts: deque[tuple[int, str]] = deque(maxlen=64)
 
     def _unwrap(self, cnt: np.ndarray) -> np.ndarray:
         out = cnt.astype(np.int64)

@@ -406,3 +406,22 @@ def test_a_long_list_is_aligned_text_with_every_pass(tmp_path: Path) -> None:
     body = lines[3:]
     assert len(body) == n and all(len(x) == len(lines[1]) for x in body)
     assert body[0].split()[:2] == ["1", "big"] and "fuel" in body[-1]
+
+
+def test_the_pass_log_forgets_files_no_pass_can_start_in(tmp_path: Path) -> None:
+    from logger.agronomy.feed import PassLog
+    from processing.passes import PassParams
+
+    plog = PassLog(db.open_db(str(tmp_path / "s.sqlite")), "t", PassParams(), {"session_id": "s"}, background=False)
+    key = "tlog/t/derived/state"
+    t = 0
+    for i in range(300):  # a day split into 300 files of a second each, the implement raised throughout
+        plog.file_opened(str(tmp_path / f"f{i}.mcap"), i)
+        for _ in range(50):
+            t += 20_000_000
+            m = pb.DerivedState(seq=t, t_ns=t, iid_mm=-100.0, set_depth_mm=400.0, speed_m_s=1.0, work_mode="depth")
+            plog.observe(key, m, b"", 10**18 + t, 0)
+        plog.file_closed(10**18 + t - 10**9, 10**18 + t)
+    # the tracker keeps at most 4096 rows (82 s) while no pass is open: the files those span and no more
+    assert len(plog._spans) <= 4096 // 50 + 2
+    plog.close()
