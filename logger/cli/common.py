@@ -4,6 +4,8 @@ tractor's options, sizes and durations, the recording options, signals."""
 from __future__ import annotations
 
 import dataclasses
+import json
+import math
 import re
 import signal
 import threading
@@ -110,6 +112,36 @@ PassBreakOption = Annotated[
         "--pass-break", help="Seconds standing still with the implement raised that end a pass.", min=1.0
     ),
 ]
+
+
+def finite(obj: Any) -> Any:
+    """``obj`` with every NaN or infinity (floats, numpy scalars, in dicts,
+    lists and tuples) replaced by None."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: finite(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [finite(v) for v in obj]
+    item = getattr(obj, "item", None)  # a numpy scalar
+    if item is not None and getattr(obj, "shape", None) == ():
+        return finite(item())
+    return obj
+
+
+def strict_json(obj: Any, **kw: Any) -> str:
+    """JSON any parser takes (RFC 8259): NaN and infinities as null, other
+    objects (paths, times) as their text. Every ``--format json`` goes through it."""
+    return json.dumps(finite(obj), allow_nan=False, default=str, **kw)
+
+
+def log_console(stderr: bool = False) -> Any:
+    """A rich console for a command's log lines: the terminal's own, else
+    (a pipe, a file, a service's journal) one that never wraps a line."""
+    from rich.console import Console
+
+    c = Console(stderr=stderr)
+    return c if c.is_terminal else Console(stderr=stderr, width=200, soft_wrap=True)
 
 
 def stop_on_signals(stop: threading.Event) -> Callable[[], None]:

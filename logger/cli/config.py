@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Annotated, Optional
 
 import typer
 
-from logger.cli.common import EXIT_USAGE
+from logger.cli.common import EXIT_USAGE, strict_json
 from logger.runtime.configfile import load_config_file
 from processing.config import Config, as_plain, load_preset, preset_names, preset_text
 
@@ -47,7 +46,7 @@ def config_show(
     if fmt == "toml":
         typer.echo(text, nl=False)
     elif fmt == "json":
-        typer.echo(json.dumps(as_plain(cfg), indent=2))
+        typer.echo(strict_json(as_plain(cfg), indent=2))
     else:
         typer.echo(f"unknown format {fmt!r}: use toml or json", err=True)
         raise typer.Exit(EXIT_USAGE)

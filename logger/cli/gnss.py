@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Annotated, Optional
 
 import typer
 
-from logger.cli.common import EXIT_FAILED, EXIT_USAGE
+from logger.cli.common import EXIT_FAILED, EXIT_USAGE, strict_json
 
 app = typer.Typer(help="GNSS receivers: NMEA 0183 captures.", no_args_is_help=True)
 
@@ -32,7 +31,7 @@ def gnss_import(
     except OSError as exc:
         typer.echo(f"{file}: {exc}", err=True)
         raise typer.Exit(EXIT_FAILED) from None
-    n, dec = import_fixes(lines, out, tractor, lambda d: typer.echo(json.dumps(d)))
+    n, dec = import_fixes(lines, out, tractor, lambda d: typer.echo(strict_json(d)))
     for line_no, why in dec.rejected:
         typer.echo(f"{file}:{line_no}: rejected: {why}", err=True)
     counts = ", ".join(f"{k} {v}" for k, v in sorted(dec.counts.items()))

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
 from typing import Annotated, Any, Optional
@@ -11,7 +10,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from logger.cli.common import EXIT_FAILED
+from logger.cli.common import EXIT_FAILED, strict_json
 from storage.mcap_io import META_ACCOUNTING
 
 app = typer.Typer()
@@ -95,7 +94,7 @@ def info_cmd(
             typer.echo(f"{f}: {exc}", err=True)
             bad += 1
     if fmt == "json":
-        typer.echo(json.dumps(out, indent=1, default=str))
+        typer.echo(strict_json(out, indent=1))
     if bad:
         raise typer.Exit(EXIT_FAILED)
 

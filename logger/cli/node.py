@@ -9,7 +9,6 @@ from pathlib import Path
 from typing import Annotated, Optional
 
 import typer
-from rich.console import Console
 
 from logger.cli.common import (
     EXIT_FAILED,
@@ -19,6 +18,7 @@ from logger.cli.common import (
     RecordDbOption,
     SummaryOption,
     load_config,
+    log_console,
     record_options,
     stop_on_signals,
 )
@@ -113,7 +113,7 @@ def node_recorder(
     finally:
         session.close()
         restore()
-    console = Console()
+    console = log_console()
     print_summary(console, summary)
     if summary.stop_reason or summary.error:
         typer.echo(f"tlog node recorder: {summary.stop_reason or summary.error}", err=True)

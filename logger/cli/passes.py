@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import csv
 import io
-import json
 import math
 import sys
 from typing import Annotated, Any, Optional
@@ -14,7 +13,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from logger.cli.common import EXIT_FAILED
+from logger.cli.common import EXIT_FAILED, strict_json
 from logger.cli.db import DbOption, console_out, db_target, iso_utc, open_engine, time_arg
 
 app = typer.Typer(help="Browse and compare the passes in the summary database.", no_args_is_help=True)
@@ -62,8 +61,7 @@ _LEFT = ("field", "mode", "start (UTC)")
 
 def _emit_rows(rows: list[dict[str, Any]], fmt: str, console: Console, title: str) -> None:
     if fmt == "json":
-        nan_free = [{k: (None if v != v else v) for k, v in r.items()} for r in rows]  # NaN != NaN
-        sys.stdout.write(json.dumps(nan_free, separators=(",", ":")) + "\n")
+        sys.stdout.write(strict_json(rows, separators=(",", ":")) + "\n")
         return
     if fmt == "csv":
         buf = io.StringIO()

@@ -25,6 +25,7 @@ from logger.cli.common import (
     SummaryOption,
     default_dial,
     load_config,
+    log_console,
     parse_fault,
     record_options,
     stop_on_signals,
@@ -123,8 +124,8 @@ def record(
         return
     stop = threading.Event()
     restore = stop_on_signals(stop)
-    console = Console()
-    err = Console(stderr=True)
+    console = log_console()
+    err = log_console(stderr=True)
     try:
         with LiveSim(cfg, spec, speed=speed, bus_config=BusConfig(tuple(listen or ()), tuple(connect or ()))) as live:
             sim = live.source
@@ -205,7 +206,7 @@ def _record_hardware(
     sources = open_sources(cfg, names, cli_opts)  # a SourceError: the app's handler, exit 2
     stop = threading.Event()
     restore = stop_on_signals(stop)
-    console = Console()
+    console = log_console()
     tractor = tractor_id(cfg)
     try:
         with LiveSession(cfg, sources, bus_config=bc, tractor=tractor) as live:

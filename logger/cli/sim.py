@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import json
 import signal
 import threading
 from typing import Annotated, Optional
@@ -12,7 +11,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from logger.cli.common import ConfigOption, default_dial, load_config, parse_fault, with_control
+from logger.cli.common import ConfigOption, default_dial, load_config, parse_fault, strict_json, with_control
 from processing.simulator import FieldSpec, HitchSpec, SimSpec
 
 app = typer.Typer(help="The simulated tractor: the live loop, and comparisons of hitch controls.", no_args_is_help=True)
@@ -64,7 +63,7 @@ def sim_run(
     finally:
         signal.signal(signal.SIGTERM, old)
     if fmt == "json":
-        typer.echo(json.dumps(dataclasses.asdict(summary), indent=2, default=str))
+        typer.echo(strict_json(dataclasses.asdict(summary), indent=2))
         return
     f = summary.figures
     typer.echo(f"tlog sim run: seed {seed}, hitch {hitch}, work mode {cfg.control.work_mode}, set depth {sd:g} mm")
@@ -110,7 +109,7 @@ def sim_compare(
     with err.status("simulating") as status:
         rows = compare(cfg, spec, set_depth, progress=lambda m: status.update(m))
     if fmt == "json":
-        typer.echo(json.dumps(rows))
+        typer.echo(strict_json(rows))
         err.print(METHOD)
         return
     table = Table(title=f"tlog sim compare: seed {seed}, {passes} x {length:g} m, set depth {set_depth:g} mm")
