@@ -5,6 +5,7 @@ fixes. Pure: text in, numbers out."""
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, field
 from functools import reduce
 
@@ -81,6 +82,8 @@ STATUS_OF_QUALITY = {1: 1, 2: 2, 3: 2, 4: 3, 5: 4, 6: 5}
 QUALITY_OF_MODE = {"A": 1, "D": 2, "P": 3, "R": 4, "F": 5, "E": 6}
 KNOT_M_S = 1852.0 / 3600.0
 _DAY_NS = 86_400 * 1_000_000_000
+#: bad lines a decoder remembers with their line numbers (a receiver's stream is endless)
+REJECTS_KEPT = 1000
 
 
 class NmeaError(TlogError, ValueError):
@@ -197,7 +200,9 @@ class NmeaDecoder:
 
     state: NmeaFix = field(default_factory=NmeaFix)
     counts: dict[str, int] = field(default_factory=dict)
-    rejected: list[tuple[int, str]] = field(default_factory=list)
+    #: (line number, why) of the newest ``REJECTS_KEPT`` bad lines (``rejected_total`` counts them all)
+    rejected: deque[tuple[int, str]] = field(default_factory=lambda: deque(maxlen=REJECTS_KEPT))
+    rejected_total: int = 0
     _date_ns: int | None = None
     _alt_known: bool = False
 
@@ -220,10 +225,12 @@ class NmeaDecoder:
             self._count(exc.kind)
             if exc.kind != "unsupported":
                 self.rejected.append((line_no, f"{exc.kind}: {exc}"))
+                self.rejected_total += 1
             return None
-        except (ValueError, IndexError) as exc:
+        except (ValueError, IndexError, ArithmeticError) as exc:
             self._count("malformed")
             self.rejected.append((line_no, f"malformed: {exc}"))
+            self.rejected_total += 1
             return None
         self._count("accepted")
         if out is not None:

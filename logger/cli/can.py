@@ -4,13 +4,29 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated, Any, Optional
 
 import typer
 
-from logger.cli.common import EXIT_FAILED, EXIT_USAGE
+from logger.cli.common import EXIT_FAILED, EXIT_USAGE, StartOption, start_ns_of
 
 app = typer.Typer(help="ISOBUS / J1939 on CAN: captures and buses.", no_args_is_help=True)
+
+class _Stats:
+    """Running figures of one decoded signal (count, finite count, min, sum, max): nothing kept per frame."""
+
+    __slots__ = ("finite", "hi", "lo", "n", "total")
+
+    def __init__(self) -> None:
+        self.n = self.finite = 0
+        self.lo, self.hi, self.total = math.inf, -math.inf, 0.0
+
+    def add(self, v: float) -> None:
+        self.n += 1
+        if math.isfinite(v):
+            self.finite += 1
+            self.total += v
+            self.lo, self.hi = min(self.lo, v), max(self.hi, v)
 
 
 @app.command("import")
@@ -22,60 +38,105 @@ def can_import(
     source_address: Annotated[
         Optional[list[int]], typer.Option("--source-address", help="Only these J1939 source addresses.")
     ] = None,
+    start: StartOption = None,
 ) -> None:
     """Turn a capture into a recording: raw frames on `tlog/<t>/can/frames`,
     each decoded parameter group on `tlog/<t>/can/<NAME>`. Damaged rows are
-    reported with their line numbers; the rest is kept."""
-    import schemas
-    from logger.offline.can_capture import FORMATS, CaptureReport, read_capture
-    from schemas.codec import can_keys, decoded_msg, frame_msg, j1939_decoder
+    reported with their line numbers; the rest is kept. Negative times (before
+    an oscilloscope's trigger) are shifted, or anchored with --start, and
+    times that go backwards or repeat are counted: the command says what it did.
+    A file that is not the format is one line naming it and the row, exit 2."""
+    from logger.offline.can_capture import FORMATS, CaptureError, CaptureReport, bounded_lines, read_capture
+    from logger.offline.timeline import Timeline
 
     if fmt not in FORMATS:
         typer.echo(f"unknown format {fmt!r}: use {', '.join(FORMATS)}", err=True)
         raise typer.Exit(EXIT_USAGE)
-    dec = j1939_decoder(frozenset(source_address) if source_address else None)
+    tl = Timeline(start_ns_of(start))
     rep = CaptureReport()
-    frames_key, prefix = can_keys(tractor)
-    writer = None
-    if out is not None:
-        from storage.mcap_io import McapWriter
-
-        writer = McapWriter(out, schema_for=schemas.schema_for)
-    seen: dict[str, list[float]] = {}
     try:
-        with open(file, encoding="utf-8", errors="replace", newline="") as fh:
-            for fr in read_capture(fh, fmt, rep):
-                d = dec.decode(fr.t_ns, fr.can_id, fr.data, fr.extended)
-                if writer is not None:
-                    m = frame_msg(fr.t_ns, fr.can_id, fr.extended, fr.data, f"{file.name}:{fr.line}")
-                    writer.write(frames_key, "tlog.v1.CanFrame", schemas.encode(m), fr.t_ns, fr.t_ns, rep.frames)
-                    if d is not None:
-                        writer.write(
-                            prefix + d.name, "tlog.v1.J1939Message", schemas.encode(decoded_msg(d)), fr.t_ns, fr.t_ns
-                        )
-                if d is not None:
-                    for s in d.signals.values():
-                        seen.setdefault(f"{d.name}.{s.name} {s.unit}".rstrip(), []).append(s.value)
+        fh = open(file, encoding="utf-8-sig", errors="replace", newline="")  # noqa: SIM115 - closed below
     except OSError as exc:
         typer.echo(f"{file}: {exc}", err=True)
         raise typer.Exit(EXIT_FAILED) from None
+    stats: dict[str, _Stats] = {}
+    try:
+        with fh:
+            dec_counts = _import(fh, fmt, rep, tl, out, tractor, source_address, stats, bounded_lines, read_capture)
+    except CaptureError as exc:
+        typer.echo(f"{file}:{rep.line}: {exc}", err=True)
+        raise typer.Exit(EXIT_USAGE) from None
+    except OSError as exc:
+        typer.echo(f"{file}:{rep.line}: {exc}", err=True)
+        raise typer.Exit(EXIT_FAILED) from None
+    except Exception as exc:  # whatever else a file can hold: one line, never a traceback
+        typer.echo(f"{file}:{rep.line}: cannot import: {exc}", err=True)
+        raise typer.Exit(EXIT_USAGE) from None
+    for line, why in rep.rejected:
+        typer.echo(f"{file}:{line}: rejected: {why}", err=True)
+    if rep.rejected_total > len(rep.rejected):
+        typer.echo(f"{file}: ... and {rep.rejected_total - len(rep.rejected)} more rejected rows", err=True)
+    if not rep.rows:
+        typer.echo(f"{file}: empty: no rows, nothing imported" + (f" ({out} not written)" if out else ""))
+        return
+    counts = ", ".join(f"{k} {v}" for k, v in sorted(dec_counts.items()))
+    written = out if out is not None and rep.frames else None
+    typer.echo(
+        f"{file}: {rep.rows} rows, {rep.frames} frames, {rep.rejected_total} rejected; J1939: {counts}"
+        + (f" -> {written}" if written else (f" ({out} not written: no frames)" if out else ""))
+    )
+    for note in tl.notes("frames"):
+        typer.echo(f"  {note}")
+    for name, s in sorted(stats.items()):
+        if s.finite:
+            typer.echo(
+                f"  {name}: {s.n} values, min {s.lo:g} mean {s.total / s.finite:.4g} max {s.hi:g}"
+                + (f", {s.n - s.finite} not available/error" if s.finite < s.n else "")
+            )
+        else:
+            typer.echo(f"  {name}: {s.n} values, all flagged not available or error")
+
+
+def _import(
+    fh: Any,
+    fmt: str,
+    rep: Any,
+    tl: Any,
+    out: Path | None,
+    tractor: str,
+    source_address: list[int] | None,
+    stats: dict[str, _Stats],
+    bounded_lines: Any,
+    read_capture: Any,
+) -> dict[str, int]:
+    """Stream the capture into ``out`` (opened at the first frame) and ``stats``; the decoder's counts."""
+    import schemas
+    from schemas.codec import can_keys, decoded_msg, frame_msg, j1939_decoder
+    from storage.mcap_io import McapWriter
+
+    dec = j1939_decoder(frozenset(source_address) if source_address else None)
+    frames_key, prefix = can_keys(tractor)
+    writer = None
+    origin = Path(fh.name).name
+    try:
+        for fr in read_capture(bounded_lines(fh, rep), fmt, rep):
+            t = tl.place(fr.t_ns)
+            d = dec.decode(t, fr.can_id, fr.data, fr.extended)
+            if out is not None:
+                if writer is None:
+                    writer = McapWriter(out, schema_for=schemas.schema_for)
+                m = frame_msg(t, fr.can_id, fr.extended, fr.data, f"{origin}:{fr.line}")
+                writer.write(frames_key, "tlog.v1.CanFrame", schemas.encode(m), t, t, rep.frames)
+                if d is not None:
+                    writer.write(prefix + d.name, "tlog.v1.J1939Message", schemas.encode(decoded_msg(d)), t, t)
+            if d is not None:
+                for s in d.signals.values():
+                    key = f"{d.name}.{s.name} {s.unit}".rstrip()
+                    st = stats.get(key)
+                    if st is None:
+                        st = stats[key] = _Stats()
+                    st.add(s.value)
     finally:
         if writer is not None:
             writer.close()
-    for line, why in rep.rejected:
-        typer.echo(f"{file}:{line}: rejected: {why}", err=True)
-    counts = ", ".join(f"{k} {v}" for k, v in sorted(dec.counts.items()))
-    typer.echo(
-        f"{file}: {rep.rows} rows, {rep.frames} frames, {len(rep.rejected)} rejected; J1939: {counts}"
-        + (f" -> {out}" if out else "")
-    )
-    for name, vals in sorted(seen.items()):
-        good = [v for v in vals if math.isfinite(v)]
-        if good:
-            typer.echo(
-                f"  {name}: {len(vals)} values, min {min(good):g} mean {sum(good) / len(good):.4g} "
-                f"max {max(good):g}"
-                + (f", {len(vals) - len(good)} not available/error" if len(good) < len(vals) else "")
-            )
-        else:
-            typer.echo(f"  {name}: {len(vals)} values, all flagged not available or error")
+    return dict(dec.counts)

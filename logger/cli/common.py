@@ -114,6 +114,24 @@ PassBreakOption = Annotated[
 ]
 
 
+StartOption = Annotated[
+    Optional[str],
+    typer.Option("--start", help="UTC time of the capture's first frame (e.g. 2026-06-01T06:00:00Z)."),
+]
+
+
+def start_ns_of(start: str | None) -> int | None:
+    """``--start`` as ns since the epoch (a usage error when it is not a time)."""
+    if start is None:
+        return None
+    from logger.offline.timeline import parse_utc
+
+    try:
+        return parse_utc(start)
+    except ValueError:
+        raise typer.BadParameter(f"{start!r}: a UTC time such as 2026-06-01T06:00:00Z", param_hint="--start") from None
+
+
 def finite(obj: Any) -> Any:
     """``obj`` with every NaN or infinity (floats, numpy scalars, in dicts,
     lists and tuples) replaced by None."""

@@ -41,6 +41,9 @@ def fix_to_gnss(fix: NmeaFix) -> GnssData:
     )
 
 
+#: the longest line the receiver may send before a line end (NMEA allows 82 characters)
+MAX_LINE_BYTES = 4096
+
 class NmeaSerialSource(Source):
     """A GNSS receiver's NMEA output on a serial device."""
 
@@ -73,6 +76,12 @@ class NmeaSerialSource(Source):
             return []
         self._buf += chunk
         *lines, self._buf = self._buf.split(b"\n")
+        if len(self._buf) > MAX_LINE_BYTES:  # a stream without line ends (a wrong baud rate): bounded
+            self.lines += 1
+            self.decoder.counts["malformed"] = self.decoder.counts.get("malformed", 0) + 1
+            self.decoder.rejected.append((self.lines, f"malformed: no line end in {len(self._buf)} bytes"))
+            self.decoder.rejected_total += 1
+            self._buf = b""
         out = []
         for raw in lines:
             self.lines += 1
