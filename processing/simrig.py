@@ -31,9 +31,12 @@ class _Buf:
 class SimRig:
     """The simulator with its sensors, delivering raw blocks chain by chain."""
 
-    def __init__(self, config: Config, spec: SimSpec) -> None:
+    def __init__(self, config: Config, spec: SimSpec, t0_ns: int = 0) -> None:
+        """``t0_ns``: the sample time of the simulator's time 0 (a simulated
+        tractor restarted mid-session starts its field again, its times going on)."""
         self.config = config
         self.spec = spec
+        self.t0_ns = t0_ns
         self.sim = TractorSim(config, spec)
         self.sensors = SensorModel(config, spec.faults, spec.seed)
         self.gnss = GnssModel(spec.field, spec.seed)
@@ -82,7 +85,7 @@ class SimRig:
                 )
                 buf.counts.setdefault(ch, []).append(codes)
             if buf.t0_ns < 0:
-                buf.t0_ns = int(tr.t_ns[take[0]])
+                buf.t0_ns = int(tr.t_ns[take[0]]) + self.t0_ns
             buf.size += take.size
             dropped = chain == "encoders" and bool(raw.dropout[take].any())
             while buf.size >= buf.block:
@@ -98,7 +101,7 @@ class SimRig:
 
     def _gnss_block(self, tr: Truth, k: int, lost: bool) -> RawBlock:
         fx = self.gnss.fix(tr, k, lost)
-        t = int(tr.t_ns[k])
+        t = int(tr.t_ns[k]) + self.t0_ns
         utc = UTC_EPOCH_NS + t
         g = GnssData(time_utc_ns=utc)
         for key, val in fx.items():

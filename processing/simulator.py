@@ -10,7 +10,8 @@ What is modelled, and the choices made where the study is silent:
 
 - Field: ``passes`` parallel passes of ``length_m`` along east, ``spacing_m``
   apart, joined by headland turns (run-out, a half circle, run-in) driven
-  with the implement raised. Positions are local east/north metres around a
+  with the implement raised; ``stops`` stand the tractor still at the
+  headland after a pass (implement raised, engine idling) for a while. Positions are local east/north metres around a
   WGS84 origin.
 - Soil resistance: a smooth random field (Fourier modes, 30-150 m
   wavelengths) plus compacted patches (Gaussian bumps), and a fast
@@ -79,6 +80,8 @@ class FieldSpec:
     slope_pct: float = 0.8
     #: brief lifts over obstacles: (pass index, distance along the pass m, length m)
     obstacles: tuple[tuple[int, float, float], ...] = ()
+    #: stops at the headland after a pass, implement raised, engine idling (lunch): (pass index, seconds)
+    stops: tuple[tuple[int, float], ...] = ()
 
 
 @dataclass(frozen=True)
@@ -409,6 +412,12 @@ class TractorSim:
         self._valve_target = math.nan
         self.width_m = imp.width_m
         self.finished = False
+        ends = {g.pass_index: g.s0 + g.length for g in self.route.segments if g.pass_index >= 0}
+        #: (route distance where the tractor stops, seconds), in the order they come
+        self._stops = sorted(
+            (ends[i] + 0.5 * spec.field.headland_m, float(s)) for i, s in spec.field.stops if i in ends and s > 0
+        )
+        self._stop_until_ns: int | None = None
 
     # commands ------------------------------------------------------------
 
@@ -461,6 +470,13 @@ class TractorSim:
         x, y, hd, pidx, along = self.route.at(np.array([self.dist_m]))
         in_pass_now = pidx[0] >= 0
         v_target = f.work_speed_m_s if in_pass_now else f.turn_speed_m_s
+        if self._stop_until_ns is None and self._stops and self.dist_m >= self._stops[0][0]:
+            self._stop_until_ns = t0 + int(self._stops.pop(0)[1] * 1e9)
+        if self._stop_until_ns is not None:
+            if t0 < self._stop_until_ns:
+                v_target = 0.0  # standing at the headland
+            else:
+                self._stop_until_ns = None
         slip_r_prev = self._slip_from(self._fx_prev, self._fy_prev)
         v_t = v_target / (1.0 - 0.12) if in_pass_now else v_target / (1.0 - slip_r_prev)
         v_g_scalar = v_t * (1.0 - slip_r_prev)

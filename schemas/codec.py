@@ -28,6 +28,10 @@ EVENT_KINDS = {
     "rejected_input": pb.REJECTED_INPUT,
     "source_restarted": pb.SOURCE_RESTARTED,
     "clock_stepped": pb.CLOCK_STEPPED,
+    "node_exited": pb.NODE_EXITED,
+    "node_restarted": pb.NODE_RESTARTED,
+    "valve_fallback": pb.VALVE_FALLBACK,
+    "valve_engaged": pb.VALVE_ENGAGED,
 }
 EVENT_NAMES = {v: k for k, v in EVENT_KINDS.items()}
 _NO_COUNTS = np.zeros(0, dtype=np.int64)

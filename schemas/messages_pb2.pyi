@@ -19,6 +19,10 @@ class EventKind(int, metaclass=_enum_type_wrapper.EnumTypeWrapper):
     REJECTED_INPUT: _ClassVar[EventKind]
     SOURCE_RESTARTED: _ClassVar[EventKind]
     CLOCK_STEPPED: _ClassVar[EventKind]
+    NODE_EXITED: _ClassVar[EventKind]
+    NODE_RESTARTED: _ClassVar[EventKind]
+    VALVE_FALLBACK: _ClassVar[EventKind]
+    VALVE_ENGAGED: _ClassVar[EventKind]
 EVENT_KIND_UNSPECIFIED: EventKind
 PASS_STARTED: EventKind
 PASS_ENDED: EventKind
@@ -29,6 +33,10 @@ SETTINGS_CHANGED: EventKind
 REJECTED_INPUT: EventKind
 SOURCE_RESTARTED: EventKind
 CLOCK_STEPPED: EventKind
+NODE_EXITED: EventKind
+NODE_RESTARTED: EventKind
+VALVE_FALLBACK: EventKind
+VALVE_ENGAGED: EventKind
 
 class BlockHeader(_message.Message):
     __slots__ = ("tractor", "seq", "t0_ns", "period_ns", "n_samples", "source")

@@ -337,6 +337,9 @@ class ChannelInfo:
     rate_hz: float
     gaps: int | None = None
     rejected: int | None = None
+    #: publisher restarts and silences over a second (the recorder's accounting), and their length
+    restarts: int | None = None
+    stalled_s: float | None = None
 
 
 @dataclass
@@ -377,6 +380,8 @@ def describe(path: str | os.PathLike[str]) -> FileInfo:
             fields = dict(kv.split("=", 1) for kv in a.split(",") if "=" in kv)
             c.gaps = int(fields.get("gaps", 0))
             c.rejected = int(fields.get("rejected", 0))
+            c.restarts = int(fields.get("restarts", 0))
+            c.stalled_s = int(fields.get("stalled_ms", 0)) / 1000.0
     return info
 
 

@@ -57,6 +57,7 @@ class SplitMcapSink:
         on_open: Callable[[McapWriter, int, int], None] | None = None,
         on_close: Callable[[McapWriter], None] | None = None,
         free: Callable[[str], int] = free_bytes,
+        first_index: int = 0,
     ) -> None:
         self.out_dir = Path(out_dir)
         self.out_dir.mkdir(parents=True, exist_ok=True)
@@ -72,7 +73,7 @@ class SplitMcapSink:
         self.stop_reason: str | None = None
         self._file_start_ns = 0
         self._split_at_ns = _NEVER
-        self._index = 0
+        self._index = first_index
 
     def _space_ok(self) -> bool:
         if self.min_free_bytes <= 0:

@@ -44,6 +44,46 @@ def parse_fault(text: str) -> Fault:
     return Fault(m.group(1), float(m.group(2)), float(m.group(3)))  # type: ignore[arg-type]
 
 
+def parse_stop(text: str) -> tuple[int, float]:
+    """pass:seconds, a stop at the headland after that pass (numbered from 1): 3:3600"""
+    m = re.fullmatch(r"([0-9]+):([0-9.]+)", text.strip())
+    if not m or int(m.group(1)) < 1:
+        raise typer.BadParameter(f"{text!r}: use PASS:SECONDS, e.g. 3:3600 (an hour at the headland after pass 3)")
+    return int(m.group(1)) - 1, float(m.group(2))
+
+
+def sim_spec(
+    cfg: Config,
+    seed: int,
+    passes: int,
+    length: float,
+    hitch: str,
+    faults: list[str] | None = None,
+    stops: list[str] | None = None,
+    obstacles: tuple[tuple[int, float, float], ...] = (),
+) -> Any:
+    """The simulated tractor's run from the command line's options."""
+    from processing.simulator import FieldSpec, HitchSpec, SimSpec
+
+    if hitch not in ("position", "draught", "mixed", "tlog"):
+        raise typer.BadParameter(f"--hitch {hitch!r}: use tlog, position, draught or mixed", param_hint="--hitch")
+    return SimSpec(
+        seed=seed,
+        field=FieldSpec(
+            passes=passes, length_m=length, stops=tuple(parse_stop(s) for s in stops or ()), obstacles=obstacles
+        ),
+        faults=tuple(parse_fault(f) for f in (faults or [])),
+        hitch=HitchSpec(mode=hitch, dial=default_dial(cfg, hitch, cfg.control.set_depth_mm)),  # type: ignore[arg-type]
+    )
+
+
+#: the simulated tractor's stops at the headland
+StopOption = Annotated[
+    Optional[list[str]],
+    typer.Option("--stop", help="Simulated tractor: stand PASS:SECONDS at the headland after a pass."),
+]
+
+
 def with_control(cfg: Config, mode: str | None, set_depth: float | None) -> Config:
     ctl = cfg.control
     if mode is not None:

@@ -40,7 +40,7 @@ def print_info(console: Console, path: Path) -> None:
     # the key expression is never cut: it is what a user greps for
     t.add_column("channel", no_wrap=True, min_width=width)
     t.add_column("schema", no_wrap=True)  # tlog.v1.* shown without the package
-    for col in ("msgs", "Hz", "gaps", "rejected"):
+    for col in ("msgs", "Hz", "gaps", "rejected", "restarts", "silent s"):
         t.add_column(col, justify="right")
     for c in i.channels:
         t.add_row(
@@ -50,6 +50,8 @@ def print_info(console: Console, path: Path) -> None:
             f"{c.rate_hz:.1f}",
             "?" if c.gaps is None else str(c.gaps),
             "?" if c.rejected is None else str(c.rejected),
+            "?" if c.restarts is None else str(c.restarts),
+            "?" if c.stalled_s is None else f"{c.stalled_s:.1f}",
         )
     console.print(t)
     for name, values in i.metadata.items():

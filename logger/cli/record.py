@@ -22,17 +22,16 @@ from logger.cli.common import (
     ConfigOption,
     PassBreakOption,
     RecordDbOption,
+    StopOption,
     SummaryOption,
-    default_dial,
     load_config,
     log_console,
-    parse_fault,
     record_options,
+    sim_spec,
     stop_on_signals,
     with_control,
 )
 from logger.cli.info import print_info
-from processing.simulator import FieldSpec, HitchSpec, SimSpec
 
 app = typer.Typer()
 
@@ -79,11 +78,20 @@ def record(
     write_summary: SummaryOption = True,
     cell_m: CellMOption = 5.0,
     pass_break: PassBreakOption = 30.0,
+    stop_at: StopOption = None,
+    processes: Annotated[
+        bool,
+        typer.Option(
+            "--processes",
+            help="Each node (recorder, controller, valve, sensors) a process of its own, restarted when it dies.",
+        ),
+    ] = False,
 ) -> None:
     """Record every sample into MCAP with the operator display. The sources are
     --source, else those the configuration has [inputs.NAME] tables for; with no
     hardware configured, the simulated tractor (publishers, controller, valve
-    and recorder all started here). Stops cleanly on Ctrl-C, SIGTERM, q or --duration."""
+    and recorder all started here; --processes: each a process of its own
+    under a supervisor). Stops cleanly on Ctrl-C, SIGTERM, q or --duration."""
     from logger.runtime.bus import BusConfig
     from logger.runtime.clock import FollowClock
     from logger.runtime.record import RecordSession
@@ -96,15 +104,23 @@ def record(
     if names != ["sim"] and "sim" in names:
         typer.echo("the simulated tractor delivers every chain: it cannot be mixed with other sources", err=True)
         raise typer.Exit(EXIT_USAGE)
-    faults = tuple(parse_fault(f) for f in (fault or []))
-    if hitch not in ("position", "draught", "mixed", "tlog"):
-        raise typer.BadParameter(f"--hitch {hitch!r}: use tlog, position, draught or mixed", param_hint="--hitch")
-    spec = SimSpec(
-        seed=seed,
-        field=FieldSpec(passes=passes, length_m=length),
-        faults=faults,
-        hitch=HitchSpec(mode=hitch, dial=default_dial(cfg, hitch, cfg.control.set_depth_mm)),  # type: ignore[arg-type]
-    )
+    spec = sim_spec(cfg, seed, passes, length, hitch, fault, stop_at)
+    if processes:
+        from logger.cli.supervised import SupervisedRun, record_processes
+
+        if names == ["sim"] and speed <= 0:
+            raise typer.BadParameter("--processes: the simulated tractor at a --speed above 0", param_hint="--speed")
+        run = SupervisedRun(
+            config, mode, set_depth, out,
+            {"split_size": split_size, "split_duration": split_duration, "min_free": min_free,
+             "flush_interval": flush_interval, "field": field or None, "operator": operator or None, "db": db,
+             "cell_m": cell_m, "pass_break": pass_break},
+            fsync, write_summary, list(listen or ()), list(connect or ()), names, list(source_option or ()),
+            {"seed": seed, "passes": passes, "length": length, "hitch": hitch, "fault": fault, "stop": stop_at},
+            speed, duration,
+        )  # fmt: skip
+        record_processes(run, cfg, no_display, log_every, info)
+        return
     opts = record_options(
         out, split_size, split_duration, min_free, flush_interval, fsync, field, operator, db, write_summary, cell_m,
         pass_break,

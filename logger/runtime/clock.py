@@ -116,3 +116,25 @@ class FollowClock:
             if stop is None:
                 time.sleep(0.001)
         return True
+
+
+class ScaledClock:
+    """``origin_ns`` plus ``speed`` times the monotonic time since
+    ``mono0_ns``: simulated time run ``speed`` times faster than the wall
+    clock, the same in every process that is given the same ``mono0_ns``
+    (CLOCK_MONOTONIC is the machine's, not the process's). The recorder of
+    ``tlog record --processes`` on the simulated tractor."""
+
+    def __init__(self, origin_ns: int, speed: float, mono0_ns: int | None = None) -> None:
+        if speed <= 0:
+            raise ValueError("a scaled clock needs a speed above 0")
+        self.origin_ns = origin_ns
+        self.speed = speed
+        self.mono0_ns = time.monotonic_ns() if mono0_ns is None else mono0_ns
+
+    def now_ns(self) -> int:
+        return self.origin_ns + int((time.monotonic_ns() - self.mono0_ns) * self.speed)
+
+    def sleep_until_ns(self, t_ns: int, stop: threading.Event | None = None) -> bool:
+        wall = self.mono0_ns + int((t_ns - self.origin_ns) / self.speed)
+        return WallClock().sleep_until_ns(wall, stop)

@@ -23,12 +23,12 @@ from rich.panel import Panel
 from rich.table import Table
 from rich.text import Text
 
-from logger.runtime.recorder import Recorder
+from logger.runtime.recorder import Recorder, RecorderNode
 from processing.config import WORK_MODES
 from processing.control import band_mm
 from schemas import pb
 
-KEYS_HELP = "[m] work mode  [+/-] set depth ±10 mm  [c] controller on/off  [q] stop recording"
+KEYS_HELP = "[m] work mode  [+/-] set depth ±10 mm  [c] controller on/off (re-enables the valve)  [q] stop recording"
 DEPTH_STEP_MM = 10.0
 
 
@@ -76,6 +76,43 @@ def _f(x: float, fmt: str = "{:.1f}", unit: str = "") -> str:
     return fmt.format(x) + (f" {unit}" if unit else "")
 
 
+class _NoFile:
+    """A sink that keeps nothing: what a display sees of the bus, without a file."""
+
+    on_open = None
+    on_close = None
+    stop_reason = None
+    writer = None
+
+    def __init__(self) -> None:
+        self.files: list[Any] = []
+
+    def open(self, t_ns: int) -> None:
+        return None
+
+    def write(self, *args: Any) -> None:
+        return None
+
+    def tick(self, now_ns: int) -> None:
+        return None
+
+    def close(self) -> None:
+        return None
+
+
+def bus_view(session: Any, tractor: str, clock: Any) -> RecorderNode:
+    """The recorder's view of ``tlog/<tractor>/**`` (newest derived state and
+    valve command, events, counts and rates) without a file: the display of a
+    ``tlog record`` whose recorder is a process of its own. Started."""
+    return RecorderNode(session, Recorder(tractor, _NoFile()), clock).start()  # type: ignore[arg-type]
+
+
+def valve_handed_back(recorder: Recorder) -> bool:
+    """Whether the valve's watchdog has the linkage with the tractor (its newest valve event)."""
+    e = getattr(recorder, "valve_state", None)
+    return e is not None and e.kind == pb.VALVE_FALLBACK
+
+
 def settings(recorder: Recorder) -> tuple[str, float, bool]:
     """The controller's current (work mode, set depth, enabled), from its derived state."""
     d = _latest(recorder, pb.DerivedState)
@@ -99,7 +136,8 @@ def key_request(key: str, recorder: Recorder) -> dict[str, Any] | None:
     if key in ("-", "_") and math.isfinite(depth):
         return {"set_depth_mm": max(DEPTH_STEP_MM, depth - DEPTH_STEP_MM)}
     if key == "c":
-        return {"enabled": not enabled}
+        # handed back by the valve's watchdog: c is the operator's re-enable
+        return {"enabled": True if valve_handed_back(recorder) else not enabled}
     return None
 
 
@@ -115,7 +153,9 @@ def render(recorder: Recorder, health: Health, title: str) -> Group:
     else:
         lo, hi = band_mm(d.work_mode, d.set_depth_mm) if d.work_mode in WORK_MODES else (math.nan, math.nan)
         state = "ON" if d.enabled else "off"
-        if v is not None and v.holding:
+        if valve_handed_back(recorder):
+            state += " (valve handed back to the tractor: c re-enables)"
+        elif v is not None and v.holding:
             state += " (holding: input fault)"
         elif v is not None and v.correcting:
             state += " (correcting)"
@@ -179,7 +219,7 @@ def render(recorder: Recorder, health: Health, title: str) -> Group:
 
 def event_line(key: str, e: pb.Event) -> str:
     """One event as a line: the recorder's (passes) on the recording's UTC clock, the others on the sample clock."""
-    if key.endswith("/event/recorder"):
+    if key.endswith(("/event/recorder", "/event/supervisor")):
         when = time.strftime("%H:%M:%S UTC", time.gmtime(e.t_ns / 1e9))
     else:
         when = f"{e.t_ns / 1e9:9.2f} s"

@@ -7,7 +7,6 @@ from __future__ import annotations
 import contextlib
 import logging
 import threading
-import time
 from collections import Counter, deque
 from collections.abc import Callable
 from typing import Any
@@ -17,11 +16,14 @@ import zenoh
 import schemas
 from logger.runtime import bus
 from logger.runtime.sources import Source
+from logger.runtime.valve import ValveNode
 from processing.blocks import ChainBlock, ChainCalibrator, RawBlock
 from processing.config import Config
 from processing.controller import CommandOut, ControllerCore, EventOut, Outputs
 from schemas import pb
 from schemas.codec import block_to_msg, command_to_msg, derived_to_msg, event_to_msg, msg_to_block
+
+__all__ = ["ChainPublisher", "ControlRequests", "ControllerNode", "SensorNode", "ValveNode", "put_request"]
 
 log = logging.getLogger("tlog")
 #: events a controller node keeps for its owner (the newest; every one is published and counted)
@@ -256,34 +258,6 @@ class ControllerNode:
             self._closed = True
             for p in (self.valve_pub, self.derived_pub, self.event_pub):
                 p.undeclare()
-
-
-class ValveNode:
-    """The simulated linkage valve: applies tlog's commands to the simulator."""
-
-    def __init__(self, session: zenoh.Session, tractor: str, apply: Callable[[float, bool], None]) -> None:
-        self.apply = apply
-        self.received = 0
-        self.rejected = 0
-        self.last: pb.ValveCommand | None = None
-        self.latency_probe: Callable[[pb.ValveCommand, int], None] | None = None
-        self._sub = session.declare_subscriber(bus.valve_key(tractor), self._on)
-
-    def _on(self, sample: zenoh.Sample) -> None:
-        t = time.perf_counter_ns()
-        try:
-            cmd = schemas.decode(pb.ValveCommand, sample.payload.to_bytes())
-        except schemas.DecodeError:
-            self.rejected += 1
-            return
-        self.received += 1
-        self.last = cmd
-        if self.latency_probe is not None:
-            self.latency_probe(cmd, t)
-        self.apply(cmd.command_v, cmd.active)
-
-    def close(self) -> None:
-        self._sub.undeclare()
 
 
 class ControlRequests:

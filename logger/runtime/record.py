@@ -60,6 +60,8 @@ class RecordOptions:
     cell_m: float = 5.0
     #: seconds standing still, implement raised, that end a pass (PassParams.gap_standstill_s)
     pass_break_s: float = 30.0
+    #: join this recording session (a recorder restarted mid-session): its id, the file index after its files
+    session_id: str = ""
     #: makes the pass log into ``db`` (the runtime does not import the agronomists' side: it is handed in)
     summary_log: SummaryLogFactory | None = None
 
@@ -101,7 +103,7 @@ def recording_metadata(
         "tlog_version": __version__,
         "start_time_utc": _iso(start_ns),
         "start_ns": str(start_ns),
-        "session_id": uuid.uuid4().hex,
+        "session_id": options.session_id or uuid.uuid4().hex,
         "config_identity": config.identity(),
         "config_source": config.source,
         "source": source,
@@ -124,14 +126,26 @@ def open_sink(config: Config, tractor: str, options: RecordOptions) -> SplitMcap
     writer = options.writer
     if writer.schema_for is None:  # every file embeds tlog's schemas, so any MCAP reader decodes it
         writer = dataclasses.replace(writer, schema_for=schemas.schema_for)
+    prefix = options.prefix or f"tlog_{tractor}"
     return SplitMcapSink(
         options.out_dir,
-        options.prefix or f"tlog_{tractor}",
+        prefix,
         writer,
         options.split,
         options.min_free_bytes,
         on_open=on_open,
+        first_index=next_index(options.out_dir, prefix) if options.session_id else 0,
     )
+
+
+def next_index(out_dir: Path, prefix: str) -> int:
+    """The file index after the highest of ``out_dir``'s ``<prefix>_<time>_<index>.mcap`` files (0 without)."""
+    best = -1
+    for p in Path(out_dir).glob(f"{prefix}_*_*.mcap"):
+        tail = p.stem.rsplit("_", 1)[-1]
+        if tail.isdigit():
+            best = max(best, int(tail))
+    return best + 1
 
 
 def open_passlog(

@@ -52,7 +52,9 @@ def rejected_key(tractor: str) -> str:
     return f"tlog/{tractor}/{REJECTED}"
 
 
-_COUNTS = ("received", "written", "rejected", "gaps", "missing", "out_of_order", "restarts")
+_COUNTS = ("received", "written", "rejected", "gaps", "missing", "out_of_order", "restarts", "stalls", "stalled_ms")
+#: a key that streams (chains, derived state, valve commands) silent this long (log time) is a stall: a node down
+STALL_NS = 1_000_000_000
 
 
 @dataclass
@@ -66,6 +68,9 @@ class KeyCount:
     missing: int = 0
     out_of_order: int = 0
     restarts: int = 0
+    #: silences of a streaming key longer than ``STALL_NS`` (a node that died, a link that stopped), and their sum
+    stalls: int = 0
+    stalled_ms: int = 0
 
     def add(self, o: KeyCount) -> None:
         for f in _COUNTS:
@@ -93,6 +98,9 @@ class _Route(KeyCount):
         self.next_seq: int | None = None
         self.at_file_open = KeyCount()
         self.observed = False
+        #: streams at a steady rate (silence is a stall), and when it was last heard (log time)
+        self.streaming = cls is not None and (cls in _STREAMS or stamp is _header_stamp)
+        self.last_log_ns: int | None = None
 
     def counts(self) -> KeyCount:
         return KeyCount(*(getattr(self, f) for f in _COUNTS))
@@ -112,6 +120,10 @@ class _Route(KeyCount):
         else:  # late: it fills (part of) a gap counted before
             self.out_of_order += 1
             self.missing = max(0, self.missing - 1)
+
+
+_STREAMS = (pb.DerivedState, pb.ValveCommand)
+_VALVE_STATES = (pb.VALVE_FALLBACK, pb.VALVE_ENGAGED)
 
 
 def _header_stamp(m: Any) -> tuple[int, int]:
@@ -187,6 +199,8 @@ class Recorder:
         self.events: deque[tuple[str, pb.Event]] = deque(maxlen=50)
         #: events seen in all (the deque keeps the last 50)
         self.event_count = 0
+        #: the valve watchdog's newest VALVE_FALLBACK or VALVE_ENGAGED event (the display shows it)
+        self.valve_state: pb.Event | None = None
         self.rejects: deque[str] = deque(maxlen=20)
         self.error: str | None = None
         self._rk = rejected_key(tractor)
@@ -254,11 +268,19 @@ class Recorder:
             seq, t = 0, log_ns
         self.sink.write(key, r.type_name, payload, log_ns, t, seq)
         r.written += 1
+        if r.streaming:
+            last = r.last_log_ns
+            if last is not None and log_ns - last > STALL_NS:
+                r.stalls += 1
+                r.stalled_ms += (log_ns - last) // 1_000_000
+            r.last_log_ns = log_ns
         if r.keep_latest:
             self.latest[key] = (cls, payload)
         elif cls is pb.Event:
             self.events.append((key, msg))  # type: ignore[arg-type]
             self.event_count += 1
+            if msg.kind in _VALVE_STATES:  # type: ignore[attr-defined]
+                self.valve_state = msg  # type: ignore[assignment]
         if r.observed:
             try:
                 self.observer.observe(key, msg, payload, log_ns, seq)  # type: ignore[union-attr]

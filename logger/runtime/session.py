@@ -16,12 +16,17 @@ from typing import Any
 import zenoh
 
 from logger.runtime import bus
-from logger.runtime.clock import Clock, WallClock
+from logger.runtime.clock import Clock, FollowClock, WallClock
 from logger.runtime.nodes import ControllerNode, SensorNode, ValveNode
 from logger.runtime.sources import Source, SourceError, open_source
 from logger.runtime.sources.sim import SimSource
 from processing.config import Config
 from processing.simulator import SimSpec
+
+
+def _sim_clock(src: Any) -> FollowClock:
+    """The simulated tractor's own time (ns since it started)."""
+    return FollowClock(0, lambda: int(src.sim_t_ns))
 
 
 def tractor_id(config: Config) -> str:
@@ -109,7 +114,18 @@ class LiveSession:
         for src in self.sources:
             apply = getattr(src, "valve_command", None)  # the simulated tractor's linkage valve
             if apply is not None:
-                self.valves.append(ValveNode(s, self.tractor, apply))
+                clock = _sim_clock(src) if getattr(src, "sim_t_ns", None) is not None else None
+                self.valves.append(
+                    ValveNode(
+                        s,
+                        self.tractor,
+                        apply,
+                        getattr(src, "hand_back", None),
+                        self.config.valve.watchdog_ms,
+                        # in the simulated tractor's process: its time, so that a pause is not a dead controller
+                        clock=clock,
+                    )
+                )
         self.nodes = [SensorNode(s, src, self.config, self.tractor) for src in self.sources]
         if self.controller_bus is not None:
             time.sleep(0.3)  # let the second session's subscriptions reach the first

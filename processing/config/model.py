@@ -182,6 +182,8 @@ class ValveConfig:
     raise_v: tuple[float, ...]
     v_min: float = num(-24, 24, "V")
     v_max: float = num(-24, 24, "V")
+    #: the valve side hands the linkage back to the tractor's hitch control after this long without a command
+    watchdog_ms: float = num(10, 10_000, "ms", default=200.0)
 
 
 @dataclass(frozen=True)

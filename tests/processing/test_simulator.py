@@ -134,3 +134,23 @@ def test_calibrated_to_appendix_c_at_200_mm(preset) -> None:  # type: ignore[no-
     d = calibrate_dial(preset, SimSpec(seed=1, field=FieldSpec(passes=2)), "draught", 200.0).as_dict()
     assert abs(d["depth_mean_mm"] - 200.0) <= 5.0
     assert d["draught_mean_kn"] == pytest.approx(8.0, rel=0.25)
+
+
+def test_a_stop_at_the_headland_stands_the_tractor_still_with_the_implement_raised(preset) -> None:  # type: ignore[no-untyped-def]
+    from processing.simulator import FieldSpec, SimSpec, TractorSim
+
+    sim = TractorSim(preset, SimSpec(seed=3, field=FieldSpec(passes=2, length_m=30.0, stops=((0, 20.0),))))
+    speed, lowered, dist, t = [], [], [], []
+    while not sim.finished and sim.t_ns < 120e9:
+        tr = sim.advance(100)
+        speed.append(float(tr.speed_m_s.mean()))
+        lowered.append(bool(tr.lowered_cmd.any()))
+        dist.append(sim.dist_m)
+        t.append(sim.t_ns / 1e9)
+    still = [i for i, v in enumerate(speed) if v == 0.0]
+    assert still, "the tractor never stood"
+    # one stretch of 20 s standing, raised, after the first pass; then it drives the second pass
+    assert abs((t[still[-1]] - t[still[0]]) - 20.0) < 0.2
+    assert not any(lowered[i] for i in still) and dist[still[0]] == dist[still[-1]]
+    assert 30.0 < dist[still[0]] < 30.0 + 8.0 + 6.0
+    assert sim.finished or dist[-1] > dist[still[-1]] + 30.0

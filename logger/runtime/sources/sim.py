@@ -26,11 +26,13 @@ class SimSource(Source):
         spec: SimSpec | None = None,
         speed: float = 1.0,
         clock: Clock | None = None,
+        t0_ns: int = 0,
         **options: Any,
     ) -> None:
         super().__init__(config, **options)
         self.spec = spec or SimSpec()
-        self.rig = SimRig(config, self.spec)
+        self.rig = SimRig(config, self.spec, t0_ns)
+        self.t0_ns = t0_ns
         self.speed = speed
         self.clock = clock or WallClock()
         self._t0_clock = self.clock.now_ns()
@@ -57,6 +59,16 @@ class SimSource(Source):
         with self._lock:
             self.rig.sim.valve_command(self.rig.t_ns, volts, active)
 
+    def hand_back(self) -> None:
+        """The valve side gives the linkage back to the tractor's own hitch control (its watchdog)."""
+        self.valve_command(float("nan"), False)
+
     @property
     def sim_t_ns(self) -> int:
+        """Simulated time since this simulator started (its sample times are ``t0_ns`` later)."""
         return self.rig.t_ns
+
+    @property
+    def sample_t_ns(self) -> int:
+        """The sample time now."""
+        return self.rig.t_ns + self.t0_ns

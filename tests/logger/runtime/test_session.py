@@ -50,8 +50,13 @@ def controller_process(endpoint: str, tmp_path):  # type: ignore[no-untyped-def]
 
 
 def test_closed_loop_across_processes(preset, endpoint: str, controller_process) -> None:  # type: ignore[no-untyped-def]
+    import dataclasses
+
+    # the valve's watchdog (200 ms by default, on this process's simulated time) given 2 s: a CPU-starved
+    # controller process on a shared machine is not what this test is about (tests/logger/runtime/test_valve.py is)
+    cfg = dataclasses.replace(preset, valve=dataclasses.replace(preset.valve, watchdog_ms=2000.0))
     with LiveSim(
-        preset,
+        cfg,
         _spec(preset),
         speed=1.0,
         bus_config=bus.BusConfig(connect=(endpoint,)),
