@@ -52,6 +52,14 @@ def parse_stop(text: str) -> tuple[int, float]:
     return int(m.group(1)) - 1, float(m.group(2))
 
 
+def parse_lift(text: str) -> tuple[int, float, float]:
+    """pass:at_m:length_m, a lift over an obstacle in a pass (numbered from 1): 2:40:4"""
+    m = re.fullmatch(r"([0-9]+):([0-9.]+):([0-9.]+)", text.strip())
+    if not m or int(m.group(1)) < 1:
+        raise typer.BadParameter(f"{text!r}: use PASS:AT_M:LENGTH_M, e.g. 2:40:4 (a 4 m lift 40 m into pass 2)")
+    return int(m.group(1)) - 1, float(m.group(2)), float(m.group(3))
+
+
 def sim_spec(
     cfg: Config,
     seed: int,
@@ -60,7 +68,7 @@ def sim_spec(
     hitch: str,
     faults: list[str] | None = None,
     stops: list[str] | None = None,
-    obstacles: tuple[tuple[int, float, float], ...] = (),
+    lifts: list[str] | None = None,
 ) -> Any:
     """The simulated tractor's run from the command line's options."""
     from processing.simulator import FieldSpec, HitchSpec, SimSpec
@@ -70,13 +78,21 @@ def sim_spec(
     return SimSpec(
         seed=seed,
         field=FieldSpec(
-            passes=passes, length_m=length, stops=tuple(parse_stop(s) for s in stops or ()), obstacles=obstacles
+            passes=passes,
+            length_m=length,
+            stops=tuple(parse_stop(s) for s in stops or ()),
+            obstacles=tuple(parse_lift(x) for x in lifts or ()),
         ),
         faults=tuple(parse_fault(f) for f in (faults or [])),
         hitch=HitchSpec(mode=hitch, dial=default_dial(cfg, hitch, cfg.control.set_depth_mm)),  # type: ignore[arg-type]
     )
 
 
+#: the simulated tractor's lifts over obstacles
+LiftOption = Annotated[
+    Optional[list[str]],
+    typer.Option("--lift", help="Simulated tractor: lift PASS:AT_M:LENGTH_M over an obstacle in a pass."),
+]
 #: the simulated tractor's stops at the headland
 StopOption = Annotated[
     Optional[list[str]],

@@ -21,6 +21,7 @@ from logger.cli.common import (
     EXIT_FAILED,
     CellMOption,
     ConfigOption,
+    LiftOption,
     PassBreakOption,
     RecordDbOption,
     StopOption,
@@ -175,6 +176,7 @@ def node_sensors(
     hitch: Annotated[str, typer.Option(help="Simulated tractor: tlog, position, draught or mixed.")] = "tlog",
     fault: Annotated[Optional[list[str]], typer.Option(help="Simulated tractor: inject KIND@START+DURATION.")] = None,
     stop_at: StopOption = None,
+    lift: LiftOption = None,
     duration: Annotated[Optional[float], typer.Option(help="Simulated seconds of the session to run.")] = None,
     session_mono0: Mono0Option = None,
     ready_file: ReadyOption = None,
@@ -184,7 +186,7 @@ def node_sensors(
     tlogsim/<tractor>/drive; restarted mid-session (--session-mono0) it
     starts its field again, its sample times going on from the session's."""
     from logger.cli.record import _source_options
-    from logger.runtime.clock import FollowClock, WallClock
+    from logger.runtime.clock import WallClock
     from logger.runtime.nodes import SensorNode
     from logger.runtime.session import open_sources, tractor_id
     from logger.runtime.sources.sim import SimSource
@@ -198,7 +200,7 @@ def node_sensors(
         if speed <= 0:
             raise typer.BadParameter("a supervised simulated tractor needs --speed above 0", param_hint="--speed")
         t0 = 0 if session_mono0 is None else max(0, int((time.monotonic_ns() - session_mono0) * speed))
-        sim = SimSource(cfg, sim_spec(cfg, seed, passes, length, hitch, fault, stop_at), speed, WallClock(), t0)
+        sim = SimSource(cfg, sim_spec(cfg, seed, passes, length, hitch, fault, stop_at, lift), speed, WallClock(), t0)
         if duration is not None:
             sim.duration_ns = max(0, int(duration * 1e9) - t0)
         sources: list[Any] = [sim]
@@ -209,7 +211,8 @@ def node_sensors(
     nodes = [SensorNode(session, s, cfg, t) for s in sources]
     wire = watch = None
     if sim is not None:
-        wire, watch = _drive_wire(session, t, sim, cfg.valve.watchdog_ms, FollowClock(0, lambda: sim.sim_t_ns))
+        # on the wall clock: a simulator running behind its pace must not take the lag for a dead valve node
+        wire, watch = _drive_wire(session, t, sim, cfg.valve.watchdog_ms, WallClock())
     for n in nodes:
         n.start()
     _ready(ready_file)

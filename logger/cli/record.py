@@ -20,6 +20,7 @@ from logger.cli.common import (
     EXIT_USAGE,
     CellMOption,
     ConfigOption,
+    LiftOption,
     PassBreakOption,
     RecordDbOption,
     StopOption,
@@ -79,6 +80,7 @@ def record(
     cell_m: CellMOption = 5.0,
     pass_break: PassBreakOption = 30.0,
     stop_at: StopOption = None,
+    lift: LiftOption = None,
     processes: Annotated[
         bool,
         typer.Option(
@@ -104,7 +106,7 @@ def record(
     if names != ["sim"] and "sim" in names:
         typer.echo("the simulated tractor delivers every chain: it cannot be mixed with other sources", err=True)
         raise typer.Exit(EXIT_USAGE)
-    spec = sim_spec(cfg, seed, passes, length, hitch, fault, stop_at)
+    spec = sim_spec(cfg, seed, passes, length, hitch, fault, stop_at, lift)
     if processes:
         from logger.cli.supervised import SupervisedRun, record_processes
 
@@ -116,7 +118,8 @@ def record(
              "flush_interval": flush_interval, "field": field or None, "operator": operator or None, "db": db,
              "cell_m": cell_m, "pass_break": pass_break},
             fsync, write_summary, list(listen or ()), list(connect or ()), names, list(source_option or ()),
-            {"seed": seed, "passes": passes, "length": length, "hitch": hitch, "fault": fault, "stop": stop_at},
+            {"seed": seed, "passes": passes, "length": length, "hitch": hitch, "fault": fault, "stop": stop_at,
+             "lift": lift},
             speed, duration,
         )  # fmt: skip
         record_processes(run, cfg, no_display, log_every, info)

@@ -101,13 +101,15 @@ def node_specs(run: SupervisedRun, endpoint: str, tractor: str, mono0: int, sess
             _opt(sens, k, run.sim[k])
         _opt(sens, "fault", run.sim.get("fault"))
         _opt(sens, "stop", run.sim.get("stop"))
+        _opt(sens, "lift", run.sim.get("lift"))
         _opt(sens, "duration", run.duration)
-        specs.append(spec("sensors", "sensors", sens, may_finish=True))
+        specs.append(spec("sensors", "sensors", sens, may_finish=True, after_ready=True))
     else:
         for name in run.sources:
             mine = [o for o in run.source_options if o.startswith(name + ".")]
             extra = ["--source", name, *[x for o in mine for x in ("--source-option", o)]]
-            specs.append(spec(f"sensors-{name}", "sensors", extra, may_finish=True))
+            specs.append(spec(f"sensors-{name}", "sensors", extra, may_finish=True, after_ready=not specs[-1].name
+                              .startswith("sensors")))
     return specs
 
 
@@ -203,7 +205,8 @@ def record_processes(run: SupervisedRun, cfg: Any, no_display: bool, log_every: 
     stop = threading.Event()
     restore = stop_on_signals(stop)
     sup = Supervisor(specs, on_event=on_event, status_file=rundir / "status.json")
-    t_end = time.monotonic() + run.duration / run.speed if sim and run.duration is not None else None
+    # the sensors end a simulated session (its --duration, the field's end); this is a safety net for a slow one
+    t_end = time.monotonic() + 1.5 * run.duration / run.speed + 30 if sim and run.duration is not None else None
     try:
         try:
             sup.start()
@@ -220,7 +223,7 @@ def record_processes(run: SupervisedRun, cfg: Any, no_display: bool, log_every: 
         )
 
         def finished() -> bool:
-            return sup.finished() or (t_end is not None and time.monotonic() >= t_end + 2.0)
+            return sup.finished() or (t_end is not None and time.monotonic() >= t_end)
 
         _watch(live, rs, stop, console, not no_display and console.is_terminal, log_every, finished)
         status = {s.name: s for s in sup.status()}

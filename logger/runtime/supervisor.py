@@ -5,8 +5,8 @@ A :class:`NodeSpec` is a node's command line (``tlog node ...``), how it
 says it is ready (a file it writes once subscribed, ``--ready-file``) and
 the extra arguments it gets when it is started again (``restart_args``: a
 valve node restarted mid-session starts handed back, say).
-:class:`Supervisor` starts the nodes in order, each once the one before is
-ready, watches them in a thread of its own and, like systemd's
+:class:`Supervisor` starts the nodes together, one marked ``after_ready``
+(the sensors) once every node before it is ready, watches them in a thread of its own and, like systemd's
 ``Restart=on-failure``, starts again one that exits with a failure or a
 signal (a clean exit 0 is a node that finished: the simulated field ended),
 after a back-off that doubles from ``backoff_s`` up to ``max_backoff_s``
@@ -82,6 +82,8 @@ class NodeSpec:
     log_file: Path | None = None
     #: whether its clean exit ends the session (the sensor node at the end of the simulated field)
     may_finish: bool = False
+    #: started only once every node before it is ready (the sensors, after the recorder and controller listen)
+    after_ready: bool = False
     env: dict[str, str] | None = None
 
 
@@ -210,19 +212,30 @@ class Supervisor:
         return False
 
     def start(self) -> Supervisor:
-        """Start every node, each once the one before is ready; then watch them."""
+        """Start the nodes in order, together (they start in parallel) except
+        that a node marked ``after_ready`` waits for every one before it to be
+        ready; then watch them."""
+        pending: list[_Node] = []
         for n in self._nodes.values():
+            if n.spec.after_ready:
+                self._ready_or_raise(pending)
+                pending = []
             with self._lock:
                 self._spawn(n, again=False)
+            pending.append(n)
+        self._ready_or_raise(pending)
+        self._write_status()
+        self._thread.start()
+        return self
+
+    def _ready_or_raise(self, nodes: list[_Node]) -> None:
+        for n in nodes:
             if not self._wait_ready(n):
                 code = n.proc.poll() if n.proc is not None else None
                 self.stop()
                 why = "did not get ready" if code is None else f"exited with {code} before it was ready"
                 where = f" (its output: {n.spec.log_file})" if n.spec.log_file is not None else ""
                 raise RuntimeError(f"node {n.spec.name} {why}{where}")
-        self._write_status()
-        self._thread.start()
-        return self
 
     # --- watching ---------------------------------------------------------------------------
 

@@ -125,7 +125,11 @@ class ValveNode:
         self._lock = threading.Lock()
         self._closed = False
         self._event_pub = bus.data_publisher(session, bus.event_key(tractor, "valve"))
-        self._sub = session.declare_subscriber(bus.valve_key(tractor), self._on)
+        # a direct callback: in the simulated tractor's process the command reaches its valve in the thread that
+        # made it (before the simulator moves on), as a hardware valve would have it at once
+        self._sub = session.declare_subscriber(
+            bus.valve_key(tractor), zenoh.handlers.Callback(self._on, indirect=False)
+        )
         self._req = session.declare_subscriber(bus.request_key(tractor), self._on_request)
         self._stop = threading.Event()
         self._period_s = max(0.002, watchdog_ms / 4000.0)

@@ -84,5 +84,5 @@ def test_a_node_that_never_gets_ready_is_a_clear_error(tmp_path: Path) -> None:
 
     bad = NodeSpec("bad", [sys.executable, "-c", "import sys; sys.exit(3)"], ready_file=tmp_path / "never")
     with pytest.raises(RuntimeError, match="node bad exited with 3 before it was ready"):
-        Supervisor([_spec(tmp_path, "first"), bad]).start()
+        Supervisor([_spec(tmp_path, "first"), bad, _spec(tmp_path, "later", after_ready=True)]).start()
     assert (tmp_path / "stopped").read_text().split() == ["first"]  # what had started is stopped
