@@ -25,8 +25,8 @@ gives the valve's watchdog a second instead of 200 ms (a node of a
 recording run ten times faster than real time, on a shared machine, can be
 held up longer than a tractor's; the watchdog is tested in
 tests/logger/runtime/test_node_kills.py). --quick: a 4-minute day with a
-one-minute stop, 50 m passes, stopped after 25 s of wall time whatever it
-reached.
+one-minute stop, 50 m passes, stopped 20 s after the nodes are up (about
+28 s in all on an idle machine) whatever it reached. SIGTERM stops the day early and reports what it reached.
 """
 
 from __future__ import annotations
@@ -58,7 +58,7 @@ def day_config(path: Path, watchdog_ms: float = 1000.0) -> Path:
     ).stdout  # fmt: skip
     text = re.sub(r"(\[chains\.(pins|links|pots|encoders)\]\nrate_hz = )1000\.0", r"\g<1>100.0", text)
     text = re.sub(r"(\[control\][^\[]*?\nrate_hz = )1000\.0", r"\g<1>100.0", text, flags=re.S)
-    text = re.sub(r"(\[valve\][^\[]*?)(\n\[)", rf"\g<1>watchdog_ms = {watchdog_ms:g}\n\g<2>", text, count=1, flags=re.S)
+    text = re.sub(r"^\[valve\]\n", f"[valve]\nwatchdog_ms = {watchdog_ms:g}\n", text, count=1, flags=re.M)
     path.write_text(text)
     return path
 
@@ -108,7 +108,7 @@ def main() -> None:
     ap.add_argument("--speed", type=float, default=12.0, help="simulated time per wall-clock time")
     ap.add_argument("--sample-s", type=float, default=5.0, help="wall seconds between samples")
     ap.add_argument("--keep", type=Path, default=None, help="record into this folder and keep it")
-    ap.add_argument("--series", type=Path, default=None, help="write every sample here (JSON)")
+    ap.add_argument("--series", type=Path, default=None, help="append every sample here as it is taken (JSON lines)")
     a = ap.parse_args()
     hours, stop_h, length, sample_s = a.hours, a.stop_hours, 400.0, a.sample_s
     if a.quick:
@@ -127,7 +127,11 @@ def main() -> None:
         status = out / "nodes" / "status.json"
         series: dict[str, list[tuple[float, float, int, int]]] = {}
         restarts: dict[str, int] = {}
-        wall_cap = 25.0 if a.quick else None
+        wall_cap = 20.0 if a.quick else None  # of the day, once every node is up
+        t_up: float | None = None
+        stopping = []
+        signal.signal(signal.SIGTERM, lambda *_: stopping.append(1))  # stop the day, report what it reached
+        sink = open(a.series, "a") if a.series is not None else None  # noqa: SIM115 - closed below
         try:
             while parent.poll() is None:
                 time.sleep(sample_s)
@@ -136,12 +140,19 @@ def main() -> None:
                 except (OSError, ValueError):
                     continue
                 pids = {s["name"]: s["pid"] for s in st if s["alive"] and s["pid"]}
+                if t_up is None:
+                    if len(pids) < len(st) or not st:
+                        continue
+                    t_up = time.monotonic()  # every node up: the day's clock starts
                 pids["record"] = parent.pid
                 restarts = {s["name"]: s["restarts"] for s in st}
-                sim_h = (time.monotonic() - t0) * a.speed / 3600.0
+                sim_h = (time.monotonic() - t_up) * a.speed / 3600.0
                 for name, (rss, fds, thr) in _sample(pids).items():
                     series.setdefault(name, []).append((sim_h, rss, fds, thr))
-                if wall_cap is not None and time.monotonic() - t0 >= wall_cap:
+                    if sink is not None:
+                        sink.write(json.dumps([name, sim_h, rss, fds, thr]) + "\n")
+                        sink.flush()
+                if stopping or (wall_cap is not None and time.monotonic() - t_up >= wall_cap):
                     parent.send_signal(signal.SIGTERM)
                     break
             parent.wait(120)
@@ -149,6 +160,8 @@ def main() -> None:
             if parent.poll() is None:
                 os.killpg(parent.pid, signal.SIGKILL)
             log.close()
+            if sink is not None:
+                sink.close()
         wall_s = time.monotonic() - t0
         text = (Path(d) / "record.log").read_text()
         passes = 0
@@ -159,8 +172,6 @@ def main() -> None:
         fallbacks = sum(1 for ln in (out / "nodes" / "valve.log").read_text().splitlines() if "handed back" in ln) \
             if (out / "nodes" / "valve.log").exists() else 0  # fmt: skip
         msgs = re.findall(r"│ total\s+│\s+(\d+)", text)
-    if a.series is not None:
-        a.series.write_text(json.dumps(series))
     if parent.returncode not in (0, -signal.SIGTERM):
         raise SystemExit(f"tlog record failed ({parent.returncode}):\n{text[-3000:]}")
     warm_h = 1.0 if not a.quick else 0.4 * hours

@@ -45,10 +45,17 @@ def params_for(
     reference_depth_mm: float = 400.0,
     pass_break_s: float = PassParams.gap_standstill_s,
 ) -> PassParams:
-    """Pass parameters for a recording's configuration (its implement's width)."""
-    width = config.implement.width_m if config is not None else PassParams().width_m
+    """Pass parameters for a recording's configuration (its implement's width, the antenna-to-tine lever arm)."""
+    if config is None:
+        return PassParams(cell_m=cell_m, reference_depth_mm=reference_depth_mm, gap_standstill_s=pass_break_s)
+    imp = config.implement
     return PassParams(
-        width_m=width, cell_m=cell_m, reference_depth_mm=reference_depth_mm, gap_standstill_s=pass_break_s
+        width_m=imp.width_m,
+        cell_m=cell_m,
+        reference_depth_mm=reference_depth_mm,
+        tine_behind_m=imp.tine_behind_antenna_m,
+        tine_right_m=imp.tine_right_of_antenna_m,
+        gap_standstill_s=pass_break_s,
     )
 
 

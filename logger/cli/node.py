@@ -1,8 +1,9 @@
-"""``tlog node``: one node of the live loop as a process of its own: the
-controller, the recorder, a sensor node (the simulated tractor or hardware
-sources), the valve side. ``tlog record --processes`` runs them under its
-supervisor (:mod:`logger.runtime.supervisor`); each stops cleanly on SIGTERM
-(exit 0) and, supervised, by itself when the supervisor is gone."""
+"""``tlog node``: one node of the live loop as a process of its own (the
+controller, the recorder, the sources: the simulated tractor or hardware, the
+valve side), and the fleet's (the router, the office node). ``tlog record
+--processes`` runs the live loop's under its supervisor
+(:mod:`logger.runtime.supervisor`); each stops cleanly on SIGTERM (exit 0)
+and, supervised, by itself when the supervisor is gone."""
 
 from __future__ import annotations
 
@@ -23,22 +24,28 @@ from logger.cli.common import (
     ConfigOption,
     LiftOption,
     PassBreakOption,
+    PasswordFileOption,
     RecordDbOption,
     StopOption,
     SummaryOption,
+    SyncEveryOption,
+    TlsRootOption,
+    UserOption,
     load_config,
     log_console,
     record_options,
     sim_spec,
+    start_fleet_agent,
+    stop_fleet_agent,
     stop_on_signals,
+    tractor_bus_config,
     with_control,
 )
 from logger.cli.record import print_summary
+from storage.recording import SplitPolicy
 
 app = typer.Typer(help="Run one node of the live loop as a process of its own.", no_args_is_help=True)
 
-ListenOption = Annotated[Optional[list[str]], typer.Option(help="Zenoh endpoint to listen on.")]
-ConnectOption = Annotated[Optional[list[str]], typer.Option(help="Zenoh endpoint to connect to.")]
 ReadyOption = Annotated[Optional[Path], typer.Option(help="Write this file once subscribed and publishing.")]
 ModeOption = Annotated[Optional[str], typer.Option(help="Work mode at the start: work-rate, fuel or depth.")]
 DepthOption = Annotated[Optional[float], typer.Option("--set-depth", help="Set depth at the start, mm.")]
@@ -57,39 +64,46 @@ def _serve(stop: threading.Event) -> None:
     watch_parent(stop.set)
 
 
-def _ready(path: Path | None, text: str = "ready\n") -> None:
+def _ready(path: Path | None, text: str = "ready\n", settle_s: float = 0.0) -> None:
+    """Write the ready file (atomically), after ``settle_s`` for the subscriptions to reach the other nodes."""
     if path is not None:
+        time.sleep(settle_s)
         tmp = path.with_suffix(path.suffix + ".tmp")
         tmp.write_text(text)
         tmp.replace(path)
 
 
-def _bus(listen: list[str] | None, connect: list[str] | None) -> Any:
-    from logger.runtime.bus import BusConfig, open_session
-
-    return open_session(BusConfig(listen=tuple(listen or ()), connect=tuple(connect or ())))
+def _drive_key(tractor: str) -> str:
+    """The simulated linkage valve's input: outside tlog/<t>/** (the wire, not a message to record)."""
+    return f"tlogsim/{tractor}/drive"
 
 
 @app.command("controller")
 def node_controller(
-    listen: ListenOption = None,
-    connect: ConnectOption = None,
+    listen: Annotated[Optional[list[str]], typer.Option(help="Zenoh endpoint to listen on.")] = None,
+    connect: Annotated[Optional[list[str]], typer.Option(help="Zenoh endpoint to connect to.")] = None,
     tractor: Annotated[Optional[str], typer.Option(help="Tractor id in the key expressions.")] = None,
     config: ConfigOption = None,
     mode: ModeOption = None,
     set_depth: DepthOption = None,
     ready_file: ReadyOption = None,
+    user: UserOption = None,
+    password_file: PasswordFileOption = None,
+    tls_root_ca: TlsRootOption = None,
 ) -> None:
     """The linkage controller alone: subscribes to the chains, publishes valve
     commands, derived state and events, until SIGTERM or Ctrl-C."""
+    from logger.runtime.bus import open_session
     from logger.runtime.nodes import ControllerNode
     from logger.runtime.session import tractor_id
 
     cfg = with_control(load_config(config), mode, set_depth)
+    name = tractor or tractor_id(cfg)
+    bc = tractor_bus_config(name, listen, connect, user, password_file, tls_root_ca)
     stop = threading.Event()
     _serve(stop)
-    session = _bus(listen, connect)
-    node = ControllerNode(session, cfg, tractor or tractor_id(cfg))
+    session = open_session(bc)
+    node = ControllerNode(session, cfg, name)
     _ready(ready_file)
     try:
         while not stop.wait(0.2):
@@ -105,8 +119,8 @@ def node_controller(
 
 @app.command("valve")
 def node_valve(
-    listen: ListenOption = None,
-    connect: ConnectOption = None,
+    listen: Annotated[Optional[list[str]], typer.Option(help="Zenoh endpoint to listen on.")] = None,
+    connect: Annotated[Optional[list[str]], typer.Option(help="Zenoh endpoint to connect to.")] = None,
     tractor: Annotated[Optional[str], typer.Option(help="Tractor id in the key expressions.")] = None,
     config: ConfigOption = None,
     handed_back: Annotated[
@@ -120,6 +134,7 @@ def node_valve(
     ([valve] watchdog_ms) and takes them again once the controller is back
     and the operator re-enables it."""
     import schemas
+    from logger.runtime.bus import open_session
     from logger.runtime.session import tractor_id
     from logger.runtime.valve import ValveNode, describe
     from schemas import pb
@@ -128,7 +143,7 @@ def node_valve(
     t = tractor or tractor_id(cfg)
     stop = threading.Event()
     _serve(stop)
-    session = _bus(listen, connect)
+    session = open_session(tractor_bus_config(t, listen, connect, None, None, None))
     wire = session.declare_publisher(_drive_key(t))
 
     def apply(volts: float, active: bool) -> None:
@@ -148,95 +163,6 @@ def node_valve(
             wire.undeclare()
         session.close()
     typer.echo(describe(node))
-
-
-def _drive_key(tractor: str) -> str:
-    """The simulated linkage valve's input: outside tlog/<t>/** (the wire, not a message to record)."""
-    return f"tlogsim/{tractor}/drive"
-
-
-@app.command("sensors")
-def node_sensors(
-    listen: ListenOption = None,
-    connect: ConnectOption = None,
-    tractor: Annotated[Optional[str], typer.Option(help="Tractor id in the key expressions.")] = None,
-    config: ConfigOption = None,
-    mode: ModeOption = None,
-    set_depth: DepthOption = None,
-    source: Annotated[
-        Optional[list[str]], typer.Option(help="The source (sim, board, nmea, can; default sim), repeatable.")
-    ] = None,
-    source_option: Annotated[
-        Optional[list[str]], typer.Option("--source-option", help="SOURCE.KEY=VALUE for a source.")
-    ] = None,
-    seed: Annotated[int, typer.Option(help="Simulated tractor: seed.")] = 1,
-    speed: Annotated[float, typer.Option(help="Simulated tractor: simulated time per wall-clock time.")] = 1.0,
-    passes: Annotated[int, typer.Option(help="Simulated tractor: passes in the field.")] = 12,
-    length: Annotated[float, typer.Option(help="Simulated tractor: pass length, m.")] = 200.0,
-    hitch: Annotated[str, typer.Option(help="Simulated tractor: tlog, position, draught or mixed.")] = "tlog",
-    fault: Annotated[Optional[list[str]], typer.Option(help="Simulated tractor: inject KIND@START+DURATION.")] = None,
-    stop_at: StopOption = None,
-    lift: LiftOption = None,
-    duration: Annotated[Optional[float], typer.Option(help="Simulated seconds of the session to run.")] = None,
-    session_mono0: Mono0Option = None,
-    ready_file: ReadyOption = None,
-) -> None:
-    """A sensor node: a source and a publisher per chain it delivers. The
-    simulated tractor (the default) takes its valve's drive on
-    tlogsim/<tractor>/drive; restarted mid-session (--session-mono0) it
-    starts its field again, its sample times going on from the session's."""
-    from logger.cli.record import _source_options
-    from logger.runtime.clock import WallClock
-    from logger.runtime.nodes import SensorNode
-    from logger.runtime.session import open_sources, tractor_id
-    from logger.runtime.sources.sim import SimSource
-
-    cfg = with_control(load_config(config), mode, set_depth)
-    t = tractor or tractor_id(cfg)
-    names = source or ["sim"]
-    stop = threading.Event()
-    _serve(stop)
-    if names == ["sim"]:
-        if speed <= 0:
-            raise typer.BadParameter("a supervised simulated tractor needs --speed above 0", param_hint="--speed")
-        t0 = 0 if session_mono0 is None else max(0, int((time.monotonic_ns() - session_mono0) * speed))
-        sim = SimSource(cfg, sim_spec(cfg, seed, passes, length, hitch, fault, stop_at, lift), speed, WallClock(), t0)
-        if duration is not None:
-            sim.duration_ns = max(0, int(duration * 1e9) - t0)
-        sources: list[Any] = [sim]
-    else:
-        sim = None
-        sources = open_sources(cfg, names, _source_options(source_option or []))
-    session = _bus(listen, connect)
-    nodes = [SensorNode(session, s, cfg, t) for s in sources]
-    wire = watch = None
-    if sim is not None:
-        # on the wall clock: a simulator running behind its pace must not take the lag for a dead valve node
-        wire, watch = _drive_wire(session, t, sim, cfg.valve.watchdog_ms, WallClock())
-    for n in nodes:
-        n.start()
-    _ready(ready_file)
-    error = None
-    try:
-        while not stop.wait(0.1):
-            if all(n.finished.is_set() for n in nodes):
-                break
-    finally:
-        if watch is not None:
-            watch.set()
-        for n in nodes:
-            n.close()
-            error = error or n.error
-        if wire is not None:
-            with contextlib.suppress(Exception):
-                wire.undeclare()
-        for s in sources:
-            s.close()
-        session.close()
-    typer.echo(f"sensors: {', '.join(f'{c} {p.messages}' for n in nodes for c, p in n.publishers.items())}")
-    if error is not None:
-        typer.echo(f"tlog node sensors: {error!r}", err=True)
-        raise typer.Exit(EXIT_FAILED)
 
 
 def _drive_wire(session: Any, tractor: str, sim: Any, watchdog_ms: float, clock: Any) -> tuple[Any, threading.Event]:
@@ -283,8 +209,8 @@ def node_recorder(
     config: Annotated[Optional[Path], typer.Option(help="Tractor configuration to attach.")] = None,
     mode: ModeOption = None,
     set_depth: DepthOption = None,
-    listen: ListenOption = None,
-    connect: ConnectOption = None,
+    listen: Annotated[Optional[list[str]], typer.Option(help="Zenoh endpoint to listen on.")] = None,
+    connect: Annotated[Optional[list[str]], typer.Option(help="Zenoh endpoint to connect to.")] = None,
     duration: Annotated[Optional[float], typer.Option(help="Seconds to record (default: until stopped).")] = None,
     split_size: Annotated[Optional[str], typer.Option(help="Start a new file after this size.")] = None,
     split_duration: Annotated[Optional[str], typer.Option(help="Start a new file after this long.")] = None,
@@ -298,6 +224,10 @@ def node_recorder(
     write_summary: SummaryOption = True,
     cell_m: CellMOption = 5.0,
     pass_break: PassBreakOption = 30.0,
+    user: UserOption = None,
+    password_file: PasswordFileOption = None,
+    tls_root_ca: TlsRootOption = None,
+    sync_every: SyncEveryOption = 60.0,
     sim_speed: Annotated[
         Optional[float],
         typer.Option(help="Receipt times on simulated time run this fast (the simulated tractor's), not UTC."),
@@ -310,9 +240,13 @@ def node_recorder(
 ) -> None:
     """The recorder alone: records tlog/<tractor>/** from the bus until SIGTERM,
     Ctrl-C or --duration, with receipt times from the UTC wall clock (or the
-    simulated tractor's scaled time, --sim-speed)."""
+    simulated tractor's scaled time, --sim-speed). With --user and
+    --password-file, the fleet agent beside it and `tlog sync` to the office
+    every --sync-every seconds and whenever the link comes back."""
+    from logger.runtime.bus import open_session
     from logger.runtime.clock import ScaledClock, UtcClock
     from logger.runtime.record import RecordSession
+    from logger.runtime.supervisor import watch_parent
     from processing.simrig import UTC_EPOCH_NS
 
     cfg = with_control(load_config(config), mode, set_depth)
@@ -324,32 +258,232 @@ def node_recorder(
         opts = dataclasses.replace(opts, session_id=session_id)
     clock: Any = UtcClock() if not sim_speed else ScaledClock(UTC_EPOCH_NS, sim_speed, session_mono0)
     extra = dict(kv.split("=", 1) for kv in meta or [] if "=" in kv)
+    bc = tractor_bus_config(tractor, listen, connect, user, password_file, tls_root_ca)
     stop = threading.Event()
     restore = stop_on_signals(stop)
-    from logger.runtime.supervisor import watch_parent
-
     watch_parent(stop.set)
-    session = _bus(listen, connect)
+    session = open_session(bc)
+    agent = None
+    console = log_console()
     try:
         try:
-            rs = RecordSession(session, cfg, tractor, opts, clock, source_name, extra).start()
+            rs = RecordSession(session, cfg, tractor, opts, clock, source_name, extra)
+            agent = start_fleet_agent(session, tractor, rs, user, sync_every)
+            rs.start()
         except (RuntimeError, OSError) as exc:
             typer.echo(f"tlog node recorder: {exc}", err=True)
             raise typer.Exit(EXIT_FAILED) from None
-        _ready(ready_file, str(rs.sink.files[0]) + "\n")
+        # supervised: a moment for the subscription to reach the others, so the restart's event is recorded
+        _ready(ready_file, str(rs.sink.files[0]) + "\n", 0.3 if session_id else 0.0)
         t_end = time.monotonic() + duration if duration is not None else None
         while not stop.wait(0.1) and not rs.stopped:
             if t_end is not None and time.monotonic() >= t_end:
                 break
         summary = rs.stop()
+        stop_fleet_agent(agent, console)
     finally:
         session.close()
         restore()
     if summary_file is not None:
         with open(summary_file, "a") as fh:
             fh.write(json.dumps(dataclasses.asdict(summary), default=str) + "\n")
-    console = log_console()
     print_summary(console, summary)
     if summary.stop_reason or summary.error:
         typer.echo(f"tlog node recorder: {summary.stop_reason or summary.error}", err=True)
         raise typer.Exit(EXIT_FAILED)
+
+
+@app.command("sources")
+def node_sources(
+    source: Annotated[
+        Optional[list[str]],
+        typer.Option(help="Where the samples come from, repeatable (sim, board, nmea, can; default: [inputs])."),
+    ] = None,
+    source_option: Annotated[
+        Optional[list[str]],
+        typer.Option("--source-option", help="SOURCE.KEY=VALUE for a source (over its [inputs.SOURCE] table)."),
+    ] = None,
+    config: ConfigOption = None,
+    mode: ModeOption = None,
+    set_depth: DepthOption = None,
+    tractor: Annotated[Optional[str], typer.Option(help="Tractor id in the key expressions.")] = None,
+    listen: Annotated[Optional[list[str]], typer.Option(help="Zenoh endpoint to listen on.")] = None,
+    connect: Annotated[Optional[list[str]], typer.Option(help="Zenoh endpoint to connect to.")] = None,
+    user: UserOption = None,
+    password_file: PasswordFileOption = None,
+    tls_root_ca: TlsRootOption = None,
+    seed: Annotated[int, typer.Option(help="Simulated tractor: seed.")] = 1,
+    speed: Annotated[float, typer.Option(help="Simulated tractor: simulated time per wall-clock time.")] = 1.0,
+    passes: Annotated[int, typer.Option(help="Simulated tractor: passes in the field.")] = 12,
+    length: Annotated[float, typer.Option(help="Simulated tractor: pass length, m.")] = 200.0,
+    hitch: Annotated[str, typer.Option(help="Simulated tractor: tlog, position, draught or mixed.")] = "tlog",
+    fault: Annotated[Optional[list[str]], typer.Option(help="Simulated tractor: inject KIND@START+DURATION.")] = None,
+    stop_at: StopOption = None,
+    lift: LiftOption = None,
+    duration: Annotated[Optional[float], typer.Option(help="Simulated tractor: seconds of the session to run.")] = None,
+    session_mono0: Mono0Option = None,
+    ready_file: ReadyOption = None,
+) -> None:
+    """The sources alone: every chain calibrated, checked and published, without
+    the controller or the recorder, until SIGTERM or Ctrl-C (the appliance's
+    tlog-sources unit). Hardware sources apply valve commands where they take
+    them; the simulated tractor (--source sim, a node of `tlog record
+    --processes`) takes its valve's drive on tlogsim/<tractor>/drive from
+    `tlog node valve`, and restarted mid-session (--session-mono0) starts its
+    field again, its sample times going on from the session's."""
+    from logger.cli.record import _source_options
+    from logger.runtime.bus import open_session
+    from logger.runtime.clock import WallClock
+    from logger.runtime.nodes import SensorNode
+    from logger.runtime.session import LiveSession, open_sources, tractor_id
+    from logger.runtime.sources.sim import SimSource
+
+    cfg = with_control(load_config(config), mode, set_depth)
+    names = source or list(cfg.inputs)
+    if not names or ("sim" in names and names != ["sim"]):
+        typer.echo("tlog node sources: name the sources (--source, or [inputs] tables); "
+                   "the simulated tractor (--source sim) on its own", err=True)  # fmt: skip
+        raise typer.Exit(2)
+    name = tractor or tractor_id(cfg)
+    bc = tractor_bus_config(name, listen, connect, user, password_file, tls_root_ca)
+    stop = threading.Event()
+    _serve(stop)
+    if names != ["sim"]:
+        sources = open_sources(cfg, names, _source_options(source_option or []))
+        with LiveSession(cfg, sources, bus_config=bc, tractor=name, controller=False) as live:
+            live.start()
+            _ready(ready_file)
+            while not stop.wait(0.2) and not live.finished():
+                pass
+            live.stop_sources()
+            error = live.error
+        if error is not None:
+            typer.echo(f"tlog node sources: {error!r}", err=True)
+            raise typer.Exit(EXIT_FAILED)
+        return
+    if speed <= 0:
+        raise typer.BadParameter("the simulated tractor on its own needs --speed above 0", param_hint="--speed")
+    t0 = 0 if session_mono0 is None else max(0, int((time.monotonic_ns() - session_mono0) * speed))
+    sim = SimSource(cfg, sim_spec(cfg, seed, passes, length, hitch, fault, stop_at, lift), speed, WallClock(), t0)
+    if duration is not None:
+        sim.duration_ns = max(0, int(duration * 1e9) - t0)
+    session = open_session(bc)
+    node = SensorNode(session, sim, cfg, name)
+    # on the wall clock: a simulator running behind its pace must not take the lag for a dead valve node
+    wire, watch = _drive_wire(session, name, sim, cfg.valve.watchdog_ms, WallClock())
+    node.start()
+    _ready(ready_file)
+    try:
+        while not stop.wait(0.1) and not node.finished.is_set():
+            pass
+    finally:
+        watch.set()
+        node.close()
+        with contextlib.suppress(Exception):
+            wire.undeclare()
+        sim.close()
+        session.close()
+    typer.echo(f"sources: {', '.join(f'{c} {p.messages}' for c, p in node.publishers.items())}")
+    if node.error is not None:
+        typer.echo(f"tlog node sources: {node.error!r}", err=True)
+        raise typer.Exit(EXIT_FAILED)
+
+
+@app.command("router")
+def node_router(
+    listen: Annotated[list[str], typer.Option(help="Endpoint to listen on, repeatable (tcp/0.0.0.0:7447, tls/...).")],
+    users: Annotated[
+        Optional[Path], typer.Option(help="The users file: user:password a line (Zenoh's usrpwd dictionary).")
+    ] = None,
+    acl: Annotated[
+        Optional[Path],
+        typer.Option(help="Access-control rules (JSON5, Zenoh's access_control); default: the fleet's, from --users."),
+    ] = None,
+    connect: Annotated[
+        Optional[list[str]], typer.Option(help="Router to connect to (a tractor's: the office's).")
+    ] = None,
+    tractor: Annotated[
+        Optional[str], typer.Option(help="Run as this tractor's own router (the appliance's bus, uplink to the office)")
+    ] = None,
+    user: UserOption = None,
+    password_file: PasswordFileOption = None,
+    tls_cert: Annotated[Optional[Path], typer.Option(help="The router's TLS certificate (PEM).")] = None,
+    tls_key: Annotated[Optional[Path], typer.Option(help="Its private key (PEM).")] = None,
+    tls_root_ca: TlsRootOption = None,
+    tls_mtls: Annotated[bool, typer.Option(help="Ask clients for certificates too (mutual TLS).")] = False,
+    ready_file: Annotated[Optional[Path], typer.Option(help="Write this file once listening.")] = None,
+) -> None:
+    """A Zenoh router in this process, until SIGTERM or Ctrl-C: the office's
+    (users and passwords, access control, no multicast scouting, TLS optional),
+    or with --tractor a tractor appliance's own (see the README's fleet section)."""
+    from logger.fleet.config import Credentials, RouterOptions, TlsFiles
+    from logger.fleet.router import FleetRouter
+
+    creds = None
+    if user is not None or password_file is not None:
+        if user is None or password_file is None:
+            raise typer.BadParameter("--user and --password-file go together")
+        creds = Credentials.from_file(user, password_file)
+    tls = None
+    if tls_cert or tls_key or tls_root_ca or tls_mtls:
+        tls = TlsFiles(root_ca=tls_root_ca, cert=tls_cert, key=tls_key, mtls=tls_mtls)
+    opts = RouterOptions(tuple(listen), users, acl, tls, tuple(connect or ()), tractor, creds)
+    stop = threading.Event()
+    restore = stop_on_signals(stop)
+    try:
+        with FleetRouter(opts) as r:
+            role = f"tractor {tractor}'s router" if tractor else "office router"
+            typer.echo(f"{role} {r.zid} listening on {', '.join(listen)}")
+            if ready_file is not None:
+                ready_file.write_text(r.zid + "\n")
+            while not stop.wait(0.2):
+                pass
+    finally:
+        restore()
+
+
+@app.command("office")
+def node_office(
+    connect: Annotated[list[str], typer.Option(help="The office router's endpoint.")],
+    password_file: Annotated[Path, typer.Option("--password-file", help="File holding --user's password.")],
+    out: Annotated[Path, typer.Option(help="Folder of the fleet's recordings (a folder per tractor).")] = Path("fleet"),
+    db: Annotated[
+        Optional[str], typer.Option(help="The office database: a SQLAlchemy URL (PostgreSQL) or path; none: files only")
+    ] = None,
+    user: Annotated[str, typer.Option(help="The office's Zenoh user.")] = "office",
+    tls_root_ca: TlsRootOption = None,
+    split_duration: Annotated[str, typer.Option(help="Start a new live file after this long.")] = "1h",
+    ready_file: Annotated[Optional[Path], typer.Option(help="Write this file once subscribed.")] = None,
+) -> None:
+    """The office node, until SIGTERM or Ctrl-C: every tractor's live stream into
+    OUT/<tractor>/live (a tractor heard for the first time is picked up), and the
+    sync server: passes and cells into the database, files into OUT/<tractor>/synced."""
+    from logger.cli.common import parse_duration
+    from logger.fleet.config import Credentials, TlsFiles, office_bus
+    from logger.fleet.office import OfficeNode
+    from logger.runtime.bus import open_session
+
+    bc = office_bus(connect, Credentials.from_file(user, password_file),
+                    TlsFiles(root_ca=tls_root_ca) if tls_root_ca else None)
+    split = SplitPolicy(duration_ns=int(parse_duration(split_duration) * 1e9))
+    stop = threading.Event()
+    restore = stop_on_signals(stop)
+    session = open_session(bc)
+    try:
+        node = OfficeNode(session, out, db, split=split)
+        typer.echo(f"office node: {out} and {db or 'no database'}, via {', '.join(connect)}")
+        if ready_file is not None:
+            ready_file.write_text("ready\n")
+        while not stop.wait(0.2):
+            pass
+        node.close()
+    finally:
+        session.close()
+        restore()
+    s = node.stats
+    typer.echo(
+        f"office node: {s.tractors} tractor(s), {s.live_messages} live messages, {s.passes_written} pass(es) "
+        f"written, {s.files_synced} file(s) synced, {s.sync_errors} bad sync request(s)"
+    )
+    if s.last_error:
+        typer.echo(f"office node: last error: {s.last_error}", err=True)

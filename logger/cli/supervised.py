@@ -17,6 +17,7 @@ import sys
 import threading
 import time
 import uuid
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from types import SimpleNamespace
@@ -47,6 +48,7 @@ class SupervisedRun:
     sim: dict[str, Any]
     speed: float
     duration: float | None
+    tractor: str | None = None
 
 
 def _flag(name: str) -> str:
@@ -103,13 +105,13 @@ def node_specs(run: SupervisedRun, endpoint: str, tractor: str, mono0: int, sess
         _opt(sens, "stop", run.sim.get("stop"))
         _opt(sens, "lift", run.sim.get("lift"))
         _opt(sens, "duration", run.duration)
-        specs.append(spec("sensors", "sensors", sens, may_finish=True, after_ready=True))
+        specs.append(spec("sensors", "sources", sens, may_finish=True, after_ready=True))
     else:
         for name in run.sources:
             mine = [o for o in run.source_options if o.startswith(name + ".")]
             extra = ["--source", name, *[x for o in mine for x in ("--source-option", o)]]
-            specs.append(spec(f"sensors-{name}", "sensors", extra, may_finish=True, after_ready=not specs[-1].name
-                              .startswith("sensors")))
+            first = not specs[-1].name.startswith("sensors")
+            specs.append(spec(f"sensors-{name}", "sources", extra, may_finish=True, after_ready=first))
     return specs
 
 
@@ -159,14 +161,22 @@ def _merge_summaries(path: Path) -> SimpleNamespace:
     return s
 
 
-def record_processes(run: SupervisedRun, cfg: Any, no_display: bool, log_every: float, info: bool) -> None:
-    """`tlog record --processes`: see the module docstring."""
+def record_processes(
+    run: SupervisedRun,
+    cfg: Any,
+    no_display: bool,
+    log_every: float,
+    info: bool,
+    watch: Callable[..., None],
+    print_summary: Callable[[Any, Any], None],
+) -> None:
+    """`tlog record --processes`: see the module docstring (``watch`` and
+    ``print_summary`` are `tlog record`'s display loop and summary table)."""
     import typer
 
     import schemas
     from logger.cli.common import log_console
     from logger.cli.info import print_info
-    from logger.cli.record import _watch, print_summary
     from logger.runtime import bus
     from logger.runtime.clock import ScaledClock, UtcClock
     from logger.runtime.display import bus_view
@@ -177,7 +187,7 @@ def record_processes(run: SupervisedRun, cfg: Any, no_display: bool, log_every: 
 
     console = log_console()
     err = log_console(stderr=True)
-    tractor = tractor_id(cfg)
+    tractor = run.tractor or tractor_id(cfg)
     endpoint = run.listen[0] if run.listen else _free_endpoint()
     session = bus.open_session(bus.BusConfig(listen=(endpoint, *run.listen[1:]), connect=tuple(run.connect)))
     mono0 = time.monotonic_ns()
@@ -225,7 +235,7 @@ def record_processes(run: SupervisedRun, cfg: Any, no_display: bool, log_every: 
         def finished() -> bool:
             return sup.finished() or (t_end is not None and time.monotonic() >= t_end)
 
-        _watch(live, rs, stop, console, not no_display and console.is_terminal, log_every, finished)
+        watch(live, rs, stop, console, not no_display and console.is_terminal, log_every, finished)
         status = {s.name: s for s in sup.status()}
         # the valve first (its watchdog would take the sensors' end for a dead controller), the recorder last
         order = [n for n in ("valve",) if n in status] + [s.name for s in specs if s.name.startswith("sensors")]

@@ -62,9 +62,10 @@ class LineReader:
         fh, limit = self.fh, self.max_bytes
         while raw := fh.readline(limit):
             self.line += 1
+            whole = not (len(raw) >= limit and not raw.endswith((b"\n", b"\r")))
             if self.line == 1 and raw.startswith(_BOM):
                 raw = raw[len(_BOM) :]
-            if len(raw) >= limit and not raw.endswith((b"\n", b"\r")):
+            if not whole:
                 while (rest := fh.readline(limit)) and not rest.endswith((b"\n", b"\r")):
                     pass
                 self.overlong_total += 1

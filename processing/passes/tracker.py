@@ -179,7 +179,7 @@ class PassTracker:
         self._still_since = 0  #: sample time since which the tractor has not travelled, in a gap
         self._last_t: int | None = None
         self._dist = 0.0
-        self._gnss: list[tuple[int, float, float, float]] = []
+        self._gnss: list[tuple[int, float, float, float, int]] = []  #: t, lat, lon, alt, GGA quality
         self._axle = _AxleSamples()
         self._faults: list[tuple[int, str]] = []
         self._missing: list[tuple[int, int]] = []
@@ -196,7 +196,7 @@ class PassTracker:
             self.counts.gnss_no_fix += 1
             return
         self.counts.gnss += 1
-        self._gnss.append((t_ns, lat_deg, lon_deg, alt_m))
+        self._gnss.append((t_ns, lat_deg, lon_deg, alt_m, fix_quality))
         if self.state == IDLE and len(self._gnss) > _KEEP_IDLE_FIXES:
             del self._gnss[: _KEEP_IDLE_FIXES // 2]  # no pass open (or no derived state at all): bounded
 
@@ -359,7 +359,7 @@ class PassTracker:
 
     def _gnss_arrays(self) -> np.ndarray:
         if not self._gnss:
-            return np.zeros((0, 4))
+            return np.zeros((0, 5))
         return np.asarray(self._gnss, dtype=np.float64)
 
 
