@@ -4,6 +4,8 @@ tractor's options, sizes and durations, the recording options, signals."""
 from __future__ import annotations
 
 import dataclasses
+import json
+import math
 import re
 import signal
 import threading
@@ -40,6 +42,62 @@ def parse_fault(text: str) -> Fault:
     if not m or m.group(1) not in FAULT_KINDS:
         raise typer.BadParameter(f"{text!r}: use KIND@START+DURATION with KIND one of {', '.join(FAULT_KINDS)}")
     return Fault(m.group(1), float(m.group(2)), float(m.group(3)))  # type: ignore[arg-type]
+
+
+def parse_stop(text: str) -> tuple[int, float]:
+    """pass:seconds, a stop at the headland after that pass (numbered from 1): 3:3600"""
+    m = re.fullmatch(r"([0-9]+):([0-9.]+)", text.strip())
+    if not m or int(m.group(1)) < 1:
+        raise typer.BadParameter(f"{text!r}: use PASS:SECONDS, e.g. 3:3600 (an hour at the headland after pass 3)")
+    return int(m.group(1)) - 1, float(m.group(2))
+
+
+def parse_lift(text: str) -> tuple[int, float, float]:
+    """pass:at_m:length_m, a lift over an obstacle in a pass (numbered from 1): 2:40:4"""
+    m = re.fullmatch(r"([0-9]+):([0-9.]+):([0-9.]+)", text.strip())
+    if not m or int(m.group(1)) < 1:
+        raise typer.BadParameter(f"{text!r}: use PASS:AT_M:LENGTH_M, e.g. 2:40:4 (a 4 m lift 40 m into pass 2)")
+    return int(m.group(1)) - 1, float(m.group(2)), float(m.group(3))
+
+
+def sim_spec(
+    cfg: Config,
+    seed: int,
+    passes: int,
+    length: float,
+    hitch: str,
+    faults: list[str] | None = None,
+    stops: list[str] | None = None,
+    lifts: list[str] | None = None,
+) -> Any:
+    """The simulated tractor's run from the command line's options."""
+    from processing.simulator import FieldSpec, HitchSpec, SimSpec
+
+    if hitch not in ("position", "draught", "mixed", "tlog"):
+        raise typer.BadParameter(f"--hitch {hitch!r}: use tlog, position, draught or mixed", param_hint="--hitch")
+    return SimSpec(
+        seed=seed,
+        field=FieldSpec(
+            passes=passes,
+            length_m=length,
+            stops=tuple(parse_stop(s) for s in stops or ()),
+            obstacles=tuple(parse_lift(x) for x in lifts or ()),
+        ),
+        faults=tuple(parse_fault(f) for f in (faults or [])),
+        hitch=HitchSpec(mode=hitch, dial=default_dial(cfg, hitch, cfg.control.set_depth_mm)),  # type: ignore[arg-type]
+    )
+
+
+#: the simulated tractor's lifts over obstacles
+LiftOption = Annotated[
+    Optional[list[str]],
+    typer.Option("--lift", help="Simulated tractor: lift PASS:AT_M:LENGTH_M over an obstacle in a pass."),
+]
+#: the simulated tractor's stops at the headland
+StopOption = Annotated[
+    Optional[list[str]],
+    typer.Option("--stop", help="Simulated tractor: stand PASS:SECONDS at the headland after a pass."),
+]
 
 
 def with_control(cfg: Config, mode: str | None, set_depth: float | None) -> Config:
@@ -106,6 +164,60 @@ SummaryOption = Annotated[
     bool, typer.Option("--summary/--no-summary", help="Write each pass's summary and map cells to the database.")
 ]
 CellMOption = Annotated[float, typer.Option("--cell-m", help="Map cell length along a pass, m.", min=0.5)]
+PassBreakOption = Annotated[
+    float,
+    typer.Option(
+        "--pass-break", help="Seconds standing still with the implement raised that end a pass.", min=1.0
+    ),
+]
+
+
+StartOption = Annotated[
+    Optional[str],
+    typer.Option("--start", help="UTC time of the capture's first frame (e.g. 2026-06-01T06:00:00Z)."),
+]
+
+
+def start_ns_of(start: str | None) -> int | None:
+    """``--start`` as ns since the epoch (a usage error when it is not a time)."""
+    if start is None:
+        return None
+    from logger.offline.timeline import parse_utc
+
+    try:
+        return parse_utc(start)
+    except ValueError:
+        raise typer.BadParameter(f"{start!r}: a UTC time such as 2026-06-01T06:00:00Z", param_hint="--start") from None
+
+
+def finite(obj: Any) -> Any:
+    """``obj`` with every NaN or infinity (floats, numpy scalars, in dicts,
+    lists and tuples) replaced by None."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: finite(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [finite(v) for v in obj]
+    item = getattr(obj, "item", None)  # a numpy scalar
+    if item is not None and getattr(obj, "shape", None) == ():
+        return finite(item())
+    return obj
+
+
+def strict_json(obj: Any, **kw: Any) -> str:
+    """JSON any parser takes (RFC 8259): NaN and infinities as null, other
+    objects (paths, times) as their text. Every ``--format json`` goes through it."""
+    return json.dumps(finite(obj), allow_nan=False, default=str, **kw)
+
+
+def log_console(stderr: bool = False) -> Any:
+    """A rich console for a command's log lines: the terminal's own, else
+    (a pipe, a file, a service's journal) one that never wraps a line."""
+    from rich.console import Console
+
+    c = Console(stderr=stderr)
+    return c if c.is_terminal else Console(stderr=stderr, width=200, soft_wrap=True)
 
 
 def stop_on_signals(stop: threading.Event) -> Callable[[], None]:
@@ -132,6 +244,7 @@ def record_options(
     db: str | None = None,
     summary: bool = True,
     cell_m: float = 5.0,
+    pass_break_s: float = 30.0,
 ) -> Any:
     """The recording options of `tlog record` and `tlog node recorder` from their flags."""
     from logger.agronomy.feed import open_summary_log
@@ -150,6 +263,7 @@ def record_options(
         operator,
         db=(db or str(out / DEFAULT_DB_NAME)) if summary else None,
         cell_m=cell_m,
+        pass_break_s=pass_break_s,
         summary_log=open_summary_log,
     )
 

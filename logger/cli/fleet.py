@@ -3,7 +3,6 @@ state, and its access-control rules."""
 
 from __future__ import annotations
 
-import json
 import os
 import time
 from pathlib import Path
@@ -13,7 +12,14 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from logger.cli.common import EXIT_FAILED, PasswordFileOption, TlsRootOption, UserOption, tractor_bus_config
+from logger.cli.common import (
+    EXIT_FAILED,
+    PasswordFileOption,
+    TlsRootOption,
+    UserOption,
+    strict_json,
+    tractor_bus_config,
+)
 
 app = typer.Typer()
 fleet_app = typer.Typer(help="The fleet: its state at the office, its access-control rules.", no_args_is_help=True)
@@ -58,7 +64,7 @@ def sync_cmd(
     finally:
         session.close()
     if fmt == "json":
-        typer.echo(json.dumps(rep.as_dict()))
+        typer.echo(strict_json(rep.as_dict()))
     else:
         typer.echo(
             f"tlog sync {name}: {rep.passes_sent} of {rep.passes_local} pass(es) sent ({rep.passes_inserted} new, "
@@ -110,7 +116,7 @@ def status_cmd(
             session.close()
         engine.dispose()
     if fmt == "json":
-        typer.echo(json.dumps([r.as_dict() for r in rows]))
+        typer.echo(strict_json([r.as_dict() for r in rows]))
         return
     t = Table(title="tlog fleet status", title_justify="left")
     for c in STATUS_COLUMNS:
@@ -131,4 +137,4 @@ def acl_cmd(
     every user of the users file but the office's is a tractor."""
     from logger.fleet.config import fleet_acl_for_users, read_users
 
-    typer.echo(json.dumps(fleet_acl_for_users(read_users(users), office or ["office"]), indent=1))
+    typer.echo(strict_json(fleet_acl_for_users(read_users(users), office or ["office"]), indent=1))

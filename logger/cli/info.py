@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
 from typing import Annotated, Any, Optional
@@ -11,7 +10,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from logger.cli.common import EXIT_FAILED
+from logger.cli.common import EXIT_FAILED, strict_json
 from storage.mcap_io import META_ACCOUNTING
 
 app = typer.Typer()
@@ -41,7 +40,7 @@ def print_info(console: Console, path: Path) -> None:
     # the key expression is never cut: it is what a user greps for
     t.add_column("channel", no_wrap=True, min_width=width)
     t.add_column("schema", no_wrap=True)  # tlog.v1.* shown without the package
-    for col in ("msgs", "Hz", "gaps", "rejected"):
+    for col in ("msgs", "Hz", "gaps", "rejected", "restarts", "silent s"):
         t.add_column(col, justify="right")
     for c in i.channels:
         t.add_row(
@@ -51,6 +50,8 @@ def print_info(console: Console, path: Path) -> None:
             f"{c.rate_hz:.1f}",
             "?" if c.gaps is None else str(c.gaps),
             "?" if c.rejected is None else str(c.rejected),
+            "?" if c.restarts is None else str(c.restarts),
+            "?" if c.stalled_s is None else f"{c.stalled_s:.1f}",
         )
     console.print(t)
     for name, values in i.metadata.items():
@@ -103,7 +104,7 @@ def info_cmd(
             typer.echo(f"{f}: {exc}", err=True)
             bad += 1
     if fmt == "json":
-        typer.echo(json.dumps(out, indent=1, default=str))
+        typer.echo(strict_json(out, indent=1))
     if bad:
         raise typer.Exit(EXIT_FAILED)
 

@@ -1,38 +1,81 @@
 """``tlog node``: one node of the live loop as a process of its own (the
-controller, the recorder, the sources), and the fleet's (the router, the office node)."""
+controller, the recorder, the sources: the simulated tractor or hardware, the
+valve side), and the fleet's (the router, the office node). ``tlog record
+--processes`` runs the live loop's under its supervisor
+(:mod:`logger.runtime.supervisor`); each stops cleanly on SIGTERM (exit 0)
+and, supervised, by itself when the supervisor is gone."""
 
 from __future__ import annotations
 
+import contextlib
+import dataclasses
+import json
 import signal
 import threading
 import time
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated, Any, Optional
 
 import typer
-from rich.console import Console
 
 from logger.cli.common import (
     EXIT_FAILED,
     CellMOption,
     ConfigOption,
+    LiftOption,
+    PassBreakOption,
     PasswordFileOption,
     RecordDbOption,
+    StopOption,
     SummaryOption,
     SyncEveryOption,
     TlsRootOption,
     UserOption,
     load_config,
+    log_console,
     record_options,
+    sim_spec,
     start_fleet_agent,
     stop_fleet_agent,
     stop_on_signals,
     tractor_bus_config,
+    with_control,
 )
 from logger.cli.record import print_summary
 from storage.recording import SplitPolicy
 
 app = typer.Typer(help="Run one node of the live loop as a process of its own.", no_args_is_help=True)
+
+ReadyOption = Annotated[Optional[Path], typer.Option(help="Write this file once subscribed and publishing.")]
+ModeOption = Annotated[Optional[str], typer.Option(help="Work mode at the start: work-rate, fuel or depth.")]
+DepthOption = Annotated[Optional[float], typer.Option("--set-depth", help="Set depth at the start, mm.")]
+Mono0Option = Annotated[
+    Optional[int],
+    typer.Option(help="The session's start, monotonic ns (simulated time runs from it; a restarted node goes on)."),
+]
+
+
+def _serve(stop: threading.Event) -> None:
+    """SIGTERM and Ctrl-C set ``stop``; so does the supervisor's going away."""
+    from logger.runtime.supervisor import watch_parent
+
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    signal.signal(signal.SIGINT, lambda *_: stop.set())
+    watch_parent(stop.set)
+
+
+def _ready(path: Path | None, text: str = "ready\n", settle_s: float = 0.0) -> None:
+    """Write the ready file (atomically), after ``settle_s`` for the subscriptions to reach the other nodes."""
+    if path is not None:
+        time.sleep(settle_s)
+        tmp = path.with_suffix(path.suffix + ".tmp")
+        tmp.write_text(text)
+        tmp.replace(path)
+
+
+def _drive_key(tractor: str) -> str:
+    """The simulated linkage valve's input: outside tlog/<t>/** (the wire, not a message to record)."""
+    return f"tlogsim/{tractor}/drive"
 
 
 @app.command("controller")
@@ -41,7 +84,9 @@ def node_controller(
     connect: Annotated[Optional[list[str]], typer.Option(help="Zenoh endpoint to connect to.")] = None,
     tractor: Annotated[Optional[str], typer.Option(help="Tractor id in the key expressions.")] = None,
     config: ConfigOption = None,
-    ready_file: Annotated[Optional[Path], typer.Option(help="Touch this file once subscribed.")] = None,
+    mode: ModeOption = None,
+    set_depth: DepthOption = None,
+    ready_file: ReadyOption = None,
     user: UserOption = None,
     password_file: PasswordFileOption = None,
     tls_root_ca: TlsRootOption = None,
@@ -52,20 +97,17 @@ def node_controller(
     from logger.runtime.nodes import ControllerNode
     from logger.runtime.session import tractor_id
 
-    cfg = load_config(config)
+    cfg = with_control(load_config(config), mode, set_depth)
     name = tractor or tractor_id(cfg)
     bc = tractor_bus_config(name, listen, connect, user, password_file, tls_root_ca)
     stop = threading.Event()
-    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    _serve(stop)
     session = open_session(bc)
     node = ControllerNode(session, cfg, name)
-    if ready_file is not None:
-        ready_file.write_text("ready\n")
+    _ready(ready_file)
     try:
         while not stop.wait(0.2):
             pass
-    except KeyboardInterrupt:
-        pass
     finally:
         node.close()
         session.close()
@@ -75,11 +117,98 @@ def node_controller(
     )
 
 
+@app.command("valve")
+def node_valve(
+    listen: Annotated[Optional[list[str]], typer.Option(help="Zenoh endpoint to listen on.")] = None,
+    connect: Annotated[Optional[list[str]], typer.Option(help="Zenoh endpoint to connect to.")] = None,
+    tractor: Annotated[Optional[str], typer.Option(help="Tractor id in the key expressions.")] = None,
+    config: ConfigOption = None,
+    handed_back: Annotated[
+        bool, typer.Option("--handed-back", help="Start with the linkage handed back (a restart mid-session).")
+    ] = False,
+    ready_file: ReadyOption = None,
+) -> None:
+    """The valve side of the simulated tractor: tlog's valve commands to its
+    linkage valve (on tlogsim/<tractor>/drive), with the watchdog that hands
+    the linkage back to the tractor's hitch control when the commands stop
+    ([valve] watchdog_ms) and takes them again once the controller is back
+    and the operator re-enables it."""
+    import schemas
+    from logger.runtime.bus import open_session
+    from logger.runtime.session import tractor_id
+    from logger.runtime.valve import ValveNode, describe
+    from schemas import pb
+
+    cfg = load_config(config)
+    t = tractor or tractor_id(cfg)
+    stop = threading.Event()
+    _serve(stop)
+    session = open_session(tractor_bus_config(t, listen, connect, None, None, None))
+    wire = session.declare_publisher(_drive_key(t))
+
+    def apply(volts: float, active: bool) -> None:
+        wire.put(schemas.encode(pb.ValveCommand(tractor=t, command_v=volts, active=active)))
+
+    def handback() -> None:
+        wire.put(schemas.encode(pb.ValveCommand(tractor=t, command_v=float("nan"), active=False)))
+
+    node = ValveNode(session, t, apply, handback, cfg.valve.watchdog_ms, engaged=not handed_back)
+    _ready(ready_file)
+    try:
+        while not stop.wait(0.2):
+            pass
+    finally:
+        node.close()
+        with contextlib.suppress(Exception):
+            wire.undeclare()
+        session.close()
+    typer.echo(describe(node))
+
+
+def _drive_wire(session: Any, tractor: str, sim: Any, watchdog_ms: float, clock: Any) -> tuple[Any, threading.Event]:
+    """The simulated linkage valve's input from a valve node of its own; the
+    tractor's own safeguard: no drive for the watchdog's time (the valve node
+    died) hands the linkage back to the tractor's hitch control."""
+    import schemas
+    from schemas import pb
+
+    state = {"last": None, "driven": False}
+    lock = threading.Lock()
+
+    def on_drive(sample: Any) -> None:
+        try:
+            cmd = schemas.decode(pb.ValveCommand, sample.payload.to_bytes())
+        except schemas.DecodeError:
+            return
+        with lock:
+            state["last"], state["driven"] = clock.now_ns(), bool(cmd.active)
+        sim.valve_command(cmd.command_v, cmd.active)
+
+    sub = session.declare_subscriber(_drive_key(tractor), on_drive)
+    done = threading.Event()
+
+    def watch() -> None:
+        limit = int(watchdog_ms * 1e6)
+        while not done.wait(max(0.002, watchdog_ms / 4000.0)):
+            with lock:
+                last, driven = state["last"], state["driven"]
+                if driven and last is not None and clock.now_ns() - last > limit:
+                    state["driven"] = False
+                else:
+                    continue
+            sim.hand_back()
+
+    threading.Thread(target=watch, name="tlog-sim-drive-watch", daemon=True).start()
+    return sub, done
+
+
 @app.command("recorder")
 def node_recorder(
     out: Annotated[Path, typer.Option(help="Folder for the recording's files.")] = Path("recordings"),
     tractor: Annotated[str, typer.Option(help="Tractor id in the key expressions.")] = "mf8480",
     config: Annotated[Optional[Path], typer.Option(help="Tractor configuration to attach.")] = None,
+    mode: ModeOption = None,
+    set_depth: DepthOption = None,
     listen: Annotated[Optional[list[str]], typer.Option(help="Zenoh endpoint to listen on.")] = None,
     connect: Annotated[Optional[list[str]], typer.Option(help="Zenoh endpoint to connect to.")] = None,
     duration: Annotated[Optional[float], typer.Option(help="Seconds to record (default: until stopped).")] = None,
@@ -94,48 +223,70 @@ def node_recorder(
     db: RecordDbOption = None,
     write_summary: SummaryOption = True,
     cell_m: CellMOption = 5.0,
+    pass_break: PassBreakOption = 30.0,
     user: UserOption = None,
     password_file: PasswordFileOption = None,
     tls_root_ca: TlsRootOption = None,
     sync_every: SyncEveryOption = 60.0,
+    sim_speed: Annotated[
+        Optional[float],
+        typer.Option(help="Receipt times on simulated time run this fast (the simulated tractor's), not UTC."),
+    ] = None,
+    session_mono0: Mono0Option = None,
+    session_id: Annotated[Optional[str], typer.Option(help="Join this recording session (a restart).")] = None,
+    source_name: Annotated[str, typer.Option("--source-name", help="The source, into the metadata.")] = "bus",
+    meta: Annotated[Optional[list[str]], typer.Option(help="KEY=VALUE into the recording's metadata.")] = None,
+    summary_file: Annotated[Optional[Path], typer.Option(help="Append the summary here as a JSON line.")] = None,
 ) -> None:
     """The recorder alone: records tlog/<tractor>/** from the bus until SIGTERM,
-    Ctrl-C or --duration, with receipt times from the UTC wall clock. With
-    --user and --password-file, the fleet agent beside it and `tlog sync` to the
-    office every --sync-every seconds and whenever the link comes back."""
+    Ctrl-C or --duration, with receipt times from the UTC wall clock (or the
+    simulated tractor's scaled time, --sim-speed). With --user and
+    --password-file, the fleet agent beside it and `tlog sync` to the office
+    every --sync-every seconds and whenever the link comes back."""
     from logger.runtime.bus import open_session
-    from logger.runtime.clock import UtcClock
+    from logger.runtime.clock import ScaledClock, UtcClock
     from logger.runtime.record import RecordSession
+    from logger.runtime.supervisor import watch_parent
+    from processing.simrig import UTC_EPOCH_NS
 
-    cfg = load_config(config)
+    cfg = with_control(load_config(config), mode, set_depth)
     opts = record_options(
-        out, split_size, split_duration, min_free, flush_interval, fsync, field, operator, db, write_summary, cell_m
-    )
+        out, split_size, split_duration, min_free, flush_interval, fsync, field, operator, db, write_summary, cell_m,
+        pass_break,
+    )  # fmt: skip
+    if session_id:
+        opts = dataclasses.replace(opts, session_id=session_id)
+    clock: Any = UtcClock() if not sim_speed else ScaledClock(UTC_EPOCH_NS, sim_speed, session_mono0)
+    extra = dict(kv.split("=", 1) for kv in meta or [] if "=" in kv)
     bc = tractor_bus_config(tractor, listen, connect, user, password_file, tls_root_ca)
     stop = threading.Event()
     restore = stop_on_signals(stop)
+    watch_parent(stop.set)
     session = open_session(bc)
     agent = None
+    console = log_console()
     try:
         try:
-            rs = RecordSession(session, cfg, tractor, opts, UtcClock(), "bus")
+            rs = RecordSession(session, cfg, tractor, opts, clock, source_name, extra)
             agent = start_fleet_agent(session, tractor, rs, user, sync_every)
             rs.start()
         except (RuntimeError, OSError) as exc:
             typer.echo(f"tlog node recorder: {exc}", err=True)
             raise typer.Exit(EXIT_FAILED) from None
-        if ready_file is not None:
-            ready_file.write_text(str(rs.sink.files[0]) + "\n")
+        # supervised: a moment for the subscription to reach the others, so the restart's event is recorded
+        _ready(ready_file, str(rs.sink.files[0]) + "\n", 0.3 if session_id else 0.0)
         t_end = time.monotonic() + duration if duration is not None else None
         while not stop.wait(0.1) and not rs.stopped:
             if t_end is not None and time.monotonic() >= t_end:
                 break
         summary = rs.stop()
-        console = Console()
         stop_fleet_agent(agent, console)
     finally:
         session.close()
         restore()
+    if summary_file is not None:
+        with open(summary_file, "a") as fh:
+            fh.write(json.dumps(dataclasses.asdict(summary), default=str) + "\n")
     print_summary(console, summary)
     if summary.stop_reason or summary.error:
         typer.echo(f"tlog node recorder: {summary.stop_reason or summary.error}", err=True)
@@ -146,48 +297,95 @@ def node_recorder(
 def node_sources(
     source: Annotated[
         Optional[list[str]],
-        typer.Option(help="Where the samples come from, repeatable (board, nmea, can; default: [inputs])."),
+        typer.Option(help="Where the samples come from, repeatable (sim, board, nmea, can; default: [inputs])."),
     ] = None,
     source_option: Annotated[
         Optional[list[str]],
         typer.Option("--source-option", help="SOURCE.KEY=VALUE for a source (over its [inputs.SOURCE] table)."),
     ] = None,
     config: ConfigOption = None,
+    mode: ModeOption = None,
+    set_depth: DepthOption = None,
     tractor: Annotated[Optional[str], typer.Option(help="Tractor id in the key expressions.")] = None,
     listen: Annotated[Optional[list[str]], typer.Option(help="Zenoh endpoint to listen on.")] = None,
     connect: Annotated[Optional[list[str]], typer.Option(help="Zenoh endpoint to connect to.")] = None,
     user: UserOption = None,
     password_file: PasswordFileOption = None,
     tls_root_ca: TlsRootOption = None,
+    seed: Annotated[int, typer.Option(help="Simulated tractor: seed.")] = 1,
+    speed: Annotated[float, typer.Option(help="Simulated tractor: simulated time per wall-clock time.")] = 1.0,
+    passes: Annotated[int, typer.Option(help="Simulated tractor: passes in the field.")] = 12,
+    length: Annotated[float, typer.Option(help="Simulated tractor: pass length, m.")] = 200.0,
+    hitch: Annotated[str, typer.Option(help="Simulated tractor: tlog, position, draught or mixed.")] = "tlog",
+    fault: Annotated[Optional[list[str]], typer.Option(help="Simulated tractor: inject KIND@START+DURATION.")] = None,
+    stop_at: StopOption = None,
+    lift: LiftOption = None,
+    duration: Annotated[Optional[float], typer.Option(help="Simulated tractor: seconds of the session to run.")] = None,
+    session_mono0: Mono0Option = None,
+    ready_file: ReadyOption = None,
 ) -> None:
-    """The hardware sources alone: every chain calibrated, checked and published
-    (and valve commands applied where a source takes them), without the controller
-    or the recorder, until SIGTERM or Ctrl-C (the appliance's tlog-sources unit)."""
+    """The sources alone: every chain calibrated, checked and published, without
+    the controller or the recorder, until SIGTERM or Ctrl-C (the appliance's
+    tlog-sources unit). Hardware sources apply valve commands where they take
+    them; the simulated tractor (--source sim, a node of `tlog record
+    --processes`) takes its valve's drive on tlogsim/<tractor>/drive from
+    `tlog node valve`, and restarted mid-session (--session-mono0) starts its
+    field again, its sample times going on from the session's."""
     from logger.cli.record import _source_options
+    from logger.runtime.bus import open_session
+    from logger.runtime.clock import WallClock
+    from logger.runtime.nodes import SensorNode
     from logger.runtime.session import LiveSession, open_sources, tractor_id
+    from logger.runtime.sources.sim import SimSource
 
-    cfg = load_config(config)
+    cfg = with_control(load_config(config), mode, set_depth)
     names = source or list(cfg.inputs)
-    if not names or "sim" in names:
-        typer.echo("tlog node sources: name hardware sources (--source, or [inputs] tables); "
-                   "the simulated tractor runs with `tlog record` or `tlog sim run`", err=True)
+    if not names or ("sim" in names and names != ["sim"]):
+        typer.echo("tlog node sources: name the sources (--source, or [inputs] tables); "
+                   "the simulated tractor (--source sim) on its own", err=True)  # fmt: skip
         raise typer.Exit(2)
     name = tractor or tractor_id(cfg)
     bc = tractor_bus_config(name, listen, connect, user, password_file, tls_root_ca)
-    sources = open_sources(cfg, names, _source_options(source_option or []))
     stop = threading.Event()
-    restore = stop_on_signals(stop)
-    try:
+    _serve(stop)
+    if names != ["sim"]:
+        sources = open_sources(cfg, names, _source_options(source_option or []))
         with LiveSession(cfg, sources, bus_config=bc, tractor=name, controller=False) as live:
             live.start()
+            _ready(ready_file)
             while not stop.wait(0.2) and not live.finished():
                 pass
             live.stop_sources()
             error = live.error
+        if error is not None:
+            typer.echo(f"tlog node sources: {error!r}", err=True)
+            raise typer.Exit(EXIT_FAILED)
+        return
+    if speed <= 0:
+        raise typer.BadParameter("the simulated tractor on its own needs --speed above 0", param_hint="--speed")
+    t0 = 0 if session_mono0 is None else max(0, int((time.monotonic_ns() - session_mono0) * speed))
+    sim = SimSource(cfg, sim_spec(cfg, seed, passes, length, hitch, fault, stop_at, lift), speed, WallClock(), t0)
+    if duration is not None:
+        sim.duration_ns = max(0, int(duration * 1e9) - t0)
+    session = open_session(bc)
+    node = SensorNode(session, sim, cfg, name)
+    # on the wall clock: a simulator running behind its pace must not take the lag for a dead valve node
+    wire, watch = _drive_wire(session, name, sim, cfg.valve.watchdog_ms, WallClock())
+    node.start()
+    _ready(ready_file)
+    try:
+        while not stop.wait(0.1) and not node.finished.is_set():
+            pass
     finally:
-        restore()
-    if error is not None:
-        typer.echo(f"tlog node sources: {error!r}", err=True)
+        watch.set()
+        node.close()
+        with contextlib.suppress(Exception):
+            wire.undeclare()
+        sim.close()
+        session.close()
+    typer.echo(f"sources: {', '.join(f'{c} {p.messages}' for c, p in node.publishers.items())}")
+    if node.error is not None:
+        typer.echo(f"tlog node sources: {node.error!r}", err=True)
         raise typer.Exit(EXIT_FAILED)
 
 

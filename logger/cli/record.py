@@ -20,16 +20,19 @@ from logger.cli.common import (
     EXIT_USAGE,
     CellMOption,
     ConfigOption,
+    LiftOption,
+    PassBreakOption,
     PasswordFileOption,
     RecordDbOption,
+    StopOption,
     SummaryOption,
     SyncEveryOption,
     TlsRootOption,
     UserOption,
-    default_dial,
     load_config,
-    parse_fault,
+    log_console,
     record_options,
+    sim_spec,
     start_fleet_agent,
     stop_fleet_agent,
     stop_on_signals,
@@ -37,7 +40,6 @@ from logger.cli.common import (
     with_control,
 )
 from logger.cli.info import print_info
-from processing.simulator import FieldSpec, HitchSpec, SimSpec
 
 app = typer.Typer()
 
@@ -90,11 +92,23 @@ def record(
     password_file: PasswordFileOption = None,
     tls_root_ca: TlsRootOption = None,
     sync_every: SyncEveryOption = 60.0,
+    pass_break: PassBreakOption = 30.0,
+    stop_at: StopOption = None,
+    lift: LiftOption = None,
+    processes: Annotated[
+        bool,
+        typer.Option(
+            "--processes",
+            help="Each node (recorder, controller, valve, sensors) a process of its own, restarted when it dies.",
+        ),
+    ] = False,
 ) -> None:
     """Record every sample into MCAP with the operator display. The sources are
     --source, else those the configuration has [inputs.NAME] tables for; with no
     hardware configured, the simulated tractor (publishers, controller, valve
-    and recorder all started here). Stops cleanly on Ctrl-C, SIGTERM, q or --duration.
+    and recorder all started here; --processes: each a process of its own under
+    a supervisor that restarts one that dies). Stops cleanly on Ctrl-C, SIGTERM,
+    q or --duration.
     With --connect to the office's router, --user and --password-file the tractor
     joins the fleet: its stream goes up live, and `tlog sync` runs every --sync-every
     seconds; the recording here goes on whatever the link does."""
@@ -111,18 +125,30 @@ def record(
     if names != ["sim"] and "sim" in names:
         typer.echo("the simulated tractor delivers every chain: it cannot be mixed with other sources", err=True)
         raise typer.Exit(EXIT_USAGE)
-    faults = tuple(parse_fault(f) for f in (fault or []))
-    if hitch not in ("position", "draught", "mixed", "tlog"):
-        raise typer.BadParameter(f"--hitch {hitch!r}: use tlog, position, draught or mixed", param_hint="--hitch")
-    spec = SimSpec(
-        seed=seed,
-        field=FieldSpec(passes=passes, length_m=length),
-        faults=faults,
-        hitch=HitchSpec(mode=hitch, dial=default_dial(cfg, hitch, cfg.control.set_depth_mm)),  # type: ignore[arg-type]
-    )
+    spec = sim_spec(cfg, seed, passes, length, hitch, fault, stop_at, lift)
+    if processes:
+        from logger.cli.supervised import SupervisedRun, record_processes
+
+        if names == ["sim"] and speed <= 0:
+            raise typer.BadParameter("--processes: the simulated tractor at a --speed above 0", param_hint="--speed")
+        if user or password_file:
+            raise typer.BadParameter("--processes does not join a fleet yet: record without it", param_hint="--user")
+        run = SupervisedRun(
+            config, mode, set_depth, out,
+            {"split_size": split_size, "split_duration": split_duration, "min_free": min_free,
+             "flush_interval": flush_interval, "field": field or None, "operator": operator or None, "db": db,
+             "cell_m": cell_m, "pass_break": pass_break},
+            fsync, write_summary, list(listen or ()), list(connect or ()), names, list(source_option or ()),
+            {"seed": seed, "passes": passes, "length": length, "hitch": hitch, "fault": fault, "stop": stop_at,
+             "lift": lift},
+            speed, duration, tractor_name,
+        )  # fmt: skip
+        record_processes(run, cfg, no_display, log_every, info, _watch, print_summary)
+        return
     opts = record_options(
-        out, split_size, split_duration, min_free, flush_interval, fsync, field, operator, db, write_summary, cell_m
-    )
+        out, split_size, split_duration, min_free, flush_interval, fsync, field, operator, db, write_summary, cell_m,
+        pass_break,
+    )  # fmt: skip
     if names != ["sim"]:
         _record_hardware(
             cfg,
@@ -140,8 +166,8 @@ def record(
         return
     stop = threading.Event()
     restore = stop_on_signals(stop)
-    console = Console()
-    err = Console(stderr=True)
+    console = log_console()
+    err = log_console(stderr=True)
     try:
         with LiveSim(cfg, spec, speed=speed, bus_config=bc, tractor=tractor_name) as live:
             sim = live.source
@@ -226,7 +252,7 @@ def _record_hardware(
     sources = open_sources(cfg, names, cli_opts)  # a SourceError: the app's handler, exit 2
     stop = threading.Event()
     restore = stop_on_signals(stop)
-    console = Console()
+    console = log_console()
     try:
         with LiveSession(cfg, sources, bus_config=bc, tractor=tractor) as live:
             try:

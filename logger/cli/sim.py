@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import json
 import os
 import signal
 import threading
@@ -15,7 +14,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from logger.cli.common import ConfigOption, default_dial, load_config, parse_fault, with_control
+from logger.cli.common import ConfigOption, default_dial, load_config, parse_fault, strict_json, with_control
 from processing.compare import DEFAULT_FIELD, HITCHES
 from processing.config import WORK_MODES
 from processing.simulator import FieldSpec, HitchSpec, SimSpec
@@ -69,7 +68,7 @@ def sim_run(
     finally:
         signal.signal(signal.SIGTERM, old)
     if fmt == "json":
-        typer.echo(json.dumps(dataclasses.asdict(summary), indent=2, default=str))
+        typer.echo(strict_json(dataclasses.asdict(summary), indent=2))
         return
     f = summary.figures
     typer.echo(f"tlog sim run: seed {seed}, hitch {hitch}, work mode {cfg.control.work_mode}, set depth {sd:g} mm")
@@ -86,7 +85,7 @@ def sim_run(
             f"{100 * float(f['in_band_share']):.1f} % within +-20 mm, draught {f['draught_mean_kn']:.1f} kN, "
             f"{f['drawbar_energy_kwh_per_ha']:.1f} kWh/ha, {f['fuel_l_per_ha']:.1f} L/ha (simulator truth)"
         )
-    typer.echo(f"  faults raised: {len(summary.faults_raised)}")
+    typer.echo(f"  faults raised: {summary.faults}")
     for line in summary.faults_raised[:20]:
         typer.echo(f"    {line}")
     if summary.rejected:
@@ -166,7 +165,7 @@ def sim_compare(
         )  # fmt: skip
     method = method_text(equal_guarantee)
     if fmt == "json":
-        typer.echo(json.dumps(rows))
+        typer.echo(strict_json(rows))
         err.print(method)
         return
     how = f"equal guarantee: 95 % of the distance at {d_min:g} mm or deeper" if equal_guarantee else "set depth"
@@ -232,7 +231,7 @@ def sim_validate(
     with err.status("simulating") as status, ProcessPoolExecutor(n_jobs) if n_jobs > 1 else nullcontext() as ex:
         rows = validate(cfg, SimSpec(seed=seed), numbers, windows, passes, lambda m: status.update(m), ex)
     if fmt == "json":
-        typer.echo(json.dumps([public_row(r) for r in rows]))
+        typer.echo(strict_json([public_row(r) for r in rows]))
         return
     table = Table(
         title=f"tlog sim validate: Appendix C, {passes} x {windows} windows of 24 m per treatment, sim / study"
@@ -310,5 +309,5 @@ def sim_truth(
         "features": feats,
     }
     with open(out, "w", encoding="utf-8") as fh:
-        json.dump(doc, fh)
+        fh.write(strict_json(doc))
     typer.echo(f"{len(field.patches)} patch(es), {gx.size} grid points -> {out}")

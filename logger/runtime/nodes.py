@@ -8,8 +8,7 @@ import contextlib
 import logging
 import math
 import threading
-import time
-from collections import Counter
+from collections import Counter, deque
 from collections.abc import Callable
 from typing import Any
 
@@ -18,13 +17,18 @@ import zenoh
 import schemas
 from logger.runtime import bus
 from logger.runtime.sources import Source
+from logger.runtime.valve import ValveNode
 from processing.blocks import ChainBlock, ChainCalibrator, RawBlock
 from processing.config import Config
 from processing.controller import CommandOut, ControllerCore, EventOut, Outputs
 from schemas import pb
 from schemas.codec import block_to_msg, command_to_msg, derived_to_msg, event_to_msg, msg_to_block
 
+__all__ = ["ChainPublisher", "ControlRequests", "ControllerNode", "SensorNode", "ValveNode", "put_request"]
+
 log = logging.getLogger("tlog")
+#: events a controller node keeps for its owner (the newest; every one is published and counted)
+EVENTS_KEPT = 256
 
 
 class ChainPublisher:
@@ -151,7 +155,10 @@ class ControllerNode:
         self.event_pub = bus.data_publisher(session, bus.event_key(tractor, "controller"))
         self.rejected = Counter[str]()
         self.seq = Counter[str]()
-        self.events: list[EventOut] = []
+        #: the newest events (``EVENTS_KEPT``), the fault_raised ones apart, and how many of each kind in all
+        self.events: deque[EventOut] = deque(maxlen=EVENTS_KEPT)
+        self.faults_raised: deque[EventOut] = deque(maxlen=EVENTS_KEPT)
+        self.event_counts = Counter[str]()
         self.last_derived: pb.DerivedState | None = None
         self._lock = threading.Lock()
         self._closed = False
@@ -254,6 +261,9 @@ class ControllerNode:
             self.event_pub.put(schemas.encode(event_to_msg(e, self.tractor, self.seq["event"])))
             self.seq["event"] += 1
             self.events.append(e)
+            self.event_counts[e.kind] += 1
+            if e.kind == "fault_raised":
+                self.faults_raised.append(e)
 
     def close(self) -> None:
         if self._closed:
@@ -264,34 +274,6 @@ class ControllerNode:
             self._closed = True
             for p in (self.valve_pub, self.derived_pub, self.event_pub):
                 p.undeclare()
-
-
-class ValveNode:
-    """The simulated linkage valve: applies tlog's commands to the simulator."""
-
-    def __init__(self, session: zenoh.Session, tractor: str, apply: Callable[[float, bool], None]) -> None:
-        self.apply = apply
-        self.received = 0
-        self.rejected = 0
-        self.last: pb.ValveCommand | None = None
-        self.latency_probe: Callable[[pb.ValveCommand, int], None] | None = None
-        self._sub = session.declare_subscriber(bus.valve_key(tractor), self._on)
-
-    def _on(self, sample: zenoh.Sample) -> None:
-        t = time.perf_counter_ns()
-        try:
-            cmd = schemas.decode(pb.ValveCommand, sample.payload.to_bytes())
-        except schemas.DecodeError:
-            self.rejected += 1
-            return
-        self.received += 1
-        self.last = cmd
-        if self.latency_probe is not None:
-            self.latency_probe(cmd, t)
-        self.apply(cmd.command_v, cmd.active)
-
-    def close(self) -> None:
-        self._sub.undeclare()
 
 
 class ControlRequests:

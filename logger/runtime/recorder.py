@@ -42,6 +42,9 @@ CLOCK_CHECK_S = 1.0  #: how often the recorder looks for a step of the system cl
 M = TypeVar("M", bound=Message)
 
 REJECTED = "_rejected"
+#: keys the recorder keeps counts (and a channel) for; a key beyond them is rejected, counted under ``_other_keys``
+MAX_KEYS = 1024
+OTHER_KEYS = "_other_keys"
 _REJECTED_TYPE = pb.Rejected.DESCRIPTOR.full_name
 
 
@@ -49,7 +52,9 @@ def rejected_key(tractor: str) -> str:
     return f"tlog/{tractor}/{REJECTED}"
 
 
-_COUNTS = ("received", "written", "rejected", "gaps", "missing", "out_of_order", "restarts")
+_COUNTS = ("received", "written", "rejected", "gaps", "missing", "out_of_order", "restarts", "stalls", "stalled_ms")
+#: a key that streams (chains, derived state, valve commands) silent this long (log time) is a stall: a node down
+STALL_NS = 1_000_000_000
 
 
 @dataclass
@@ -63,6 +68,9 @@ class KeyCount:
     missing: int = 0
     out_of_order: int = 0
     restarts: int = 0
+    #: silences of a streaming key longer than ``STALL_NS`` (a node that died, a link that stopped), and their sum
+    stalls: int = 0
+    stalled_ms: int = 0
 
     def add(self, o: KeyCount) -> None:
         for f in _COUNTS:
@@ -90,6 +98,9 @@ class _Route(KeyCount):
         self.next_seq: int | None = None
         self.at_file_open = KeyCount()
         self.observed = False
+        #: streams at a steady rate (silence is a stall), and when it was last heard (log time)
+        self.streaming = cls is not None and (cls in _STREAMS or stamp is _header_stamp)
+        self.last_log_ns: int | None = None
 
     def counts(self) -> KeyCount:
         return KeyCount(*(getattr(self, f) for f in _COUNTS))
@@ -109,6 +120,10 @@ class _Route(KeyCount):
         else:  # late: it fills (part of) a gap counted before
             self.out_of_order += 1
             self.missing = max(0, self.missing - 1)
+
+
+_STREAMS = (pb.DerivedState, pb.ValveCommand)
+_VALVE_STATES = (pb.VALVE_FALLBACK, pb.VALVE_ENGAGED)
 
 
 def _header_stamp(m: Any) -> tuple[int, int]:
@@ -184,6 +199,8 @@ class Recorder:
         self.events: deque[tuple[str, pb.Event]] = deque(maxlen=50)
         #: events seen in all (the deque keeps the last 50)
         self.event_count = 0
+        #: the valve watchdog's newest VALVE_FALLBACK or VALVE_ENGAGED event (the display shows it)
+        self.valve_state: pb.Event | None = None
         self.rejects: deque[str] = deque(maxlen=20)
         self.error: str | None = None
         self._rk = rejected_key(tractor)
@@ -204,6 +221,13 @@ class Recorder:
     def _route(self, key: str) -> _Route:
         r = self.routes.get(key)
         if r is None:
+            if len(self.routes) >= MAX_KEYS and key != self._rk:
+                # a publisher inventing keys must not grow the recorder without bound
+                other = f"tlog/{self.tractor}/{OTHER_KEYS}"
+                r = self.routes.get(other)
+                if r is None:
+                    r = self.routes[other] = _Route(other, None, None, False)
+                return r
             cls, stamp = route_for(self.tractor, key)
             r = _Route(key, cls, stamp, cls in (pb.DerivedState, pb.ValveCommand))
             r.observed = self.observer is not None and cls is not None and self.observer.wants(key)
@@ -216,12 +240,13 @@ class Recorder:
         r.received += 1
         cls = r.cls
         if cls is None:
-            self._reject(r, payload, log_ns, f"no tlog schema for key {key!r}")
+            why = f"no tlog schema for key {key!r}" if r.topic == key else f"more than {MAX_KEYS} keys: {key!r}"
+            self._reject(r, payload, log_ns, why, key)
             return
         try:
             msg = cls.FromString(payload)
         except Exception as exc:
-            self._reject(r, payload, log_ns, f"not a valid {r.type_name}: {exc}")
+            self._reject(r, payload, log_ns, f"not a valid {r.type_name}: {exc}", key)
             return
         stamp = r.stamp
         if stamp is _header_stamp:  # inline: the chains are most of the traffic
@@ -243,11 +268,19 @@ class Recorder:
             seq, t = 0, log_ns
         self.sink.write(key, r.type_name, payload, log_ns, t, seq)
         r.written += 1
+        if r.streaming:
+            last = r.last_log_ns
+            if last is not None and log_ns - last > STALL_NS:
+                r.stalls += 1
+                r.stalled_ms += (log_ns - last) // 1_000_000
+            r.last_log_ns = log_ns
         if r.keep_latest:
             self.latest[key] = (cls, payload)
         elif cls is pb.Event:
             self.events.append((key, msg))  # type: ignore[arg-type]
             self.event_count += 1
+            if msg.kind in _VALVE_STATES:  # type: ignore[attr-defined]
+                self.valve_state = msg  # type: ignore[assignment]
         if r.observed:
             try:
                 self.observer.observe(key, msg, payload, log_ns, seq)  # type: ignore[union-attr]
@@ -263,11 +296,12 @@ class Recorder:
                 return cls.FromString(payload)
         return None
 
-    def _reject(self, r: _Route, payload: bytes, log_ns: int, why: str) -> None:
+    def _reject(self, r: _Route, payload: bytes, log_ns: int, why: str, key: str = "") -> None:
         r.rejected += 1
-        m = pb.Rejected(t_ns=log_ns, key=r.topic, payload=payload, error=why)
-        self.rejects.append(f"{r.topic}: {why}")
-        log.warning("rejected payload on %s: %s", r.topic, why)
+        key = key or r.topic
+        m = pb.Rejected(t_ns=log_ns, key=key, payload=payload, error=why)
+        self.rejects.append(f"{key}: {why}")
+        log.warning("rejected payload on %s: %s", key, why)
         rk = self._route(self._rk)
         self.sink.write(self._rk, _REJECTED_TYPE, schemas.encode(m), log_ns, log_ns, rk.written)
         rk.written += 1

@@ -47,6 +47,8 @@ class FieldSpec:
     slope_pct: float = 0.8
     #: brief lifts over obstacles: (pass index, distance along the pass m, length m)
     obstacles: tuple[tuple[int, float, float], ...] = ()
+    #: stops at the headland after a pass, implement raised, engine idling (lunch): (pass index, seconds)
+    stops: tuple[tuple[int, float], ...] = ()
 
 
 @dataclass(frozen=True)

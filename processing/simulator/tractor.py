@@ -154,6 +154,12 @@ class TractorSim:
         self._fy_prev = spec.soil.implement_weight_kn
         self.width_m = config.implement.width_m
         self.finished = False
+        ends = {g.pass_index: g.s0 + g.length for g in self.route.segments if g.pass_index >= 0}
+        #: (route distance where the tractor stops, seconds), in the order they come (FieldSpec.stops)
+        self._stops = sorted(
+            (ends[i] + 0.5 * spec.field.headland_m, float(s)) for i, s in spec.field.stops if i in ends and s > 0
+        )
+        self._stop_until_ns: int | None = None
 
     @property
     def alpha(self) -> float:
@@ -204,6 +210,13 @@ class TractorSim:
         in_pass = pidx0[0] >= 0
         # the driver holds the ground speed (the study's 5 km/h nominal), the wheels turning faster with slip
         v_target = f.work_speed_m_s if in_pass else f.turn_speed_m_s
+        if self._stop_until_ns is None and self._stops and self.dist_m >= self._stops[0][0]:
+            self._stop_until_ns = self.t_ns + int(self._stops.pop(0)[1] * 1e9)
+        if self._stop_until_ns is not None:
+            if self.t_ns < self._stop_until_ns:
+                v_target = 0.0  # standing at the headland
+            else:
+                self._stop_until_ns = None
         slip_prev = float(self._slip_from(self._fx_prev, self._fy_prev))
         v_t = v_target / (1.0 - slip_prev)
         v_g_scalar = v_target
