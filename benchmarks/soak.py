@@ -13,7 +13,9 @@ drop-out, a GNSS loss, in turn) every simulated hour, and a stop of
 implement raised). Every ``--sample-s`` seconds it reads each node's
 resident memory, open file descriptors and threads (psutil; the pids from
 the supervisor's status file), and the supervising `tlog record` process's
-too. After the warm-up (the first simulated hour; --quick: the first 40 %)
+too. After the warm-up (the first simulated hour; --quick: the first 40 %,
+and at least the first 12 s of wall time: Zenoh's runtime, tokio, returns a
+worker lent at the nodes' start after 10 s idle, so threads drop then)
 each figure must stay within 10 % of its value at the end of the warm-up
 (target: flat within 10 %; for threads and descriptors at least 2 either
 way, as Zenoh's runtime lends and returns a worker).
@@ -48,6 +50,9 @@ import psutil
 
 PRESET_FAULTS = ("depth_wheel_lift", "pin_open", "pot_stuck", "encoder_dropout", "gnss_loss")
 LIMIT_PCT = 10.0
+#: wall seconds after the nodes are up before the counts are a node's own: Zenoh's runtime (tokio) keeps a
+#: blocking worker it lent at start-up for 10 s idle, then returns it (seen: 1 to 4 threads fewer at 10 s)
+IDLE_WORKER_S = 12.0
 
 
 def day_config(path: Path, watchdog_ms: float = 1000.0) -> Path:
@@ -174,7 +179,7 @@ def main() -> None:
         msgs = re.findall(r"│ total\s+│\s+(\d+)", text)
     if parent.returncode not in (0, -signal.SIGTERM):
         raise SystemExit(f"tlog record failed ({parent.returncode}):\n{text[-3000:]}")
-    warm_h = 1.0 if not a.quick else 0.4 * hours
+    warm_h = max(1.0 if not a.quick else 0.4 * hours, IDLE_WORKER_S * a.speed / 3600.0)
     rows: list[tuple[str, float, str, str]] = []
     figures: dict[str, Any] = {}
     ok_all = True
