@@ -93,7 +93,8 @@ class RestartPolicy:
     max_backoff_s: float = 10.0
     reset_after_s: float = 30.0
     ready_timeout_s: float = 60.0
-    stop_timeout_s: float = 10.0
+    #: a recorder finishing its file and its pass log on a busy machine takes seconds
+    stop_timeout_s: float = 30.0
 
 
 @dataclass

@@ -95,9 +95,23 @@ def _restarted(out: Path, name: str) -> dict[str, dict[str, Any]] | None:
     return st if st.get(name, {}).get("restarts") == 1 and st[name]["alive"] else None
 
 
+def _engaged(w: _Watcher) -> None:
+    """Re-enable the valve if its watchdog handed back on its own (a node starved of the CPU on a shared
+    machine for 200 ms is, to the watchdog, a dead controller: it does its job)."""
+    with w.lock:
+        states = [(t, e.kind) for t, o, e in w.events if o == "valve" and e.kind in (pb.VALVE_FALLBACK,
+                                                                                      pb.VALVE_ENGAGED)]  # fmt: skip
+    if states and states[-1][1] == pb.VALVE_FALLBACK:
+        t = time.monotonic()
+        put_request(w.s, TRACTOR, enabled=True, origin="test")
+        _wait(lambda: [e for e in w.kinds("valve", t) if e[1] == pb.VALVE_ENGAGED], 20, "engaged again")
+
+
 def _kill(name: str, w: _Watcher, out: Path) -> dict[str, Any]:
     """Kill one node mid-pass with SIGKILL and follow what happens until it is back (and re-enabled)."""
     _wait(lambda: w.derived is not None and w.derived.lowered, 60, f"in work before killing the {name}")
+    if name == "controller":
+        _engaged(w)
     before = {n: s["pid"] for n, s in _status(out).items()}
     t_kill = time.monotonic()
     os.kill(before[name], signal.SIGKILL)
