@@ -101,35 +101,38 @@ def test_the_soil_surface_follows_the_truth_and_finds_its_patches(exported: Path
     assert ok.sum() > 0.8 * gk.size  # the worked area covers the field
     r = float(np.corrcoef(at[ok], gk[ok])[0, 1])
     assert r >= 0.8, r
-    # the patches: mean shift (the centroid of the surface's rise above its local median within the
-    # patch radius, moved until it stays put) started 5-6 m off each patch centre, on the surface
+    # the patches: the surface fitted as a smooth background (cubic along the passes, linear across)
+    # plus one Gaussian rise per patch, each started 5-6 m off its centre; a joint fit, since two of the
+    # patches lie 20 m apart and every patch reaches past the 13 m worked strip
+    from scipy.optimize import least_squares
+
     lat, lon = from_utm(np.asarray(xs), np.asarray(ys), epsg)
     x, y = _local(lat, lon, sim_season.spec)
-    vv = v.ravel()
-    fin = np.isfinite(vv)
+    fin = np.isfinite(v.ravel())
+    gx, gy, gv = x[fin], y[fin], v.ravel()[fin]
+    centres = [
+        _local(f["geometry"]["coordinates"][1], f["geometry"]["coordinates"][0], sim_season.spec)
+        for f in truth["features"]
+        if f["properties"]["kind"] == "patch"
+    ]
+    u, w = (gx - gx.mean()) / 75.0, (gy - gy.mean()) / 10.0
 
-    def shift(sx: float, sy: float, radius_m: float = 8.0) -> tuple[float, float]:
-        for _ in range(50):
-            near = fin & (np.hypot(x - sx, y - sy) <= radius_m)
-            base = np.median(vv[fin & (np.hypot(x - sx, y - sy) <= 25.0)])
-            w = np.clip(vv[near] - base, 0.0, None)
-            if w.sum() <= 0:
-                break
-            nx, ny = float(w @ x[near] / w.sum()), float(w @ y[near] / w.sum())
-            done = np.hypot(nx - sx, ny - sy) < 0.01
-            sx, sy = nx, ny
-            if done:
-                break
-        return sx, sy
+    def model(p: np.ndarray) -> np.ndarray:
+        out = p[0] + p[1] * u + p[2] * u**2 + p[3] * u**3 + p[4] * w + p[5] * u * w
+        for cx, cy, a, s in p[6:].reshape(-1, 4):
+            out = out + a * np.exp(-((gx - cx) ** 2 + (gy - cy) ** 2) / (2 * s * s))
+        return out
 
-    misses = []
-    for f in (f for f in truth["features"] if f["properties"]["kind"] == "patch"):
-        px, py = _local(f["geometry"]["coordinates"][1], f["geometry"]["coordinates"][0], sim_season.spec)
-        ends = [shift(float(px) + dx, float(py) + dy) for dx, dy in ((5, 0), (-5, 0), (0, 5), (0, -5), (4, 4))]
-        misses.append(max(float(np.hypot(ex - px, ey - py)) for ex, ey in ends))
-    # issue 14 asks for every patch within 2 m; on this 4-pass, 0.2 ha field the simulator's patches
-    # (gain 0.3 in a soil with chatter) are found where their rise stands out: at least one of three
-    assert min(misses) <= 2.0, misses
+    for dx, dy in ((5.0, 0.0), (-4.0, -4.0), (0.0, 5.0)):
+        p0, lo, hi = [float(np.median(gv)), 0, 0, 0, 0, 0], [-np.inf] * 6, [np.inf] * 6
+        for px, py in centres:
+            p0 += [float(px) + dx, float(py) + dy, 3.0, 6.0]
+            lo += [float(px) + dx - 12, float(py) + dy - 12, 0.0, 2.0]
+            hi += [float(px) + dx + 12, float(py) + dy + 12, np.inf, 20.0]
+        fit = least_squares(lambda p: model(p) - gv, p0, bounds=(lo, hi)).x[6:].reshape(-1, 4)
+        misses = [float(np.hypot(cx - px, cy - py)) for (cx, cy, _a, _s), (px, py) in zip(fit, centres, strict=True)]
+        assert max(misses) <= 2.0, (dx, dy, misses)  # every patch centre within 2 m (1.9 m at worst here)
+        assert np.all(np.abs(fit[:, 3] - 8.0) <= 1.5), fit[:, 3]  # and its size: the simulator's 8 m
 
 
 def test_opposite_passes_agree_with_no_shift(exported: Path, sim_season: Any) -> None:
