@@ -227,6 +227,10 @@ def first_dial(config: Config, spec: SimSpec, mode: HitchMode, depth_mm: float) 
 def _next(tried: list[tuple[float, float]], goal: float, mode: str, mm_per_deg: float) -> float:
     """The next setting from (setting, depth figure) pairs, for a figure rising with the setting."""
     xb, vb = tried[-1]
+    if mode == "tlog" and math.isfinite(vb):
+        # tlog's setting is the set depth: the depth moves with it one to one, and a secant through two
+        # noisy quantiles (the law rests anywhere inside a wide band) overshoots: a plain step
+        return xb + (goal - vb)
     if len(tried) == 1 or not math.isfinite(vb):
         if mode == "draught":
             return xb * (goal / vb) ** 2.9 if vb > 1.0 else xb * 1.5
