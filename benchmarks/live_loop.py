@@ -1,19 +1,27 @@
-"""Live-loop benchmarks across processes on loopback.
+"""Live-loop benchmarks across processes on loopback, every chain live.
 
     .venv/bin/python benchmarks/live_loop.py [--json] [--quick]
 
+The controller runs in a process of its own (`tlog node controller`). This
+process publishes a simulated tractor's chains at their real rates and in
+the order its sensor node publishes them (every 10 ms the pins, links,
+potentiometer and encoder blocks of 10 samples; fuel and GNSS every 100 ms),
+so the controller works on live inputs, not on stale-chain faults.
+
 Figures:
-- latency_p50_us / latency_p99_us: a potentiometer block (10 samples, the
-  control chain) published here -> the valve command it produced, received
-  here, with the controller in a process of its own (`tlog node controller`).
-  Over >= 10,000 commands (1,500 with --quick), one block at a time (publish,
-  wait for its command, pause 3 ms), so the figure is latency, not queueing.
+- latency_p50_us / latency_p99_us / latency_max_us: each potentiometer block
+  (the control chain) put here -> the valve command made from it
+  (``input_t_ns`` = the block's last sample), received here. Every block
+  counts (10,000; 800 with --quick): a command that has not come within
+  TIMEOUT_MS counts at the timeout, and latency_timed_out says how many did.
+  Target p99 <= 1 ms.
 - bare_rtt_p50_us / bare_rtt_p99_us: a bare Zenoh round trip to an echo in
-  another process, in the same run, paced the same way. Target: latency p99 <= 1 ms and within 2x
-  of the bare round trip (latency_p99_over_rtt_p99).
+  another process in the same run, paced the same way (one every 10 ms, a
+  potentiometer block's bytes out with a sensor chain's quality of service,
+  a valve command's bytes back with the valve's), every ping counting the
+  same way. Target latency_p99_over_rtt_p99 <= 2.
 - controller_cpu_share_pct: the controller process's CPU time over wall time
-  while every chain is published at its real rate (1 kHz chains in 10 ms
-  blocks, fuel, GNSS). Target <= 25 % of one core.
+  while it ran the latency run. Target <= 25 % of one core.
 """
 
 from __future__ import annotations
@@ -25,7 +33,6 @@ import statistics
 import subprocess
 import sys
 import tempfile
-import threading
 import time
 from pathlib import Path
 
@@ -36,7 +43,7 @@ from _common import parse, report
 
 import schemas
 from logger.runtime import bus
-from processing.closedloop import calibrators, to_block
+from processing.blocks import ChainBlock, ChainCalibrator
 from processing.config import load_preset
 from processing.kinematics import alpha_for_depth_deg
 from processing.simrig import SimRig
@@ -45,18 +52,22 @@ from schemas import pb
 from schemas.codec import block_to_msg
 
 TRACTOR = "bench"
-#: pause between round trips, the same for the bare round trip and the control path: both wake from idle
-GAP_S = 0.003
+PERIOD_S = 0.010  #: a 10 ms step: one block of each 1 kHz chain
+TIMEOUT_MS = 100.0  #: a command not back within this counts at it
+WARMUP = 100
 TLOG = Path(sys.prefix) / "bin" / "tlog"
 
 ECHO = """
-import sys, time, zenoh, json
+import sys, zenoh, json
 c = zenoh.Config()
 c.insert_json5("mode", '"peer"'); c.insert_json5("scouting/multicast/enabled", "false")
 c.insert_json5("connect/endpoints", json.dumps([sys.argv[1]]))
 s = zenoh.open(c)
-pub = s.declare_publisher("bench/pong", express=True)
-sub = s.declare_subscriber("bench/ping", lambda x: pub.put(x.payload.to_bytes()))
+n = int(sys.argv[2])
+# the valve command's quality of service (logger.runtime.bus.control_publisher)
+pub = s.declare_publisher("bench/pong", congestion_control=zenoh.CongestionControl.BLOCK,
+                          reliability=zenoh.Reliability.RELIABLE, priority=zenoh.Priority.REAL_TIME, express=True)
+sub = s.declare_subscriber("bench/ping", lambda x: pub.put(x.payload.to_bytes()[:n]))
 print("ready", flush=True)
 sys.stdin.read()
 """
@@ -73,22 +84,27 @@ def percentile(xs: list[float], q: float) -> float:
     return xs[min(len(xs) - 1, int(q * len(xs)))]
 
 
-def blocks(seconds: float) -> list[tuple[str, bytes, int]]:
-    """(chain, payload, t0_ns) of a simulated run in work."""
+def ticks(seconds: float) -> list[list[tuple[str, bytes, int]]]:
+    """Per 10 ms step, (chain, payload, last sample ns) in the sensor node's publishing order."""
     cfg = load_preset("mf8480")
     spec = SimSpec(
         seed=1, field=FieldSpec(passes=1, length_m=400), hitch=HitchSpec("position", alpha_for_depth_deg(400.0) - 2)
     )
     rig = SimRig(cfg, spec)
-    cals = calibrators(cfg, TRACTOR)
-    gseq = [0]
+    cals = {c: ChainCalibrator(cfg, c, TRACTOR, "sim") for c in cfg.chains if c != "gnss"}
+    gseq = 0
     out = []
     while rig.t_ns < seconds * 1e9:
         _t, raws = rig.advance()
+        tick = []
         for r in raws:
-            b = to_block(r, cals, gseq)
-            b.tractor = TRACTOR
-            out.append((b.chain, schemas.encode(block_to_msg(b)), b.t_end_ns))
+            if r.gnss is not None:
+                b = ChainBlock("gnss", gseq, r.t0_ns, r.period_ns, 1, "sim", TRACTOR, gnss=r.gnss)
+                gseq += 1
+            else:
+                b = cals[r.chain].calibrate(r.t0_ns, r.counts, r.supply_v, r.excitation_v)
+            tick.append((b.chain, schemas.encode(block_to_msg(b)), b.t_end_ns))
+        out.append(tick)
     return out
 
 
@@ -108,128 +124,144 @@ def start_controller(endpoint: str) -> subprocess.Popen[str]:
     return p
 
 
-def bare_rtt(endpoint: str, n: int) -> list[float]:
+def _paced(n: int, step: object) -> None:
+    """Call ``step(i)`` for i < n, one every PERIOD_S on the wall clock (catching up, never bunching more)."""
+    t0 = time.perf_counter()
+    for i in range(n):
+        due = t0 + i * PERIOD_S
+        d = due - time.perf_counter()
+        if d > 0:
+            time.sleep(d)
+        step(i)  # type: ignore[operator]
+
+
+def _count(sent: dict[int, int], got: dict[int, int], skip: int) -> tuple[list[float], int]:
+    """Latencies (us) of what was sent after ``skip`` warm-up items, timed-out ones at the timeout."""
+    lim = TIMEOUT_MS * 1000.0
+    out, late = [], 0
+    for k in sorted(sent)[skip:]:
+        r = got.get(k)
+        dt = (r - sent[k]) / 1000.0 if r is not None else lim
+        if dt >= lim:
+            dt, late = lim, late + 1
+        out.append(dt)
+    return out, late
+
+
+def bare_rtt(endpoint: str, n: int, ping: bytes, pong_bytes: int) -> tuple[list[float], int]:
     listen = bus.open_session(bus.BusConfig(listen=(endpoint,)))
     echo = subprocess.Popen(
-        [sys.executable, "-c", ECHO, endpoint], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True
+        [sys.executable, "-c", ECHO, endpoint, str(pong_bytes)],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        text=True,
     )
     assert echo.stdout is not None and echo.stdout.readline().strip() == "ready"
-    got = threading.Event()
-    box: dict[str, int] = {}
+    sent: dict[int, int] = {}
+    got: dict[int, int] = {}
 
-    def on(_s: object) -> None:
-        box["t"] = time.perf_counter_ns()
-        got.set()
+    def on(s: object) -> None:
+        t = time.perf_counter_ns()
+        k = int.from_bytes(s.payload.to_bytes()[:4], "little")  # type: ignore[attr-defined]
+        got.setdefault(k, t)
 
     sub = listen.declare_subscriber("bench/pong", on)
-    ping = listen.declare_publisher("bench/ping", express=True)
+    pub = bus.sensor_publisher(listen, "bench/ping")  # a sensor chain's quality of service
     time.sleep(0.5)
-    out = []
-    for _ in range(n + 200):
-        got.clear()
-        t = time.perf_counter_ns()
-        ping.put(b"x" * 200)
-        if got.wait(1.0):
-            out.append((box["t"] - t) / 1000)
-        elif not out:
-            break  # the echo is not answering at all
-        time.sleep(GAP_S)
+
+    def step(i: int) -> None:
+        payload = i.to_bytes(4, "little") + ping[4:]
+        sent[i] = time.perf_counter_ns()
+        pub.put(payload)
+
+    _paced(n + WARMUP, step)
+    time.sleep(TIMEOUT_MS / 1000.0)
     sub.undeclare()
-    ping.undeclare()
+    pub.undeclare()
     listen.close()
     echo.kill()
     echo.wait(5)
-    if len(out) < n:
-        raise SystemExit(f"bare round trip: only {len(out)} of {n + 200} pings answered")
-    return out[200:]
+    return _count(sent, got, WARMUP)
 
 
-def latency(endpoint: str, data: list[tuple[str, bytes, int]], n: int) -> list[float]:
-    """One control-chain block at a time: publish, wait for its command."""
+def live(endpoint: str, data: list[list[tuple[str, bytes, int]]], pid: int) -> tuple[list[float], int, float, int]:
+    """(latencies us, timed out, controller CPU share %, commands received) with every chain live."""
     s = bus.open_session(bus.BusConfig(connect=(endpoint,)))
-    pub = bus.sensor_publisher(s, bus.chain_key(TRACTOR, "pots"))
-    got = threading.Event()
-    box: dict[str, int] = {"want": -1, "t": 0}
+    pubs = {c: bus.sensor_publisher(s, bus.chain_key(TRACTOR, c)) for c in schemas.CHAIN_TYPES}
+    sent: dict[int, int] = {}
+    got: dict[int, int] = {}
+    received = [0]
 
     def on(sample: object) -> None:
         t = time.perf_counter_ns()
         cmd = schemas.decode(pb.ValveCommand, sample.payload.to_bytes())  # type: ignore[attr-defined]
-        if cmd.input_t_ns == box["want"]:
-            box["t"] = t
-            got.set()
+        got.setdefault(cmd.input_t_ns, t)
+        received[0] += 1
 
     sub = s.declare_subscriber(bus.valve_key(TRACTOR), on)
     time.sleep(0.5)
-    lat: list[float] = []
-    pots = [d for d in data if d[0] == "pots"]
-    for _c, payload, t_end in pots[: n + 100]:
-        got.clear()
-        box["want"] = t_end
-        t0 = time.perf_counter_ns()
-        pub.put(payload)
-        if got.wait(1.0):
-            lat.append((box["t"] - t0) / 1000)
-        time.sleep(GAP_S)
-    sub.undeclare()
-    pub.undeclare()
-    s.close()
-    return lat[100:]
-
-
-def cpu_share(endpoint: str, data: list[tuple[str, bytes, int]], seconds: float, pid: int) -> float:
-    s = bus.open_session(bus.BusConfig(connect=(endpoint,)))
-    pubs = {c: bus.sensor_publisher(s, bus.chain_key(TRACTOR, c)) for c in schemas.CHAIN_TYPES}
-    time.sleep(0.5)
     proc = psutil.Process(pid)
     c0 = proc.cpu_times()
-    t_start = time.perf_counter()
-    t_data0 = data[0][2]
-    for chain, payload, t_end in data:
-        rel = (t_end - t_data0) / 1e9
-        if rel > seconds:
-            break
-        due = t_start + rel
-        now = time.perf_counter()
-        if due > now:
-            time.sleep(due - now)
-        pubs[chain].put(payload)
-    wall = time.perf_counter() - t_start
+    w0 = time.perf_counter()
+
+    def step(i: int) -> None:
+        for chain, payload, t_end in data[i]:
+            if chain == "pots":
+                sent[t_end] = time.perf_counter_ns()
+            pubs[chain].put(payload)
+
+    _paced(len(data), step)
+    wall = time.perf_counter() - w0
     c1 = proc.cpu_times()
+    time.sleep(TIMEOUT_MS / 1000.0)
+    sub.undeclare()
     for p in pubs.values():
         p.undeclare()
     s.close()
-    return 100.0 * ((c1.user - c0.user) + (c1.system - c0.system)) / wall
+    share = 100.0 * ((c1.user - c0.user) + (c1.system - c0.system)) / wall
+    lat, late = _count(sent, got, WARMUP)
+    return lat, late, share, received[0]
 
 
 def main() -> None:
     args = parse(__doc__ or "")
-    n = 1_500 if args.quick else 10_000
-    cpu_s = 4.0 if args.quick else 20.0
-    data = blocks(max(n / 100 + 2, cpu_s + 1))
-    rtt_ep = f"tcp/127.0.0.1:{free_port()}"
-    rtt = bare_rtt(rtt_ep, n)
+    n = 800 if args.quick else 10_000
+    data = ticks((n + WARMUP) * PERIOD_S)[: n + WARMUP]
+    pots_payload = next(p for c, p, _t in data[WARMUP] if c == "pots")
+    cmd_bytes = len(  # a valve command's size on the bus
+        schemas.encode(
+            pb.ValveCommand(tractor=TRACTOR, seq=12345, t_ns=10**12, command_v=5.5, active=True, depth_mm=401.0,
+                            set_depth_mm=400.0, work_mode="depth", band_lo_mm=380.0, band_hi_mm=420.0,
+                            feedforward_mm=1.5, input_t_ns=10**12)
+        )
+    )  # fmt: skip
+    rtt, rtt_late = bare_rtt(f"tcp/127.0.0.1:{free_port()}", n, pots_payload, cmd_bytes)
     ep = f"tcp/127.0.0.1:{free_port()}"
     ctl = start_controller(ep)
     try:
-        lat = latency(ep, data, n)
-        share = cpu_share(ep, data, cpu_s, ctl.pid)
+        lat, late, share, received = live(ep, data, ctl.pid)
     finally:
         ctl.send_signal(signal.SIGTERM)
         ctl.communicate(timeout=20)
     p50, p99 = percentile(lat, 0.5), percentile(lat, 0.99)
     r50, r99 = percentile(rtt, 0.5), percentile(rtt, 0.99)
     rows = [
-        ("latency_commands", float(len(lat)), f">= {n}", "PASS" if len(lat) >= n * 0.99 else "MISS"),
+        ("latency_commands", float(len(lat)), f"= {n}", "PASS" if len(lat) == n else "MISS"),
+        ("latency_timed_out", float(late), "", f"(counted at {TIMEOUT_MS:.0f} ms)"),
         ("latency_p50_us", p50, "", ""),
         ("latency_p99_us", p99, "<= 1000", "PASS" if p99 <= 1000 else "MISS"),
+        ("latency_max_us", max(lat), "", ""),
+        ("latency_mean_us", statistics.fmean(lat), "", ""),
+        ("bare_rtt_pings", float(len(rtt)), "", ""),
+        ("bare_rtt_timed_out", float(rtt_late), "", ""),
         ("bare_rtt_p50_us", r50, "", ""),
         ("bare_rtt_p99_us", r99, "", ""),
         ("latency_p99_over_rtt_p99", p99 / r99, "<= 2", "PASS" if p99 / r99 <= 2 else "MISS"),
         ("latency_p50_over_rtt_p50", p50 / r50, "", ""),
         ("controller_cpu_share_pct", share, "<= 25", "PASS" if share <= 25 else "MISS"),
-        ("mean_latency_us", statistics.fmean(lat), "", ""),
+        ("valve_commands_received", float(received), "", ""),
     ]
-    report(f"tlog live loop across processes (pid {os.getpid()})", rows, args.json)
+    report(f"tlog live loop across processes, every chain live (pid {os.getpid()})", rows, args.json)
 
 
 if __name__ == "__main__":

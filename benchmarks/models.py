@@ -1,13 +1,29 @@
-"""Model benchmarks: the full chain over arrays, and one scalar control step.
+"""Model and controller benchmarks on the controller's own path.
 
     .venv/bin/python benchmarks/models.py [--json] [--quick]
 
+The input is a simulated session (two minutes; 20 s with --quick) made as
+``tlog record`` makes it (``logger.offline.simfile``: every chain in its
+configured blocks, in the order the controller receives them), its chain
+payloads decoded as the controller node decodes them. Nothing here calls a
+model directly: every figure is ``processing.controller.ControllerCore``
+taking those blocks.
+
 Figures:
-- chain_msamples_per_s: calibrated channels -> forces, weight transfer,
-  attitude, depth, slip, power over 1,000,000 samples in numpy (median of
-  runs). Target >= 5 million/s.
-- control_step_us: one scalar model evaluation + smoothing push + control
-  step, as the live controller calls it at 1 kHz. Target <= 20 us.
+- chain_msamples_per_s: the model chain (``processing.chain``'s
+  ``depth_inputs`` and ``evaluate``, the functions the controller calls) as
+  the controller calls them when it verifies a recording (``tlog verify``'s
+  path, ``logger.offline.verify.feed``): potentiometer samples the controller
+  took over the time spent inside those two functions. Target >= 5 million/s.
+- controller_msamples_per_s: the whole controller on that path (every chain's
+  blocks: fault checks, models, smoothing, the law, derived state), pots
+  samples over wall time. Its multiple of real time is controller_x_real_time.
+- live_block_us: one potentiometer block (10 samples) through
+  ``ControllerCore.feed``, one block at a time as the live controller node
+  takes them (mean); live_other_block_us: the other chains' blocks.
+  live_core_share_pct: the live controller's CPU time per second of
+  samples, every chain included (target <= 25 % of a core, as the live
+  loop benchmark's process figure).
 """
 
 from __future__ import annotations
@@ -15,103 +31,110 @@ from __future__ import annotations
 import sys
 import time
 from pathlib import Path
-
-import numpy as np
+from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import median_time_s, parse, report
+from _common import parse, report
 
-from processing.chain import Channels, ModelParams, evaluate
+import processing.controller.core as core_mod
+import schemas
+from logger.offline import verify as verify_mod
+from logger.offline.simfile import simulated_messages
+from processing.blocks import ChainBlock
 from processing.config import load_preset
-from processing.control import ControlInputs, ControlLaw, ControlState, control_step
-from processing.smoothing import MovingAverage
+from processing.controller import ControllerCore
+from processing.simulator import FieldSpec, SimSpec
+from schemas.codec import msg_to_block
 
 
-def chain_rate(n: int, repeats: int) -> float:
-    p = ModelParams.from_config(load_preset("mf8480"))
-    rng = np.random.default_rng(0)
-
-    def a(m: float, s: float) -> np.ndarray:  # type: ignore[type-arg]
-        return rng.normal(m, s, n)
-
-    ch = Channels(
-        llp_kn=a(20, 3),
-        rlp_kn=a(20, 3),
-        ftl_kn=a(-30, 5),
-        llr_kn=a(2, 1),
-        rlr_kn=a(2, 1),
-        alpha_deg=a(13, 2),
-        fah_mm=a(930, 5),
-        rah_mm=a(715, 5),
-        aid_mm=a(400, 20),
-        fos_rad_s=a(1.6, 0.05),
-        fns_rad_s=a(1.6, 0.05),
-        ros_rad_s=a(1.6, 0.05),
-        rns_rad_s=a(1.6, 0.05),
-        sog_m_s=a(1.39, 0.05),
-        fuel_l_h=a(30, 2),
-    )
-    return n / median_time_s(lambda: evaluate(ch, p), repeats)
-
-
-def control_step_us(steps: int) -> float:
+def blocks(seconds: float) -> list[ChainBlock]:
+    """The chain blocks of a simulated session, decoded as the controller node decodes them."""
+    out = []
     cfg = load_preset("mf8480")
-    p = ModelParams.from_config(cfg)
-    law = ControlLaw.from_config(cfg)
-    smooth = MovingAverage(100, 10)
-    rng = np.random.default_rng(1)
-    aid = (400 + rng.normal(0, 15, steps)).tolist()
-    state = ControlState()
-    t = time.perf_counter()
-    for i in range(steps):
-        ch = Channels(
-            llp_kn=20.0,
-            rlp_kn=20.0,
-            ftl_kn=-30.0,
-            llr_kn=2.0,
-            rlr_kn=2.0,
-            alpha_deg=13.0,
-            fah_mm=930.0,
-            rah_mm=715.0,
-            aid_mm=aid[i],
-            fos_rad_s=1.6,
-            fns_rad_s=1.6,
-            ros_rad_s=1.6,
-            rns_rad_s=1.6,
-            sog_m_s=1.39,
-            fuel_l_h=30.0,
-        )
-        d = evaluate(ch, p)
-        v = smooth.push(d.aid_corr_mm)
-        depth = smooth.value
-        _out, state = control_step(
-            law,
-            state,
-            ControlInputs(
-                depth_mm=depth,
-                set_depth_mm=400.0,
-                work_mode="depth",
-                enabled=True,
-                lowered=True,
-                fault=False,
-                new_value=v is not None,
-                dt_s=0.01,
-            ),
-        )
-    return (time.perf_counter() - t) / steps * 1e6
+    for m in simulated_messages(cfg, SimSpec(seed=1, field=FieldSpec(passes=4)), seconds, "mf8480"):
+        parts = m.key.split("/")
+        if parts[-1] == "data" and parts[2] in schemas.CHAIN_TYPES:
+            chain = parts[2]
+            out.append(msg_to_block(chain, schemas.decode(schemas.CHAIN_TYPES[chain], m.payload), with_raw=False))
+    return out
+
+
+class _Timed:
+    """Wraps a model function: time spent inside it, and the samples it was given."""
+
+    def __init__(self, fn: Any, samples: Any) -> None:
+        self.fn, self.samples_of = fn, samples
+        self.s = 0.0
+        self.calls = 0
+
+    def __call__(self, *a: Any) -> Any:
+        t = time.perf_counter()
+        r = self.fn(*a)
+        self.s += time.perf_counter() - t
+        self.calls += 1
+        return r
+
+
+def model_rate(stream: list[ChainBlock], pots_samples: int) -> tuple[float, float, int]:
+    """(model chain samples/s, controller samples/s, model calls) on the verify path."""
+    cfg = load_preset("mf8480")
+    di = _Timed(core_mod.depth_inputs, None)
+    ev = _Timed(core_mod.evaluate, None)
+    saved = core_mod.depth_inputs, core_mod.evaluate
+    core_mod.depth_inputs, core_mod.evaluate = di, ev  # type: ignore[assignment]
+    try:
+        core = ControllerCore(cfg, "mf8480")
+        t = time.perf_counter()
+        verify_mod.feed(core, stream)
+        wall = time.perf_counter() - t
+    finally:
+        core_mod.depth_inputs, core_mod.evaluate = saved
+    return pots_samples / (di.s + ev.s), pots_samples / wall, di.calls + ev.calls
+
+
+def live_costs(stream: list[ChainBlock]) -> tuple[float, float, float]:
+    """(us per pots block, us per other block, total s) feeding one block at a time."""
+    cfg = load_preset("mf8480")
+    core = ControllerCore(cfg, "mf8480")
+    pots = other = 0.0
+    n_pots = n_other = 0
+    for b in stream:
+        t = time.perf_counter()
+        core.feed(b)
+        dt = time.perf_counter() - t
+        if b.chain == "pots":
+            pots += dt
+            n_pots += 1
+        else:
+            other += dt
+            n_other += 1
+    return pots / n_pots * 1e6, other / n_other * 1e6, pots + other
 
 
 def main() -> None:
     args = parse(__doc__ or "")
-    n = 200_000 if args.quick else 1_000_000
-    rate = chain_rate(n, 3 if args.quick else 7)
-    us = control_step_us(20_000 if args.quick else 100_000)
+    seconds = 20.0 if args.quick else 120.0
+    stream = blocks(seconds)
+    pots_samples = sum(b.n for b in stream if b.chain == "pots")
+    span_s = pots_samples / 1000.0
+    rates = [model_rate(stream, pots_samples) for _ in range(2)]
+    chain = max(r[0] for r in rates)
+    ctl = max(r[1] for r in rates)
+    live = [live_costs(stream) for _ in range(2)]
+    pots_us = min(x[0] for x in live)
+    other_us = min(x[1] for x in live)
+    share = 100.0 * min(x[2] for x in live) / span_s
     rows = [
-        ("chain_msamples_per_s", rate / 1e6, ">= 5", "PASS" if rate >= 5e6 else "MISS"),
-        ("control_step_us", us, "<= 20", "PASS" if us <= 20 else "MISS"),
-        ("control_core_share_at_1khz_pct", us * 1000 / 1e6 * 100, "<= 2", "PASS" if us <= 20 else "MISS"),
+        ("session_simulated_s", span_s, "", ""),
+        ("chain_msamples_per_s", chain / 1e6, ">= 5", "PASS" if chain >= 5e6 else "MISS"),
+        ("chain_model_calls", float(rates[0][2]), "", ""),
+        ("controller_msamples_per_s", ctl / 1e6, "", ""),
+        ("controller_x_real_time", ctl / 1000.0, "", ""),
+        ("live_block_us", pots_us, "", ""),
+        ("live_other_block_us", other_us, "", ""),
+        ("live_core_share_pct", share, "<= 25", "PASS" if share <= 25 else "MISS"),
     ]
-    report(f"tlog models ({n:,} samples per chain run)", rows, args.json)
+    report(f"tlog models on the controller's path ({span_s:.0f} s of samples)", rows, args.json)
 
 
 if __name__ == "__main__":

@@ -3,18 +3,22 @@
     .venv/bin/python benchmarks/passes.py [--json] [--quick]
 
 Figures:
-- passes_list_10k_s: `tlog passes list` (the rich table) over a SQLite
-  database of 10,000 passes, run in this process (the command's own time:
-  query, formatting, printing). Target <= 0.5 s. passes_list_10k_json_s: the
-  same with --format json. passes_list_10k_process_s: `tlog passes list` as a
-  new process, Python's start and tlog's imports included, for information.
+- passes_list_10k_text_s: `tlog passes list` over a SQLite database of
+  10,000 passes, run in this process (the command's own time: query,
+  formatting, printing): beyond 200 passes it prints aligned plain text,
+  which is what this times. Target <= 0.5 s. passes_list_200_rich_s: the
+  rich table it prints for up to 200 passes (a database of 200).
+  passes_list_10k_json_s: 10,000 with --format json.
+  passes_list_10k_process_s: `tlog passes list` as a new process, Python's
+  start and tlog's imports included, for information.
 - map_40k_geojson_s, map_40k_html_s: `tlog map` of a 100 ha field's cells
   (40,000 cells: 200 passes of 1 km cut every 5 m) to GeoJSON and to HTML,
   in this process. Target <= 2 s each. map_40k_png_s for information.
-- reindex_x_realtime: `tlog reindex` of a simulated hour at 1 kHz (every
-  chain in 10-sample blocks, GNSS at 10 Hz, the controller's outputs) into a
-  new SQLite database: recorded time over wall time. Target >= 100. With
-  --quick the recording is 2 minutes.
+- reindex_x_realtime: `tlog reindex` of a simulated hour at 1 kHz made as
+  ``tlog record`` makes it (``logger.offline.simfile``: every chain in
+  10-sample blocks, GNSS at 10 Hz, the controller's outputs) into a new
+  SQLite database: recorded time over wall time. Target >= 100. With --quick
+  the recording is 1 minute.
 """
 
 from __future__ import annotations
@@ -29,19 +33,14 @@ import time
 from pathlib import Path
 
 import numpy as np
-from _common import parse, report
+from _common import parse, report, simulated_recording
 from typer.testing import CliRunner
 
 from logger.agronomy.reindex import reindex
 from logger.cli import app
-from logger.offline.simfile import write_simulated_recording
-from logger.runtime.record import RecordOptions
-from processing.config import load_preset
 from processing.geo import to_wgs84
 from processing.passes import Cell, PassSummary
-from processing.simulator import FieldSpec, SimSpec
 from storage import summary_db as db
-from storage.mcap_io import WriterOptions
 
 
 def _summary(i: int, rng: np.random.Generator) -> PassSummary:
@@ -113,7 +112,9 @@ def build_map_db(path: Path, passes: int, length_m: float, cell_m: float) -> int
     return len(rows)
 
 
-def _timed_cli(args: list[str]) -> float:
+def _timed_cli(args: list[str], expect: str = "", absent: str = "") -> float:
+    """The command's time in this process; its output must hold ``expect`` and
+    not ``absent`` (so the figure names what was printed)."""
     r = CliRunner()
     r.invoke(app, args)  # warm: imports, the database's pages
     t = time.perf_counter()
@@ -121,6 +122,8 @@ def _timed_cli(args: list[str]) -> float:
     dt = time.perf_counter() - t
     if res.exit_code != 0:
         raise SystemExit(f"tlog {' '.join(args)} failed: {res.output}")
+    if (expect and expect not in res.output) or (absent and absent in res.output):
+        raise SystemExit(f"tlog {' '.join(args)} printed something else than expected ({expect!r}, not {absent!r})")
     return dt
 
 
@@ -134,15 +137,19 @@ def main() -> None:
 
     list_db = work / "list.sqlite"
     build_list_db(list_db, 10_000)
-    t_list = _timed_cli(["passes", "list", "--db", str(list_db)])
+    t_list = _timed_cli(["passes", "list", "--db", str(list_db)], "10000 pass(es)", absent="┃")
+    rich_db = work / "rich.sqlite"
+    build_list_db(rich_db, 200)
+    t_rich = _timed_cli(["passes", "list", "--db", str(rich_db)], "┃")  # rich's table rules
     t_json = _timed_cli(["passes", "list", "--db", str(list_db), "--format", "json"])
     t = time.perf_counter()
     subprocess.run(
-        [sys.executable, "-m", "logger", "passes", "list", "--db", str(list_db)], check=True, capture_output=True
+        [sys.executable, "-m", "logger.cli", "passes", "list", "--db", str(list_db)], check=True, capture_output=True
     )
     t_proc = time.perf_counter() - t
     rows += [
-        ("passes_list_10k_s", t_list, "<= 0.5", verdict(t_list <= 0.5)),
+        ("passes_list_10k_text_s", t_list, "<= 0.5", verdict(t_list <= 0.5)),
+        ("passes_list_200_rich_s", t_rich, "", ""),
         ("passes_list_10k_json_s", t_json, "", ""),
         ("passes_list_10k_process_s", t_proc, "", "(Python start included)"),
     ]
@@ -161,14 +168,8 @@ def main() -> None:
         ("map_40k_html_mib", (work / "m.html").stat().st_size / 2**20, "", ""),
     ]
 
-    dur = 120.0 if args.quick else 3600.0
-    rec = work / "rec"
-    summ = write_simulated_recording(
-        load_preset("mf8480"),
-        SimSpec(seed=1, field=FieldSpec(passes=24)),
-        dur,
-        RecordOptions(rec, writer=WriterOptions(fsync=False), min_free_bytes=0),
-    )
+    dur = 60.0 if args.quick else 3600.0
+    summ, _gen_s, _samples = simulated_recording(dur)
     engine = db.open_db(work / "re.sqlite")
     t = time.perf_counter()
     rep = reindex(engine, summ.files)

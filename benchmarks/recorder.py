@@ -1,32 +1,39 @@
-"""Recorder benchmarks: ingest through Zenoh into MCAP, bytes on disk, memory.
+"""Recorder benchmarks: ingest through Zenoh into MCAP, the writers, bytes on disk, memory.
 
     .venv/bin/python benchmarks/recorder.py [--json] [--quick]
 
 The messages are a simulated session's own (every chain in 10-sample
-blocks, fuel, GNSS, valve commands, derived state, events), made by
-``logger.offline.simfile`` and written by the recorder into an MCAP file first.
+blocks, fuel, GNSS, valve commands, derived state, events), made as ``tlog
+record`` makes them (``logger.offline.simfile``): an hour (30 s with
+--quick).
 
 Figures:
-- ingest_sustained_msg_s: the highest offered rate, rising step by step, at
-  which a publisher in another process got every message out on time and the
-  recorder (in this process: Zenoh FIFO -> schema check -> accounting -> zstd
-  MCAP with fdatasync) wrote every one without a backlog (all written within
-  0.5 s of the last put). Target >= 100,000 msg/s.
-- raw_mcap_writer_msg_s: the ``mcap`` package's Writer on the same messages in
-  the same run (no bus, no checks); ingest_over_raw_mcap: the ratio. Target
-  >= 0.5. tlog_writer_msg_s: tlog's own writer alone, for comparison.
-- bytes_per_channel_sample: the file's size over the tlog channel samples it
-  holds (raw code and calibrated value each), controller outputs included,
-  for a simulated hour (5 minutes with --quick). Target <= 8.
+- ingest_msg_s: the recorder as ``tlog record`` runs it (Zenoh FIFO ->
+  schema check -> accounting -> tlog's writer, zstd level 1, fdatasync every
+  half second) in this process, fed by a publisher in another process that
+  puts the session's messages as fast as it can for INGEST_S seconds
+  (reliable and blocking: a full FIFO holds the publisher back). The figure
+  is messages written over the time from the first receipt to the last
+  write; ingest_lost (sent - written) must be 0. Target >= 100,000 msg/s.
+- ingest_zstd3_msg_s and ingest_mcap_writer_zstd3_msg_s: the same ingest
+  run twice more, like for like: the recorder writing through tlog's writer
+  and through the ``mcap`` package's Writer (behind the same sink
+  interface), both zstd at that Writer's level 3, neither syncing; their
+  ratio ingest_over_mcap_writer.
+- tlog_writer_msg_s and mcap_writer_msg_s: the two writers alone on the same
+  messages into files in the same folder, both zstd level 3, 1 MiB chunks;
+  their ratio tlog_writer_over_mcap_writer.
+- bytes_per_channel_sample: the session file's size over the tlog channel
+  samples it holds (raw code and calibrated value each), controller outputs
+  included. Target <= 8.
 - recorder_rss_*: ``tlog node recorder`` in a process of its own, fed a
-  30-minute simulated session (1 minute with --quick) at 50,000 msg/s: its
+  30-minute simulated session (30 s with --quick) at 50,000 msg/s: its
   resident memory after the first tenth and at the end, the growth between
   and the spread (max - min) over the rest. Target: flat within 10 %.
 """
 
 from __future__ import annotations
 
-import io
 import json
 import os
 import subprocess
@@ -35,20 +42,18 @@ import tempfile
 import threading
 import time
 from pathlib import Path
+from typing import Any
 
 import psutil
 
 import schemas
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import parse, report
+from _common import parse, report, simulated_recording
 
-from logger.offline.simfile import write_simulated_recording
 from logger.runtime import bus
-from logger.runtime.record import RecordOptions
-from logger.runtime.recorder import Recorder, RecorderNode
-from processing.config import load_preset
-from processing.simulator import FieldSpec, SimSpec
+from logger.runtime.clock import UtcClock
+from logger.runtime.recorder import Recorder, RecorderNode, route_for
 from storage.mcap_io import McapWriter, WriterOptions
 from storage.mcap_scan import ScanReport, scan
 from storage.recording import SplitMcapSink
@@ -73,127 +78,160 @@ def load_messages(path: Path) -> list[tuple[str, bytes, int]]:
     return [(topics[m.channel_id], m.data, m.log_time_ns) for m in msgs]
 
 
-def child_publisher(path: str, endpoint: str) -> None:
-    """Publishes the recording's messages on command: 'RATE SECONDS' per line
-    on stdin (RATE 0: as fast as possible, the whole file once)."""
-    msgs = load_messages(Path(path))
+def child_publisher(path: str, endpoint: str, limit: int) -> None:
+    """Puts the recording's messages on command: 'SECONDS' per line on stdin,
+    as fast as it can for that long (cycling through the file)."""
+    msgs = load_messages(Path(path))[:limit]
     s = bus.open_session(bus.BusConfig(connect=(endpoint,)))
     pubs = {k: bus.sensor_publisher(s, k) for k in {m[0] for m in msgs}}
     plan = [(pubs[k].put, p) for k, p, _t in msgs]
     print("ready", flush=True)
     for line in sys.stdin:
-        rate, seconds = float(line.split()[0]), float(line.split()[1])
-        n = len(plan) if rate == 0 else int(rate * seconds)
-        batch = 200
+        seconds = float(line.split()[0])
         t0 = time.perf_counter()
-        i, size = 0, len(plan)
-        while i < n:
-            j = i % size
-            k = min(batch, n - i, size - j)
-            for put, payload in plan[j : j + k]:
+        n = 0
+        while time.perf_counter() - t0 < seconds:
+            for put, payload in plan[n % len(plan) : n % len(plan) + 500]:
                 put(payload)
-            i += k
-            if rate:
-                due = t0 + i / rate
-                d = due - time.perf_counter()
-                if d > 0:
-                    time.sleep(d)
+                n += 1
         dt = time.perf_counter() - t0
         print(json.dumps({"sent": n, "elapsed_s": dt}), flush=True)
     s.close()
 
 
-def raw_writer_rates(msgs: list[tuple[str, bytes, int]]) -> tuple[float, float]:
-    """(mcap package Writer, tlog McapWriter) messages/s on the same messages."""
+class McapLibSink:
+    """The ``mcap`` package's Writer behind the recorder's sink interface
+    (what ``SplitMcapSink`` offers the recorder: write, tick, close, the
+    open/close hooks), for the like-for-like ingest."""
+
+    def __init__(self, path: Path) -> None:
+        from mcap.writer import Writer
+
+        self._fh = open(path, "wb")  # noqa: SIM115 - closed in close()
+        self._w = Writer(self._fh)  # zstd (the module's default level, 3), 1 MiB chunks
+        self._w.start("tlog", "mcap-writer")
+        self._sid = self._w.register_schema("tlog.v1", schemas.ENCODING, schemas.file_descriptor_set())
+        self._cids: dict[str, int] = {}
+        self.files = [path]
+        self.stop_reason: str | None = None
+        self.writer = None
+        self.on_open: Any = None
+        self.on_close: Any = None
+
+    def write(self, topic: str, type_name: str, data: bytes, log_ns: int, pub_ns: int, sequence: int = 0) -> None:
+        cid = self._cids.get(topic)
+        if cid is None:
+            cid = self._cids[topic] = self._w.register_channel(topic, schemas.ENCODING, self._sid)
+        self._w.add_message(cid, log_ns, data, pub_ns, sequence)
+
+    def tick(self, now_ns: int) -> None:
+        pass
+
+    def close(self) -> None:
+        self._w.finish()
+        self._fh.close()
+
+
+def _type_names(msgs: list[tuple[str, bytes, int]]) -> dict[str, str]:
+    out = {}
+    for k, _p, _t in msgs:
+        if k not in out:
+            cls, _stamp = route_for(TRACTOR, k)
+            out[k] = cls.DESCRIPTOR.full_name if cls is not None else ""
+    return out
+
+
+def writer_rates(msgs: list[tuple[str, bytes, int]], work: Path) -> tuple[float, float]:
+    """(tlog McapWriter, mcap Writer) messages/s on the same messages, both into
+    files in ``work``, zstd level 3, 1 MiB chunks; best of two runs each."""
     from mcap.writer import Writer
 
-    import schemas
+    types = _type_names(msgs)
+    fds = schemas.file_descriptor_set()
 
     def mcap_lib() -> None:
-        w = Writer(io.BytesIO())
-        w.start("tlog", "bench")
-        sid = w.register_schema("tlog", schemas.ENCODING, schemas.file_descriptor_set())
-        cids: dict[str, int] = {}
-        for k, p, t in msgs:
-            c = cids.get(k)
-            if c is None:
-                c = cids[k] = w.register_channel(k, schemas.ENCODING, sid)
-            w.add_message(c, t, p, t)
-        w.finish()
+        with open(work / "lib.mcap", "wb") as fh:
+            w = Writer(fh)
+            w.start("tlog", "bench")
+            sid = w.register_schema("tlog.v1", schemas.ENCODING, fds)
+            cids: dict[str, int] = {}
+            for k, p, t in msgs:
+                c = cids.get(k)
+                if c is None:
+                    c = cids[k] = w.register_channel(k, schemas.ENCODING, sid)
+                w.add_message(c, t, p, t)
+            w.finish()
 
     def ours() -> None:
-        with (
-            tempfile.TemporaryDirectory() as d,
-            McapWriter(Path(d) / "x.mcap", fsync=False, schema_for=schemas.schema_for) as w,
-        ):
+        with McapWriter(work / "tlog.mcap", level=3, fsync=False, schema_for=schemas.schema_for) as w:
             for k, p, t in msgs:
-                w.write(k, "tlog.v1.DraughtPins", p, t, t)
+                w.write(k, types[k], p, t, t)
 
-    out = []
-    for fn in (mcap_lib, ours):
-        t = time.perf_counter()
-        fn()
-        out.append(len(msgs) / (time.perf_counter() - t))
-    return out[0], out[1]
+    best = {"ours": 0.0, "lib": 0.0}
+    for _ in range(2):
+        for name, fn in (("ours", ours), ("lib", mcap_lib)):
+            t = time.perf_counter()
+            fn()
+            best[name] = max(best[name], len(msgs) / (time.perf_counter() - t))
+    return best["ours"], best["lib"]
 
 
-def ingest_ramp(path: Path, rates: list[float], seconds: float, work: Path) -> tuple[float, list[dict[str, float]]]:
+def ingest(path: Path, seconds: float, limit: int, sinks: list[tuple[str, Any]]) -> dict[str, dict[str, float]]:
+    """For each (name, make sink): the recorder on that sink, fed as fast as the publisher can for ``seconds``."""
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     s = bus.open_session(bus.BusConfig(listen=(endpoint,)))
-    sink = SplitMcapSink(work / "ingest", "bench", WriterOptions(fsync=True, schema_for=schemas.schema_for))
-    rec = Recorder(TRACTOR, sink)
-    sink.open(time.time_ns())
-    from logger.runtime.clock import UtcClock
-
-    node = RecorderNode(s, rec, UtcClock()).start()
     child = subprocess.Popen(
-        [sys.executable, __file__, "--child-publisher", str(path), endpoint],
+        [sys.executable, __file__, "--child-publisher", str(path), endpoint, str(limit)],
         stdin=subprocess.PIPE,
         stdout=subprocess.PIPE,
         text=True,
     )
     assert child.stdout is not None and child.stdin is not None
     assert child.stdout.readline().strip() == "ready"
-    time.sleep(0.5)  # the child's publications reach this session
-    rows = []
-    best = 0.0
+    out: dict[str, dict[str, float]] = {}
     try:
-        for rate in rates:
-            before = rec.totals().written
-            child.stdin.write(f"{rate} {seconds}\n")
+        for name, make in sinks:
+            sink = make()
+            rec = Recorder(TRACTOR, sink)
+            if isinstance(sink, SplitMcapSink):
+                sink.open(time.time_ns())
+            node = RecorderNode(s, rec, UtcClock()).start()
+            time.sleep(0.5)  # the subscription reaches the publisher
+            marks: list[tuple[float, int]] = []
+            stop = threading.Event()
+
+            def watch(rec: Recorder = rec, marks: list[tuple[float, int]] = marks, stop: threading.Event = stop) -> None:  # noqa: E501
+                while not stop.is_set():
+                    marks.append((time.perf_counter(), rec.totals().written))
+                    time.sleep(0.005)
+
+            th = threading.Thread(target=watch, daemon=True)
+            th.start()
+            child.stdin.write(f"{seconds}\n")
             child.stdin.flush()
             res = json.loads(child.stdout.readline())
-            t_end = time.perf_counter()
-            want = before + res["sent"]
-            while rec.totals().written < want and time.perf_counter() - t_end < 10:
+            t_sent = time.perf_counter()
+            while rec.totals().written < res["sent"] and time.perf_counter() - t_sent < 20:
                 time.sleep(0.005)
-            lag = time.perf_counter() - t_end
-            got = rec.totals().written - before
-            achieved = res["sent"] / res["elapsed_s"]
-            # kept up: everything written within 0.1 s of the last put, at >= 97 % of the offered rate
-            recorded = got / (res["elapsed_s"] + max(0.0, lag - 0.1))
-            ok = got == res["sent"] and achieved >= 0.97 * rate and recorded >= 0.97 * rate
-            rows.append(
-                {
-                    "offered_msg_s": rate,
-                    "achieved_msg_s": achieved,
-                    "recorded_msg_s": recorded,
-                    "written": got,
-                    "sent": res["sent"],
-                    "drain_s": lag,
-                    "ok": ok,
-                }
-            )
-            if ok:
-                best = rate
-            elif len(rows) >= 2 and not rows[-2]["ok"]:
-                break
+            stop.set()
+            th.join()
+            written = rec.totals().written
+            first = next((t for t, w in marks if w > 0), marks[0][0])
+            done = next((t for t, w in marks if w >= res["sent"]), marks[-1][0])
+            node.stop()
+            out[name] = {
+                "msg_s": written / max(done - first, 1e-9),
+                "sent": res["sent"],
+                "written": written,
+                "lost": res["sent"] - written,
+                "publisher_msg_s": res["sent"] / res["elapsed_s"],
+                "drain_s": done - t_sent,
+            }
     finally:
         child.stdin.close()
         child.wait(10)
-        node.stop()
         s.close()
-    return best, rows
+    return out
 
 
 def memory_run(path: Path, until_s: float, work: Path, rate_msg_s: float = 50_000.0) -> dict[str, float]:
@@ -273,43 +311,46 @@ def memory_run(path: Path, until_s: float, work: Path, rate_msg_s: float = 50_00
 def main() -> None:
     args = parse(__doc__.splitlines()[0])
     quick = args.quick
-    cfg = load_preset("mf8480")
-    hour_s = 300.0 if quick else 3600.0
     work = Path(tempfile.mkdtemp(prefix="tlog-bench-"))
-    samples = [0]
-
-    def count(m) -> None:  # type: ignore[no-untyped-def]
-        samples[0] += m.channel_samples
-
-    t = time.perf_counter()
-    dur = 60.0 if quick else hour_s
-    summ = write_simulated_recording(
-        cfg,
-        SimSpec(seed=1, field=FieldSpec(passes=24)),  # 24 passes of 200 m: over an hour of work
-        dur,
-        RecordOptions(work / "session", writer=WriterOptions(schema_for=schemas.schema_for), min_free_bytes=0),
-        TRACTOR,
-        messages=count,
-    )
-    gen_s = time.perf_counter() - t
+    dur = 30.0 if quick else 3600.0
+    summ, gen_s, samples = simulated_recording(dur)
     session = summ.files[0]
-    bytes_per_sample = summ.bytes_on_disk / samples[0]
+    bytes_per_sample = summ.bytes_on_disk / samples
     msgs = load_messages(session)
-    raw_mcap, ours = raw_writer_rates(msgs[:200_000])
+    n_writer = 100_000 if quick else 300_000
+    ours, lib = writer_rates(msgs[:n_writer], work)
     del msgs
-    steps = [50, 70, 85, 100, 120] if quick else [25, 50, 60, 70, 80, 90, 100, 110, 125, 150, 200]
-    rates = [1000.0 * k for k in steps]
-    best, rows = ingest_ramp(session, rates, 1.5 if quick else 4.0, work)
-    mem = memory_run(session, 60.0 if quick else 1800.0, work)
+    seconds = 1.5 if quick else 6.0
+    wopts = WriterOptions(schema_for=schemas.schema_for)  # as tlog record: zstd 1, fdatasync
+    like = WriterOptions(level=3, fsync=False, schema_for=schemas.schema_for)
+    runs = ingest(
+        session,
+        seconds,
+        200_000,
+        [
+            ("tlog", lambda: SplitMcapSink(work / "ingest", "tlog", wopts)),
+            ("tlog_zstd3", lambda: SplitMcapSink(work / "like", "tlog", like)),
+            ("mcap_writer_zstd3", lambda: McapLibSink(work / "lib-ingest.mcap")),
+        ],
+    )
+    mem = memory_run(session, 30.0 if quick else 1800.0, work)
+    best = runs["tlog"]["msg_s"]
+    lost = sum(r["lost"] for r in runs.values())
+    ratio = runs["tlog_zstd3"]["msg_s"] / runs["mcap_writer_zstd3"]["msg_s"]
     figures = [
-        ("ingest_sustained_msg_s", best, ">= 100000", "ok" if best >= 100_000 else "MISS"),
-        ("ingest_max_recorded_msg_s", max(r["recorded_msg_s"] for r in rows), "", ""),
-        ("raw_mcap_writer_msg_s", raw_mcap, "", ""),
+        ("ingest_msg_s", best, ">= 100000", "ok" if best >= 100_000 and not runs["tlog"]["lost"] else "MISS"),
+        ("ingest_lost", float(runs["tlog"]["lost"]), "= 0", "ok" if not runs["tlog"]["lost"] else "MISS"),
+        ("ingest_publisher_msg_s", runs["tlog"]["publisher_msg_s"], "", ""),
+        ("ingest_zstd3_msg_s", runs["tlog_zstd3"]["msg_s"], "", ""),
+        ("ingest_mcap_writer_zstd3_msg_s", runs["mcap_writer_zstd3"]["msg_s"], "", ""),
+        ("ingest_over_mcap_writer", ratio, ">= 0.5", "ok" if ratio >= 0.5 else "MISS"),
+        ("ingest_lost_all_runs", float(lost), "= 0", "ok" if not lost else "MISS"),
         ("tlog_writer_msg_s", ours, "", ""),
-        ("ingest_over_raw_mcap", best / raw_mcap, ">= 0.5", "ok" if best / raw_mcap >= 0.5 else "MISS"),
+        ("mcap_writer_msg_s", lib, "", ""),
+        ("tlog_writer_over_mcap_writer", ours / lib, "", ""),
         ("bytes_per_channel_sample", bytes_per_sample, "<= 8", "ok" if bytes_per_sample <= 8 else "MISS"),
         ("session_simulated_s", dur, "", ""),
-        ("session_generation_s", gen_s, "", ""),
+        ("session_generation_s", gen_s, "", "(0: cached)"),
     ]
     g = mem["recorder_rss_growth_pct"]
     figures += [
@@ -325,23 +366,22 @@ def main() -> None:
 
     shutil.rmtree(work, ignore_errors=True)
     if args.json:
-        d = {k: v for k, v, _a, _b in figures}
-        d["ingest_steps"] = rows  # type: ignore[assignment]
+        d: dict[str, Any] = {k: v for k, v, _a, _b in figures}
+        d["ingest_runs"] = runs
         print(json.dumps(d))
         return
     report("recorder", figures, False)
-    print("  ingest steps (offered -> achieved, written/sent, drain):")
-    for r in rows:
+    print("  ingest runs (written/sent, publisher's rate, drain after its last put):")
+    for name, r in runs.items():
         print(
-            f"    {r['offered_msg_s']:>9.0f} -> sent {r['achieved_msg_s']:>9.0f}, recorded {r['recorded_msg_s']:>9.0f}"
-            f" msg/s  {r['written']:.0f}/{r['sent']:.0f}  drain {r['drain_s']:.3f} s"
-            f"  {'ok' if r['ok'] else 'backlog or loss'}"
+            f"    {name:<18} {r['msg_s']:>9.0f} msg/s  {r['written']:.0f}/{r['sent']:.0f}"
+            f"  publisher {r['publisher_msg_s']:>9.0f} msg/s  drain {r['drain_s']:.3f} s"
         )
 
 
 if __name__ == "__main__":
     if len(sys.argv) > 1 and sys.argv[1] == "--child-publisher":
-        child_publisher(sys.argv[2], sys.argv[3])
+        child_publisher(sys.argv[2], sys.argv[3], int(sys.argv[4]))
     else:
         main()
     os._exit(0)

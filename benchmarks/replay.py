@@ -3,14 +3,15 @@
     .venv/bin/python benchmarks/replay.py [--json] [--quick]
 
 The recording is a simulated hour at 1 kHz (one minute with --quick) made
-by ``logger.offline.simfile`` (every chain in 10-sample blocks, controller outputs).
+as ``tlog record`` makes it (``logger.offline.simfile``: every chain in its
+configured blocks, the controller's outputs from those blocks in that order).
 
 Figures:
 - verify_x_real_time: `tlog verify`'s work (every sensor message decoded and
   fed to the controller, outputs encoded and compared) as a multiple of the
-  recording's duration. Target >= 100. (This file's outputs were made by the
-  controller on 250-sample blocks, so they do not verify clean: the figure is
-  the speed, not the verdict.)
+  recording's duration. Target >= 100. verify_diverging: messages that did
+  not agree (target 0: the file verifies clean), verify_compared: those
+  compared.
 - replay_max_msg_s: `tlog replay --max` publishing rate, with a subscriber
   in another process counting what arrives. Target >= 50,000.
 - view_s / view_peak_rss_mib / view_peak_anon_rss_mib: `tlog view --out` on
@@ -31,17 +32,12 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import parse, report
+from _common import parse, report, simulated_recording
 
 from logger.offline.replay import Replayer, ReplayOptions
-from logger.offline.simfile import write_simulated_recording
 from logger.offline.verify import compare, recompute, recording_config
 from logger.runtime import bus
 from logger.runtime.clock import WallClock
-from logger.runtime.record import RecordOptions
-from processing.config import load_preset
-from processing.simulator import FieldSpec, SimSpec
-from storage.mcap_io import WriterOptions
 
 
 def free_port() -> int:
@@ -91,17 +87,11 @@ def main() -> None:
     dur = 60.0 if args.quick else 3600.0
     work = Path(tempfile.mkdtemp(prefix="tlog-bench-replay-"))
     try:
-        cfg = load_preset("mf8480")
-        summ = write_simulated_recording(
-            cfg,
-            SimSpec(seed=1, field=FieldSpec(passes=24)),
-            dur,
-            RecordOptions(work, writer=WriterOptions(fsync=False), min_free_bytes=0),
-        )
+        summ, _gen_s, _samples = simulated_recording(dur)
         f = summ.files[0]
         t = time.perf_counter()
         run = recompute(f, recording_config(f))
-        compare(run)
+        compared, diverging, _first = compare(run)
         verify_s = time.perf_counter() - t
         x_real = (run.span_ns / 1e9) / verify_s
 
@@ -130,6 +120,8 @@ def main() -> None:
             ("recording_simulated_s", dur, "", ""),
             ("verify_x_real_time", x_real, ">= 100", "ok" if x_real >= 100 else "MISS"),
             ("verify_s", verify_s, "", ""),
+            ("verify_compared", float(compared), "", ""),
+            ("verify_diverging", float(diverging), "= 0", "ok" if diverging == 0 else "MISS"),
             ("replay_max_msg_s", replay_rate, ">= 50000", "ok" if replay_rate >= 50_000 else "MISS"),
             ("replay_messages", float(rs.messages), "", ""),
             ("replay_received_by_subscriber", float(received), "", ""),

@@ -1,9 +1,17 @@
-"""A recording of the simulated tractor made without the bus: the closed loop
-(simulated chains -> calibrators -> controller -> valve) in simulated time,
-every message encoded as the live nodes encode it and written through the
-recorder, so the file is what ``tlog record`` would have made of the same
-field, only deterministic and as fast as the CPU allows. Benchmarks and tests
-use it for long recordings."""
+"""A recording of the simulated tractor made without the bus: what ``tlog
+record`` makes of the same field, deterministic and as fast as the CPU allows.
+
+The loop is the live one, node for node, in one thread: the simulated
+tractor delivers each 10 ms of raw blocks (the configured block sizes, in the
+order its sensor node publishes them); each chain's publisher calibrates and
+encodes its block; the recorder writes it; the controller takes the payload
+decoded as it arrives over the bus (float32 values) and its valve command,
+derived state and events follow the block that made them; the simulated
+valve applies each command as it arrives (decoded, at the simulator's time).
+Log times are the recording clock of ``tlog record`` on the simulated
+tractor (simulated time from the simulator's epoch) as it reads when the
+messages of a step arrive: the step's last sample time. Benchmarks and tests
+use it for long recordings; ``tlog verify`` finds them clean."""
 
 from __future__ import annotations
 
@@ -22,15 +30,16 @@ from logger.runtime.record import (
     recording_metadata,
 )
 from logger.runtime.recorder import Recorder
-from processing.blocks import ChainBlock, ChannelData
-from processing.closedloop import fast_config, run
+from processing.blocks import ChainBlock, ChainCalibrator
 from processing.config import Config
-from processing.simrig import UTC_EPOCH_NS
+from processing.controller import ControllerCore
+from processing.simrig import UTC_EPOCH_NS, SimRig
 from processing.simulator import SimSpec
-from schemas.codec import block_to_msg, command_to_msg, derived_to_msg, event_to_msg
+from schemas import pb
+from schemas.codec import block_to_msg, command_to_msg, derived_to_msg, event_to_msg, msg_to_block
 
-#: receipt after the block's last sample: what the bus adds on loopback, about
-RECEIPT_DELAY_NS = 200_000
+#: the source name the simulated tractor's publishers put into each block
+SOURCE = "sim"
 
 
 @dataclass(frozen=True)
@@ -42,65 +51,48 @@ class SimMessage:
     channel_samples: int
 
 
-def _split(b: ChainBlock, k: int, seq: dict[str, int]) -> Iterator[ChainBlock]:
-    """A long block as the publisher's blocks of ``k`` samples, numbered on."""
-    if b.chain == "gnss" or b.n <= k:
-        b.seq = seq.get(b.chain, 0)
-        seq[b.chain] = b.seq + 1
-        yield b
-        return
-    for i in range(0, b.n, k):
-        j = min(b.n, i + k)
-        part = ChainBlock(
-            b.chain,
-            seq.get(b.chain, 0),
-            b.t0_ns + i * b.period_ns,
-            b.period_ns,
-            j - i,
-            b.source,
-            b.tractor,
-            supply_v=b.supply_v,
-            excitation_v=b.excitation_v,
-        )
-        seq[b.chain] = part.seq + 1
-        for name, c in b.channels.items():
-            part.channels[name] = ChannelData(
-                c.name, c.unit, c.raw_unit, c.raw_scale, c.raw_offset, c.counts[i:j], c.value[i:j], c.flags[i:j]
-            )
-        yield part
-
-
 def simulated_messages(config: Config, spec: SimSpec, duration_s: float, tractor: str) -> Iterator[SimMessage]:
-    """Every message of a simulated session, in the order the bus would carry
-    them; log times on the simulator's UTC clock.
-
-    The loop runs on 250-sample blocks (as ``sim compare`` does, 40 times
-    faster than 10-sample ones; see ``processing.closedloop.fast_config``) and
-    the chains' blocks are then cut to the configured block size, so the file
-    carries the messages the publishers would have sent."""
-    seq = {"valve": 0, "derived": 0, "event": 0}
-    chain_seq: dict[str, int] = {}
-    end_ns = int(duration_s * 1e9)
+    """Every message of a simulated session in the order the recorder of
+    ``tlog record`` receives them when every node keeps up; log times on the
+    simulator's UTC clock."""
+    rig = SimRig(config, spec)
+    cals = {c: ChainCalibrator(config, c, tractor, SOURCE) for c in config.chains if c != "gnss"}
+    core = ControllerCore(config, tractor)
+    keys = {c: bus.chain_key(tractor, c) for c in config.chains}
     vk, dk, ek = bus.valve_key(tractor), bus.derived_key(tractor), bus.event_key(tractor, "controller")
-    fast = fast_config(config)
-    for step in run(fast, spec, use_tlog=True, until=lambda tr: int(tr.t_ns[-1]) >= end_ns - 1_000_000):
-        for big in step.blocks:
-            big.tractor = tractor
-            for b in _split(big, config.chains[big.chain].block_samples, chain_seq):
-                t = UTC_EPOCH_NS + b.t0_ns + b.n * b.period_ns + RECEIPT_DELAY_NS
-                yield SimMessage(
-                    bus.chain_key(tractor, b.chain), schemas.encode(block_to_msg(b)), t, b.n * len(b.channels)
-                )
-        out = step.outputs
-        for key, name, items, encode in (
-            (vk, "valve", out.commands, command_to_msg),
-            (dk, "derived", out.derived, derived_to_msg),
-            (ek, "event", out.events, event_to_msg),
-        ):
-            for item in items:
-                msg = encode(item, tractor, seq[name])  # type: ignore[arg-type]
-                yield SimMessage(key, schemas.encode(msg), UTC_EPOCH_NS + item.t_ns + RECEIPT_DELAY_NS, 0)
-                seq[name] += 1
+    seq = {"valve": 0, "derived": 0, "event": 0}
+    gnss_seq = 0
+    end_ns = int(duration_s * 1e9)
+    while not rig.finished and rig.t_ns < end_ns:
+        _truth, raws = rig.advance()
+        log_ns = UTC_EPOCH_NS + rig.t_ns
+        commands: list[pb.ValveCommand] = []
+        for raw in raws:
+            if raw.gnss is not None:
+                block = ChainBlock("gnss", gnss_seq, raw.t0_ns, raw.period_ns, 1, SOURCE, tractor, gnss=raw.gnss)
+                gnss_seq += 1
+            else:
+                block = cals[raw.chain].calibrate(raw.t0_ns, raw.counts, raw.supply_v, raw.excitation_v)
+            payload = schemas.encode(block_to_msg(block))
+            yield SimMessage(keys[block.chain], payload, log_ns, block.n * len(block.channels))
+            # the controller takes the block as the bus delivers it: decoded from the payload
+            got = msg_to_block(block.chain, schemas.decode(schemas.CHAIN_TYPES[block.chain], payload), with_raw=False)
+            out = core.feed(got)
+            for c in out.commands:
+                m = command_to_msg(c, tractor, seq["valve"])
+                seq["valve"] += 1
+                data = schemas.encode(m)
+                commands.append(schemas.decode(pb.ValveCommand, data))
+                yield SimMessage(vk, data, log_ns, 0)
+            for d in out.derived:
+                yield SimMessage(dk, schemas.encode(derived_to_msg(d, tractor, seq["derived"])), log_ns, 0)
+                seq["derived"] += 1
+            for e in out.events:
+                yield SimMessage(ek, schemas.encode(event_to_msg(e, tractor, seq["event"])), log_ns, 0)
+                seq["event"] += 1
+        # the simulated valve: each command as received, at the simulator's time (logger.runtime.nodes.ValveNode)
+        for cmd in commands:
+            rig.sim.valve_command(rig.t_ns, cmd.command_v, cmd.active)
 
 
 def write_simulated_recording(

@@ -20,9 +20,10 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import schemas
+from processing.blocks import ChainBlock
 from processing.config import Config, ConfigError, as_plain, config_from_plain
 from processing.control import band_mm
-from processing.controller import ControllerCore
+from processing.controller import ControllerCore, Outputs
 from processing.errors import TlogError
 from schemas import pb
 from schemas.codec import command_to_msg, derived_to_msg, msg_to_block
@@ -107,6 +108,15 @@ def recording_config(path: str | os.PathLike[str]) -> Config:
         raise VerifyError(f"{path}: the attached configuration does not load: {exc}") from None
 
 
+#: chain blocks fed to the controller at a time (bounded memory over a long file)
+FEED_BLOCKS = 2048
+
+
+def feed(core: ControllerCore, blocks: list[ChainBlock]) -> list[Outputs]:
+    """Feed chain blocks to the controller in order: what each produced."""
+    return [core.feed(b) for b in blocks]
+
+
 def recompute(path: str | os.PathLike[str], config: Config) -> Run:
     """Feed the recorded chains and control requests into a fresh controller."""
     run = Run()
@@ -114,6 +124,17 @@ def recompute(path: str | os.PathLike[str], config: Config) -> Run:
     tractor = ""
     rep = ScanReport(os.fspath(path))
     t_first = t_last = None
+    pending: list[ChainBlock] = []
+
+    def flush() -> None:
+        assert core is not None
+        for out in feed(core, pending):
+            for c in out.commands:
+                run.commands.append(command_to_msg(c, tractor, len(run.commands)))
+            for d in out.derived:
+                run.derived.append(derived_to_msg(d, tractor, len(run.derived)))
+        pending.clear()
+
     for m in scan(path, rep):
         ch = rep.channels.get(m.channel_id)
         if ch is None:
@@ -128,16 +149,15 @@ def recompute(path: str | os.PathLike[str], config: Config) -> Run:
         try:
             if len(rest) == 2 and rest[1] == "data" and rest[0] in schemas.CHAIN_TYPES:
                 block = msg_to_block(rest[0], schemas.decode(schemas.CHAIN_TYPES[rest[0]], m.data), with_raw=False)
-                out = core.feed(block)
+                pending.append(block)
+                if len(pending) >= FEED_BLOCKS:
+                    flush()
                 run.sensor_messages += 1
-                for c in out.commands:
-                    run.commands.append(command_to_msg(c, tractor, len(run.commands)))
-                for d in out.derived:
-                    run.derived.append(derived_to_msg(d, tractor, len(run.derived)))
                 t_first = block.t0_ns if t_first is None else t_first
                 t_last = block.t0_ns
             elif rest == ["control", "request"]:
                 r = schemas.decode(pb.ControlRequest, m.data)
+                flush()
                 t = core.last_command.t_ns if core.last_command else 0
                 core.request(
                     t,
@@ -153,6 +173,8 @@ def recompute(path: str | os.PathLike[str], config: Config) -> Run:
                 run.recorded_derived.append(schemas.decode(pb.DerivedState, m.data))
         except schemas.DecodeError:
             run.rejected += 1  # the live controller rejected it too
+    if core is not None:
+        flush()
     if rep.stopped or rep.damaged_chunks:
         run.problem = rep.stopped or "; ".join(rep.damaged_chunks)
     if t_first is not None and t_last is not None:

@@ -9,23 +9,46 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from processing.smoothing import MovingAverage, moving_average_decimated, samples_for_ms
+from processing.controller.core import _Window
+from processing.smoothing import samples_for_ms
 from processing.stats import RunningStats
 
 
-def test_moving_average_every_10_ms() -> None:
-    ma = MovingAverage(window=samples_for_ms(100, 1000), step=samples_for_ms(10, 1000))
-    x = np.arange(1000, dtype=float)
-    out = [v for v in (ma.push(float(v)) for v in x) if v is not None]
-    assert len(out) == 100
-    assert np.allclose(out, moving_average_decimated(x, 100, 10))
-    assert out[-1] == pytest.approx(x[-100:].mean())
+@given(
+    x=st.lists(st.one_of(st.floats(-1e3, 1e3), st.just(math.nan)), min_size=1, max_size=300),
+    cuts=st.lists(st.integers(1, 40), min_size=1, max_size=30),
+    step=st.integers(1, 12),
+    steps=st.integers(1, 12),
+)
+def test_the_controllers_window_is_the_mean_of_the_finite_samples_of_its_last_steps(
+    x: list[float], cuts: list[int], step: int, steps: int
+) -> None:
+    """The smoothing the controller runs (a value at the end of every ``step``
+    samples, over the last ``steps`` steps), fed in blocks of any length."""
+    a = np.array(x)
+    w = _Window(steps)
+    got: list[float] = []
+    i = 0
+    k = 0
+    while i < a.size:
+        n = cuts[k % len(cuts)]
+        k += 1
+        blk = a[i : i + n]
+        first = (-i - 1) % step
+        got += w.push(blk, np.arange(first, blk.size, step))
+        i += blk.size
+    ends = np.arange(step - 1, a.size, step)
+    want = []
+    for e in ends:
+        seg = a[max(0, e + 1 - steps * step) : e + 1]
+        fin = seg[np.isfinite(seg)]
+        want.append(float(fin.mean()) if fin.size else math.nan)
+    assert len(got) == len(want)
+    np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-9)
 
 
-def test_moving_average_skips_nan() -> None:
-    ma = MovingAverage(4, 2)
-    ma.push(1.0)
-    assert ma.push(math.nan) == 1.0
+def test_samples_for_ms() -> None:
+    assert samples_for_ms(100, 1000) == 100 and samples_for_ms(10, 1000) == 10 and samples_for_ms(0.1, 1000) == 1
 
 
 values = st.lists(st.floats(min_value=-1e6, max_value=1e6), min_size=0, max_size=200)

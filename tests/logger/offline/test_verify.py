@@ -121,3 +121,29 @@ def test_view_of_one_pass(recording: Path, tmp_path: Path) -> None:
     assert v.returncode == 0, v.stderr
     bad = runner.invoke(app, ["view", str(recording), "--pass", "7", "--out", str(tmp_path / "p7.rrd")])
     assert bad.exit_code == 2 and "no pass 7" in bad.output
+
+
+def test_an_offline_simulated_recording_verifies_clean_and_is_in_receipt_order(preset, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    """``logger.offline.simfile`` makes what ``tlog record`` makes: the configured
+    blocks, the controller's outputs from those blocks in that order, log times
+    that never go back."""
+    from logger.offline.simfile import write_simulated_recording
+    from logger.runtime.record import RecordOptions
+    from processing.simulator import FieldSpec, SimSpec
+    from storage.mcap_io import WriterOptions, read_messages
+    from storage.mcap_scan import ScanReport, scan
+
+    s = write_simulated_recording(
+        preset,
+        SimSpec(seed=3, field=FieldSpec(passes=1, length_m=40.0)),
+        12.0,
+        RecordOptions(tmp_path, writer=WriterOptions(fsync=False), min_free_bytes=0),
+    )
+    rep = verify(s.files[0])
+    assert rep.ok, rep.first
+    assert len(rep.run.commands) == len(rep.run.recorded_commands) == 1200
+    # in file order (the order the recorder received them) the log times never go back
+    times = [m.log_time_ns for m in scan(s.files[0], ScanReport(str(s.files[0])))]
+    assert times == sorted(times)
+    pots = [m for m in read_messages(s.files[0]) if m.topic.endswith("/pots/data")]
+    assert len(pots) == 1200

@@ -1,0 +1,117 @@
+"""`tlog record` on the simulated tractor at --speed 20: wall time per simulated hour.
+
+    .venv/bin/python benchmarks/record.py [--json] [--quick]
+
+Runs the command itself (`tlog record --speed 20 --duration 3600
+--no-display`; 200 s with --quick) in a process of its own, as a user
+would, and reads what it recorded.
+
+Figures:
+- record_wall_s_per_sim_hour: the command's wall time (start to exit: its
+  nodes started, the file finished and summarised) per simulated hour.
+  Target <= 180 (a simulated hour in three minutes).
+- record_x_real_time: simulated seconds recorded over that wall time.
+- record_sequence_gaps / record_missing: the recorder's accounting
+  (``tlog.accounting``) over every key. Target 0.
+- record_not_delivering_faults: controller fault events "chain ... not
+  delivering" in the file. Target 0.
+- record_keys_missing: of the keys every node publishes (each chain, the
+  valve command, derived state), those with no message. Target 0.
+- record_speed_warnings: the lines saying the machine cannot hold the speed.
+"""
+
+from __future__ import annotations
+
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _common import parse, report
+
+import schemas
+from schemas import pb
+from storage.mcap_io import META_ACCOUNTING, read_metadata
+from storage.mcap_scan import ScanReport, scan_raw
+
+TLOG = Path(sys.prefix) / "bin" / "tlog"
+TRACTOR = "mf8480"
+SPEED = 20.0
+KEYS = [f"tlog/{TRACTOR}/{c}/data" for c in schemas.CHAIN_TYPES] + [
+    f"tlog/{TRACTOR}/control/valve",
+    f"tlog/{TRACTOR}/derived/state",
+]
+
+
+def read_back(files: list[Path]) -> dict[str, float]:
+    gaps = missing = 0
+    counts: dict[str, int] = {}
+    first = last = None
+    not_delivering = 0
+    for f in files:
+        for k, line in read_metadata(f).get(META_ACCOUNTING, {}).items():
+            vals = dict(x.split("=") for x in line.split(","))
+            gaps += int(vals["gaps"])
+            missing += int(vals["missing"])
+            counts[k] = counts.get(k, 0) + int(vals["written"])
+        rep = ScanReport(str(f))
+        for _cid, _seq, log_ns, _pub, data in scan_raw(f, rep, lambda c: c.topic.endswith("/event/controller")):
+            ev = schemas.decode(pb.Event, data)
+            if ev.kind == pb.FAULT_RAISED and "not delivering" in ev.text:
+                not_delivering += 1
+            del log_ns
+        first = rep.start_ns if first is None else first
+        last = rep.end_ns
+    return {
+        "gaps": float(gaps),
+        "missing": float(missing),
+        "not_delivering": float(not_delivering),
+        "keys_missing": float(sum(1 for k in KEYS if not counts.get(k))),
+        "span_s": ((last or 0) - (first or 0)) / 1e9,
+        "messages": float(sum(counts.values())),
+    }
+
+
+def main() -> None:
+    args = parse(__doc__ or "")
+    duration = 200.0 if args.quick else 3600.0
+    out = Path(tempfile.mkdtemp(prefix="tlog-bench-record-"))
+    try:
+        cmd = [
+            str(TLOG), "record", "--out", str(out), "--speed", f"{SPEED:g}", "--duration", f"{duration:g}",
+            "--passes", "24", "--no-display", "--no-info", "--no-summary", "--log-every", "30",
+        ]  # fmt: skip
+        t = time.perf_counter()
+        p = subprocess.run(cmd, capture_output=True, text=True)
+        wall = time.perf_counter() - t
+        if p.returncode != 0:
+            raise SystemExit(f"tlog record failed ({p.returncode}):\n{p.stdout}\n{p.stderr}")
+        files = sorted(out.glob("*.mcap"))
+        got = read_back(files)
+        warnings = len(re.findall(r"cannot (hold|keep)", p.stdout + p.stderr))
+    finally:
+        shutil.rmtree(out, ignore_errors=True)
+    per_hour = wall * 3600.0 / duration
+    x = duration / wall
+    rows = [
+        ("record_simulated_s", duration, "", ""),
+        ("record_wall_s", wall, "", ""),
+        ("record_wall_s_per_sim_hour", per_hour, "<= 180", "PASS" if per_hour <= 180 else "MISS"),
+        ("record_x_real_time", x, f">= {SPEED:g}", "PASS" if x >= SPEED * 0.98 else "MISS"),
+        ("record_span_s", got["span_s"], "", ""),
+        ("record_messages", got["messages"], "", ""),
+        ("record_sequence_gaps", got["gaps"], "= 0", "PASS" if not got["gaps"] else "MISS"),
+        ("record_missing", got["missing"], "= 0", "PASS" if not got["missing"] else "MISS"),
+        ("record_not_delivering_faults", got["not_delivering"], "= 0", "PASS" if not got["not_delivering"] else "MISS"),
+        ("record_keys_missing", got["keys_missing"], "= 0", "PASS" if not got["keys_missing"] else "MISS"),
+        ("record_speed_warnings", float(warnings), "", ""),
+    ]
+    report(f"tlog record --speed {SPEED:g} on the simulated tractor", rows, args.json)
+
+
+if __name__ == "__main__":
+    main()
