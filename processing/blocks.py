@@ -95,6 +95,9 @@ class ChainBlock:
     supply_v: float = math.nan
     excitation_v: float = math.nan
     gnss: GnssData | None = None
+    #: False when no channel has a flagged sample (known without looking: the decoder, the calibrator);
+    #: None when not known
+    flagged: bool | None = None
 
     @property
     def t_end_ns(self) -> int:
@@ -135,6 +138,11 @@ class ChainCalibrator:
             sc = config.sensors[ch]
             lo, hi = sc.calibration.raw_window()
             self._checks[ch] = ChannelCheck(sc.valid_min, sc.valid_max, lo, hi, sc.max_rate_per_s, sc.stuck_samples)
+        #: per channel, what calibrating it takes: (name, calibration, pulse counter?, raw scale, raw offset, check)
+        self._plan = [
+            (ch, config.cal(ch), self.is_pulse(ch), *self.scale(ch), self._checks[ch]) for ch in self.channels
+        ]
+        self._pulses = [ch for ch in self.channels if self.is_pulse(ch)]
 
     def is_pulse(self, ch: str) -> bool:
         return self.config.cal(ch).kind in PULSE_KINDS
@@ -169,14 +177,14 @@ class ChainCalibrator:
         self.seq += 1
         gap = self._next_t0 is not None and t0_ns > self._next_t0 + self.cc.period_ns // 2
         self._next_t0 = int(t0_ns) + n * self.cc.period_ns
-        for ch in self.channels:
+        rates = self._rates([ch for ch in self._pulses if ch in counts], counts, gap)
+        flagged = False
+        for ch, cal, pulse, rs, ro, check in self._plan:
             if ch not in counts:
                 continue
-            cal = self.config.cal(ch)
             c = np.asarray(counts[ch], dtype=np.int64)
-            rs, ro = self.scale(ch)
-            if self.is_pulse(ch):
-                value = self._rate(ch, c, dt_s, gap)
+            if pulse:
+                value = np.asarray(cal.to_eng(rates[ch], dt_s=dt_s), dtype=np.float64)  # type: ignore[call-arg]
                 raw = c.astype(np.float64)
             else:
                 raw = c * rs + ro  # type: ignore[assignment]
@@ -186,27 +194,40 @@ class ChainCalibrator:
                     value = cal.to_eng(raw, excitation_v=excitation_v)  # type: ignore[call-arg]
                 else:
                     value = cal.to_eng(raw)
-            flags = self._checks[ch].check(raw if not self.is_pulse(ch) else value, value, dt_s)
+            flags = check.check(raw if not pulse else value, value, dt_s)
             if gap and n:
                 flags[0] |= MISSING
-            block.channels[ch] = ChannelData(
-                ch, cal.unit, cal.raw_unit, rs, ro, c, np.asarray(value, np.float64), flags
-            )
+            flagged = flagged or (gap and n > 0) or check.flagged
+            value = np.asarray(value, np.float64)
+            block.channels[ch] = ChannelData(ch, cal.unit, cal.raw_unit, rs, ro, c, value, flags)
+        block.flagged = flagged
         return block
 
-    def _rate(self, ch: str, c: IntArray, dt_s: float, gap: bool) -> FloatArray:
-        """Pulse rate over the window from a running counter."""
-        prev = self._hist.get(ch)
-        if prev is None or gap:
-            prev = np.full(1, c[0] if c.size else 0, dtype=np.int64)
-        hist = np.concatenate((prev, c))
-        w = self._window
-        idx = np.arange(prev.size, hist.size)
-        back = np.maximum(idx - w, 0)
-        span = (idx - back).astype(np.float64)
-        delta = (hist[idx] - hist[back]).astype(np.float64)
-        self._hist[ch] = hist[-w:]
-        with np.errstate(invalid="ignore", divide="ignore"):
-            per_sample = np.where(span > 0, delta / span, 0.0)
-        cal = self.config.cal(ch)
-        return np.asarray(cal.to_eng(per_sample, dt_s=dt_s), dtype=np.float64)  # type: ignore[call-arg]
+    def _rates(self, names: list[str], counts: dict[str, Any], gap: bool) -> dict[str, FloatArray]:
+        """Pulses per sample over the window from each running counter, the
+        chain's pulse channels with histories of one length at once."""
+        if not names:
+            return {}
+        groups: dict[int, list[str]] = {}
+        for ch in names:
+            prev = self._hist.get(ch)
+            groups.setdefault(-1 if prev is None or gap else prev.size, []).append(ch)
+        out: dict[str, FloatArray] = {}
+        for size, group in groups.items():
+            c = np.array([np.asarray(counts[ch], dtype=np.int64) for ch in group])
+            if size < 0:  # no history (or a gap): the rate starts afresh from the first count
+                prev = c[:, :1] if c.shape[1] else np.zeros((len(group), 1), dtype=np.int64)
+            else:
+                prev = np.array([self._hist[ch] for ch in group])
+            hist = np.concatenate((prev, c), axis=1)
+            w = self._window
+            idx = np.arange(prev.shape[1], hist.shape[1])
+            back = np.maximum(idx - w, 0)
+            span = (idx - back).astype(np.float64)
+            delta = (hist[:, idx] - hist[:, back]).astype(np.float64)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                per_sample = np.where(span > 0, delta / span, 0.0)
+            for k, ch in enumerate(group):
+                self._hist[ch] = hist[k, -w:]
+                out[ch] = per_sample[k]
+        return out

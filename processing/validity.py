@@ -4,6 +4,7 @@ sample is still published and recorded, but never used by the controller."""
 from __future__ import annotations
 
 import math
+import operator
 from dataclasses import dataclass
 
 import numpy as np
@@ -20,6 +21,8 @@ MISSING = 1 << 4  #: no sample where one was due (a gap before this one)
 NOT_AVAILABLE = 1 << 5  #: the source said "not available" (J1939 0xFF..)
 SOURCE_ERROR = 1 << 6  #: the source said "error" (J1939 0xFE..)
 NOT_FINITE = 1 << 7  #: NaN or infinite
+
+SMALL_BLOCK = 32  #: up to this many samples a block is checked over Python floats (fewer calls than numpy)
 
 FLAG_NAMES: dict[int, str] = {
     OUT_OF_RANGE: "out_of_range",
@@ -51,12 +54,19 @@ class ChannelCheck:
     last_value: float = math.nan
     last_raw: float = math.nan
     same_count: int = 0
+    #: whether the last block checked had a flagged sample
+    flagged: bool = False
+
+    def __post_init__(self) -> None:
+        # short blocks are checked over floats, where only finite limits keep infinities out of the rate check
+        self._finite_limits = math.isfinite(self.valid_min) and math.isfinite(self.valid_max)
 
     def check(self, raw: FloatArray, value: FloatArray, dt_s: float) -> npt.NDArray[np.uint32]:
         """Flag words for a block of samples (raw and engineering values)."""
         raw = np.asarray(raw, dtype=np.float64)
         value = np.asarray(value, dtype=np.float64)
         if value.size and self._all_good(raw, value, dt_s):
+            self.flagged = False
             return np.zeros(value.shape, dtype=np.uint32)
         flags = np.zeros(value.shape, dtype=np.uint32)
         finite = np.isfinite(value)
@@ -73,10 +83,13 @@ class ChannelCheck:
             flags |= self._stuck(raw)
         if value.size:
             self.last_value = float(value[-1])
+        self.flagged = bool(flags.any())
         return flags
 
     def _all_good(self, raw: FloatArray, value: FloatArray, dt_s: float) -> bool:
         """The common case, in a few reductions: nothing to flag. Updates the carried state."""
+        if value.size <= SMALL_BLOCK and self._finite_limits:
+            return self._all_good_small(raw.tolist(), value.tolist(), dt_s)
         vmin, vmax = float(value.min()), float(value.max())
         if not (self.valid_min <= vmin and vmax <= self.valid_max):  # also false for NaN
             return False
@@ -104,6 +117,42 @@ class ChannelCheck:
             self.same_count = run
             self.last_raw = float(raw[-1])
         self.last_value = float(value[-1])
+        return True
+
+    def _all_good_small(self, raw: list[float], value: list[float], dt_s: float) -> bool:
+        """:meth:`_all_good` over a short block's samples as floats: a
+        publisher's 10-sample blocks cost a few numpy calls each otherwise."""
+        s = sum(value)
+        if s != s or not (self.valid_min <= min(value) and max(value) <= self.valid_max):
+            return False  # a NaN (numpy's min would be NaN), or out of range
+        r = sum(raw)
+        if r != r or not (self.raw_min <= min(raw) and max(raw) <= self.raw_max):
+            return False
+        if math.isfinite(self.max_rate_per_s):
+            lim = self.max_rate_per_s * dt_s
+            if len(value) > 1 and max(map(abs, map(operator.sub, value[1:], value))) > lim:
+                return False
+            if self.last_value == self.last_value and abs(value[0] - self.last_value) > lim:
+                return False
+        if self.stuck_samples > 0:
+            n = len(raw)
+            carry = self.same_count + 1 if raw[0] == self.last_raw else 0
+            if n > 1 and all(map(operator.ne, raw[1:], raw)):  # the usual case: each sample differs from the last
+                first_run, run, inner = carry, 0, 0
+            else:
+                changes = [i for i in range(n - 1) if raw[i + 1] != raw[i]]
+                if changes:
+                    first_run = carry + changes[0]
+                    run = n - 2 - changes[-1]
+                    inner = max(map(operator.sub, changes[1:], changes)) - 1 if len(changes) > 1 else 0
+                else:
+                    first_run = run = carry + n - 1
+                    inner = 0
+            if max(run, first_run, inner) >= self.stuck_samples:
+                return False
+            self.same_count = run
+            self.last_raw = raw[-1]
+        self.last_value = value[-1]
         return True
 
     def _stuck(self, raw: FloatArray) -> npt.NDArray[np.uint32]:

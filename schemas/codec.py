@@ -92,17 +92,29 @@ def msg_to_block(chain: str, m: Message, with_raw: bool = True) -> ChainBlock:
         b.supply_v = m.supply_v if m.supply_v else float("nan")  # type: ignore[attr-defined]
     if chain == "links":
         b.excitation_v = m.excitation_v if m.excitation_v else float("nan")  # type: ignore[attr-defined]
-    for ch, fname in _FIELDS_BY_CHAIN[chain]:
-        if not m.HasField(fname):
-            continue
-        c = getattr(m, fname)
-        value, flags = schemas.channel_values(c)
-        if value.size != b.n:
-            raise schemas.DecodeError(f"{chain}.{fname}: {value.size} values for {b.n} samples")
+    n = b.n
+    present = [(ch, getattr(m, fname), fname) for ch, fname in _FIELDS_BY_CHAIN[chain] if m.HasField(fname)]
+    # every channel's values in one array (and its flag words in another), each channel a slice of its own
+    values: list[float] = []
+    for _ch, c, fname in present:
+        if len(c.value) != n:
+            raise schemas.DecodeError(f"{chain}.{fname}: {len(c.value)} values for {n} samples")
+        values.extend(c.value)
+    every = np.array(values, dtype=np.float64)
+    every_flags = np.zeros(every.size, dtype=np.uint32)
+    flagged = False
+    for k, (ch, c, fname) in enumerate(present):
+        value, flags = every[k * n : (k + 1) * n], every_flags[k * n : (k + 1) * n]
+        if len(c.flag_index):
+            flagged = True
+            idx = np.array(c.flag_index, dtype=np.int64)
+            ok = idx < n
+            flags[idx[ok]] = np.array(c.flag_bits, dtype=np.uint32)[: idx.size][ok]
         counts = np.array(c.raw_counts, dtype=np.int64) if with_raw else _NO_COUNTS
-        if with_raw and counts.size != b.n:
-            raise schemas.DecodeError(f"{chain}.{fname}: {counts.size} raw readings for {b.n} samples")
+        if with_raw and counts.size != n:
+            raise schemas.DecodeError(f"{chain}.{fname}: {counts.size} raw readings for {n} samples")
         b.channels[ch] = ChannelData(ch, c.unit, c.raw_unit, c.raw_scale, c.raw_offset, counts, value, flags)
+    b.flagged = flagged
     return b
 
 

@@ -13,7 +13,9 @@ app = typer.Typer()
 
 @app.command("verify")
 def verify_cmd(
-    file: Annotated[Path, typer.Argument(help="A tlog recording.")],
+    files: Annotated[
+        list[Path], typer.Argument(help="tlog recordings, or folders of them: a split recording's files together.")
+    ],
     set_: Annotated[
         Optional[list[str]],
         typer.Option("--set", help="What-if: KEY=VALUE of the control settings (work_mode, set_depth_mm, ...)."),
@@ -25,17 +27,23 @@ def verify_cmd(
     """Feed the recorded sensor messages into the controller code with the
     configuration attached to the file and compare its valve commands and
     derived state with those recorded: exit 0 when they agree, 1 with the
-    first divergence when they do not. With --set: what the controller would
-    have done with other settings, and the pass figures the models predict."""
-    from logger.offline.verify import ABS_TOL, REL_TOL, VerifyError, verify, what_if
+    first divergence when they do not. The files of one session (a split
+    recording) go through one controller in their order, its state carried
+    from file to file. With --set: what the controller would have done with
+    other settings, and the pass figures the models predict."""
+    from logger.offline.verify import ABS_TOL, REL_TOL, VerifyError, file_session, sessions, verify, what_if
     from logger.runtime.configfile import load_config_file
     from processing.config import ConfigError
 
-    if not file.exists():
-        typer.echo(f"{file}: no such file", err=True)
-        raise typer.Exit(2)
-    t = time.perf_counter()
+    for f in files:
+        if not f.exists():
+            typer.echo(f"{f}: no such file", err=True)
+            raise typer.Exit(2)
+    failed = False
     try:
+        groups = sessions(files)
+        if not groups:
+            raise VerifyError(f"no .mcap file in {', '.join(map(str, files))}")
         if set_:
             settings = {}
             for item in set_:
@@ -43,37 +51,51 @@ def verify_cmd(
                 if not eq:
                     raise VerifyError(f"--set {item!r}: use KEY=VALUE")
                 settings[k.strip()] = v.strip()
-            _what_if(file, settings, what_if)
+            for g in groups:
+                _what_if(g, settings, what_if)
             return
         cfg = load_config_file(config) if config is not None else None
-        rep = verify(file, cfg)
+        for group in groups:
+            _sid, index = file_session(group[0])
+            t = time.perf_counter()
+            rep = verify(group, cfg)
+            wall = time.perf_counter() - t
+            run = rep.run
+            span = run.span_ns / 1e9
+            name = group[0] if len(group) == 1 else f"{group[0]} + {len(group) - 1} file(s) of its session"
+            typer.echo(
+                f"{name}: {run.sensor_messages} sensor messages, {run.requests} control requests "
+                f"({span:.1f} s) through the controller in {wall:.1f} s ({span / max(wall, 1e-9):.0f}x real time)"
+            )
+            if index > 0:
+                typer.echo(
+                    f"  warning: {group[0]} is file {index} of its session, without the files before it: "
+                    "the controller starts mid-way (give the whole session, or its folder)",
+                    err=True,
+                )
+            typer.echo(
+                f"  valve commands: {len(run.recorded_command_data)} recorded, {len(run.commands)} recomputed; "
+                f"derived states: {len(run.recorded_derived_data)} recorded, {len(run.derived)} recomputed"
+            )
+            if run.problem:
+                typer.echo(f"  warning: {run.problem}", err=True)
+            tol = f"|difference| <= {ABS_TOL:g} + {REL_TOL:g} x |recorded|, times and flags exact"
+            if rep.ok:
+                typer.echo(f"  verified: all {rep.compared} agree ({tol})")
+                continue
+            typer.echo(f"  DIVERGES: {rep.diverging} of {max(rep.compared, 1)} messages differ ({tol})")
+            typer.echo(f"  first: {rep.first}")
+            failed = True
     except (VerifyError, ConfigError) as exc:
         typer.echo(str(exc), err=True)
         raise typer.Exit(2) from None
-    wall = time.perf_counter() - t
-    run = rep.run
-    span = run.span_ns / 1e9
-    typer.echo(
-        f"{file}: {run.sensor_messages} sensor messages, {run.requests} control requests "
-        f"({span:.1f} s) through the controller in {wall:.1f} s ({span / max(wall, 1e-9):.0f}x real time)"
-    )
-    typer.echo(
-        f"  valve commands: {len(run.recorded_commands)} recorded, {len(run.commands)} recomputed; "
-        f"derived states: {len(run.recorded_derived)} recorded, {len(run.derived)} recomputed"
-    )
-    if run.problem:
-        typer.echo(f"  warning: {run.problem}", err=True)
-    tol = f"|difference| <= {ABS_TOL:g} + {REL_TOL:g} x |recorded|, times and flags exact"
-    if rep.ok:
-        typer.echo(f"  verified: all {rep.compared} agree ({tol})")
-        return
-    typer.echo(f"  DIVERGES: {rep.diverging} of {max(rep.compared, 1)} messages differ ({tol})")
-    typer.echo(f"  first: {rep.first}")
-    raise typer.Exit(1)
+    if failed:
+        raise typer.Exit(1)
 
 
-def _what_if(file: Path, settings: dict[str, str], what_if) -> None:  # type: ignore[no-untyped-def]
-    base, new, rec, pred = what_if(file, settings)
+def _what_if(files: list[str], settings: dict[str, str], what_if) -> None:  # type: ignore[no-untyped-def]
+    base, new, rec, pred = what_if(files, settings)
+    file = files[0] if len(files) == 1 else f"{files[0]} + {len(files) - 1} file(s)"
     changed = sum(1 for a, b in zip(base.commands, new.commands, strict=False) if a.command_v != b.command_v)
     changed += abs(len(base.commands) - len(new.commands))
     typer.echo(f"{file}: what if {', '.join(f'{k}={v}' for k, v in settings.items())}")

@@ -4,20 +4,29 @@ configuration the file carries, and the valve commands and derived state it
 recomputes compared with those recorded. And what-if: the same sensor data
 through the controller with other settings.
 
+A split recording is one session in several files: its files are fed to one
+controller in their order (``tlog.recording``'s session id and file index),
+so its state (smoothing, faults, the wait for the linkage) carries from one
+file into the next as it did live.
+
 Tolerance: the recomputed outputs are encoded exactly as the live controller
-encodes them (float32 fields), so they are compared field by field with
-|recorded - recomputed| <= 1e-6 + 1e-6 * |recorded| (NaN equals NaN), times
-and flags exactly.
+encodes them (float32 fields), so a message whose bytes equal the recorded
+ones agrees; any other is compared field by field with |recorded -
+recomputed| <= 1e-6 + 1e-6 * |recorded| (NaN equals NaN), times and flags
+exactly.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import math
 import os
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from pathlib import Path
+from typing import Any, Union
 
 import schemas
 from processing.blocks import ChainBlock
@@ -27,8 +36,11 @@ from processing.controller import ControllerCore, Outputs
 from processing.errors import TlogError
 from schemas import pb
 from schemas.codec import command_to_msg, derived_to_msg, msg_to_block
-from storage.mcap_io import CONFIG_JSON_ATTACHMENT
-from storage.mcap_scan import NotMcapError, ScanReport, scan
+from storage.mcap_io import CONFIG_JSON_ATTACHMENT, META_RECORDING
+from storage.mcap_scan import NotMcapError, ScanReport, scan, scan_raw
+
+#: one file, or a session's files in their order
+Paths = Union[str, "os.PathLike[str]", Sequence[Union[str, "os.PathLike[str]"]]]
 
 ABS_TOL = 1e-6
 REL_TOL = 1e-6
@@ -56,10 +68,11 @@ class Divergence:
 
 @dataclass
 class Run:
-    """What the controller recomputed beside what was recorded."""
+    """What the controller recomputed beside what was recorded (the recorded
+    outputs as their bytes; decoded when asked for)."""
 
-    recorded_commands: list[pb.ValveCommand] = field(default_factory=list)
-    recorded_derived: list[pb.DerivedState] = field(default_factory=list)
+    recorded_command_data: list[bytes] = field(default_factory=list)
+    recorded_derived_data: list[bytes] = field(default_factory=list)
     commands: list[pb.ValveCommand] = field(default_factory=list)
     derived: list[pb.DerivedState] = field(default_factory=list)
     sensor_messages: int = 0
@@ -67,6 +80,15 @@ class Run:
     rejected: int = 0
     span_ns: int = 0
     problem: str = ""
+    files: int = 0
+
+    @functools.cached_property
+    def recorded_commands(self) -> list[pb.ValveCommand]:
+        return [schemas.decode(pb.ValveCommand, d) for d in self.recorded_command_data]
+
+    @functools.cached_property
+    def recorded_derived(self) -> list[pb.DerivedState]:
+        return [schemas.decode(pb.DerivedState, d) for d in self.recorded_derived_data]
 
 
 @dataclass
@@ -76,10 +98,52 @@ class VerifyReport:
     compared: int
     diverging: int
     first: Divergence | None
+    #: every file of the session, in the order fed
+    paths: list[str] = field(default_factory=list)
 
     @property
     def ok(self) -> bool:
         return self.diverging == 0
+
+
+def _as_list(paths: Paths) -> list[str]:
+    if isinstance(paths, str | os.PathLike):
+        return [os.fspath(paths)]
+    return [os.fspath(p) for p in paths]
+
+
+def file_session(path: str | os.PathLike[str]) -> tuple[str, int]:
+    """(session id, file index) from a file's ``tlog.recording`` metadata
+    (("", 0) without it); read from the start of the file only."""
+    rep = ScanReport(os.fspath(path))
+    try:
+        for _ in scan_raw(path, rep, lambda c: False):
+            break
+    except NotMcapError as exc:
+        raise VerifyError(str(exc)) from None
+    for m in rep.metadata:
+        if m.name == META_RECORDING:
+            try:
+                return m.metadata.get("session_id", ""), int(m.metadata.get("file_index", "0"))
+            except ValueError:
+                return m.metadata.get("session_id", ""), 0
+    return "", 0
+
+
+def sessions(paths: Sequence[str | os.PathLike[str]]) -> list[list[str]]:
+    """Files and folders (their ``*.mcap``) as sessions: each session's files
+    in their order (file index, then name); sessions in the order first named."""
+    files: list[str] = []
+    for p in paths:
+        if Path(p).is_dir():
+            files += sorted(str(f) for f in Path(p).glob("*.mcap"))
+        else:
+            files.append(os.fspath(p))
+    groups: dict[str, list[tuple[int, str]]] = {}
+    for f in dict.fromkeys(files):
+        sid, index = file_session(f)
+        groups.setdefault(sid or f"file:{f}", []).append((index, f))
+    return [[f for _i, f in sorted(g)] for g in groups.values()]
 
 
 def recording_config(path: str | os.PathLike[str]) -> Config:
@@ -111,23 +175,45 @@ def recording_config(path: str | os.PathLike[str]) -> Config:
 #: chain blocks fed to the controller at a time (bounded memory over a long file)
 FEED_BLOCKS = 2048
 
+_CHAIN, _REQUEST, _VALVE, _DERIVED = 1, 2, 3, 4
+
 
 def feed(core: ControllerCore, blocks: list[ChainBlock]) -> list[Outputs]:
-    """Feed chain blocks to the controller in order: what each produced."""
-    return [core.feed(b) for b in blocks]
+    """Feed chain blocks to the controller in order: what each produced
+    (``ControllerCore.feed_many``: the same as one block at a time)."""
+    return core.feed_many(blocks)
 
 
-def recompute(path: str | os.PathLike[str], config: Config) -> Run:
-    """Feed the recorded chains and control requests into a fresh controller."""
+def _kind(topic: str) -> tuple[int, str, str]:
+    """(what a topic carries for verification, its chain, its tractor); kind 0: nothing."""
+    parts = topic.split("/")
+    if len(parts) < 4 or parts[0] != "tlog":
+        return 0, "", ""
+    rest = parts[2:]
+    if len(rest) == 2 and rest[1] == "data" and rest[0] in schemas.CHAIN_TYPES:
+        return _CHAIN, rest[0], parts[1]
+    if rest == ["control", "request"]:
+        return _REQUEST, "", parts[1]
+    if rest == ["control", "valve"]:
+        return _VALVE, "", parts[1]
+    if rest == ["derived", "state"]:
+        return _DERIVED, "", parts[1]
+    return 0, "", parts[1]
+
+
+def recompute(paths: Paths, config: Config) -> Run:
+    """Feed the recorded chains and control requests of one file, or of a
+    session's files in order, into one fresh controller."""
     run = Run()
-    core: ControllerCore | None = None
-    tractor = ""
-    rep = ScanReport(os.fspath(path))
-    t_first = t_last = None
+    state: dict[str, Any] = {"core": None, "tractor": "", "first": None, "last": None}
     pending: list[ChainBlock] = []
 
     def flush() -> None:
-        assert core is not None
+        core = state["core"]
+        if core is None or not pending:
+            pending.clear()
+            return
+        tractor = state["tractor"]
         for out in feed(core, pending):
             for c in out.commands:
                 run.commands.append(command_to_msg(c, tractor, len(run.commands)))
@@ -135,50 +221,56 @@ def recompute(path: str | os.PathLike[str], config: Config) -> Run:
                 run.derived.append(derived_to_msg(d, tractor, len(run.derived)))
         pending.clear()
 
-    for m in scan(path, rep):
-        ch = rep.channels.get(m.channel_id)
-        if ch is None:
-            continue
-        parts = ch.topic.split("/")
-        if len(parts) < 4 or parts[0] != "tlog":
-            continue
-        if core is None:
-            tractor = parts[1]
-            core = ControllerCore(config, tractor)
-        rest = parts[2:]
-        try:
-            if len(rest) == 2 and rest[1] == "data" and rest[0] in schemas.CHAIN_TYPES:
-                block = msg_to_block(rest[0], schemas.decode(schemas.CHAIN_TYPES[rest[0]], m.data), with_raw=False)
-                pending.append(block)
-                if len(pending) >= FEED_BLOCKS:
+    problems = []
+    for path in _as_list(paths):
+        rep = ScanReport(os.fspath(path))
+        kinds: dict[int, tuple[int, str, str]] = {}
+
+        def keep(c: Any, kinds: dict[int, tuple[int, str, str]] = kinds) -> bool:
+            k = kinds[c.id] = _kind(c.topic)
+            return k[0] != 0
+
+        for cid, _seq, _log, _pub, data in scan_raw(path, rep, keep):
+            kind, chain, tractor = kinds[cid]
+            if state["core"] is None:
+                state["tractor"] = tractor
+                state["core"] = ControllerCore(config, tractor)
+            core = state["core"]
+            try:
+                if kind == _CHAIN:
+                    block = msg_to_block(chain, schemas.decode(schemas.CHAIN_TYPES[chain], data), with_raw=False)
+                    pending.append(block)
+                    if len(pending) >= FEED_BLOCKS:
+                        flush()
+                    run.sensor_messages += 1
+                    if state["first"] is None:
+                        state["first"] = block.t0_ns
+                    state["last"] = block.t0_ns
+                elif kind == _REQUEST:
+                    r = schemas.decode(pb.ControlRequest, data)
                     flush()
-                run.sensor_messages += 1
-                t_first = block.t0_ns if t_first is None else t_first
-                t_last = block.t0_ns
-            elif rest == ["control", "request"]:
-                r = schemas.decode(pb.ControlRequest, m.data)
-                flush()
-                t = core.last_command.t_ns if core.last_command else 0
-                core.request(
-                    t,
-                    r.work_mode if r.HasField("work_mode") else None,
-                    r.set_depth_mm if r.HasField("set_depth_mm") else None,
-                    r.enabled if r.HasField("enabled") else None,
-                    r.origin,
-                )
-                run.requests += 1
-            elif rest == ["control", "valve"]:
-                run.recorded_commands.append(schemas.decode(pb.ValveCommand, m.data))
-            elif rest == ["derived", "state"]:
-                run.recorded_derived.append(schemas.decode(pb.DerivedState, m.data))
-        except schemas.DecodeError:
-            run.rejected += 1  # the live controller rejected it too
-    if core is not None:
-        flush()
-    if rep.stopped or rep.damaged_chunks:
-        run.problem = rep.stopped or "; ".join(rep.damaged_chunks)
-    if t_first is not None and t_last is not None:
-        run.span_ns = t_last - t_first
+                    t = core.last_command.t_ns if core.last_command else 0
+                    core.request(
+                        t,
+                        r.work_mode if r.HasField("work_mode") else None,
+                        r.set_depth_mm if r.HasField("set_depth_mm") else None,
+                        r.enabled if r.HasField("enabled") else None,
+                        r.origin,
+                    )
+                    run.requests += 1
+                elif kind == _VALVE:
+                    run.recorded_command_data.append(data)
+                elif kind == _DERIVED:
+                    run.recorded_derived_data.append(data)
+            except schemas.DecodeError:
+                run.rejected += 1  # the live controller rejected it too
+        run.files += 1
+        if rep.stopped or rep.damaged_chunks:
+            problems.append(f"{path}: " + (rep.stopped or "; ".join(rep.damaged_chunks)))
+    flush()
+    run.problem = "; ".join(problems)
+    if state["first"] is not None and state["last"] is not None:
+        run.span_ns = state["last"] - state["first"]
     return run
 
 
@@ -207,35 +299,41 @@ def compare(run: Run) -> tuple[int, int, Divergence | None]:
     """(messages compared, diverging, the first divergence in time)."""
     compared = diverging = 0
     firsts: list[Divergence] = []
-    for name, rec_list, new_list in (
-        ("control/valve", run.recorded_commands, run.commands),
-        ("derived/state", run.recorded_derived, run.derived),
+    for name, rec_data, cls, new_list in (
+        ("control/valve", run.recorded_command_data, pb.ValveCommand, run.commands),
+        ("derived/state", run.recorded_derived_data, pb.DerivedState, run.derived),
     ):
         first = None
-        for rec, new in zip(rec_list, new_list, strict=False):
+        for data, new in zip(rec_data, new_list, strict=False):
             compared += 1
-            d = _diff(rec, new, name)
+            if new.SerializeToString() == data:
+                continue  # encoded alike: every field agrees
+            d = _diff(schemas.decode(cls, data), new, name)
             if d is not None:
                 diverging += 1
                 first = first or d
-        if len(rec_list) != len(new_list):
-            diverging += abs(len(rec_list) - len(new_list))
-            n = min(len(rec_list), len(new_list))
-            t = (rec_list[n] if len(rec_list) > n else new_list[n]).t_ns
-            first = first or Divergence(t, name, "count", len(rec_list), len(new_list))
+        if len(rec_data) != len(new_list):
+            diverging += abs(len(rec_data) - len(new_list))
+            n = min(len(rec_data), len(new_list))
+            t = int(getattr(schemas.decode(cls, rec_data[n]), "t_ns")) if len(rec_data) > n else new_list[n].t_ns  # noqa: B009
+            first = first or Divergence(t, name, "count", len(rec_data), len(new_list))
         if first is not None:
             firsts.append(first)
     return compared, diverging, min(firsts, key=lambda d: d.t_ns) if firsts else None
 
 
-def verify(path: str | os.PathLike[str], config: Config | None = None) -> VerifyReport:
-    """Recompute with the file's own configuration (or ``config``) and compare."""
-    cfg = config or recording_config(path)
-    run = recompute(path, cfg)
+def verify(paths: Paths, config: Config | None = None) -> VerifyReport:
+    """Recompute one file, or one session's files in order, with the first
+    file's own configuration (or ``config``) and compare."""
+    files = _as_list(paths)
+    if not files:
+        raise VerifyError("no file to verify")
+    cfg = config or recording_config(files[0])
+    run = recompute(files, cfg)
     if not run.sensor_messages:
-        raise VerifyError(f"{path}: no sensor messages to feed the controller")
+        raise VerifyError(f"{files[0]}: no sensor messages to feed the controller")
     compared, diverging, first = compare(run)
-    return VerifyReport(os.fspath(path), run, compared, diverging, first)
+    return VerifyReport(files[0], run, compared, diverging, first, files)
 
 
 def with_settings(config: Config, settings: dict[str, str]) -> Config:
@@ -310,11 +408,12 @@ def middle(mode: str, set_depth_mm: float) -> float:
     return (lo + hi) / 2
 
 
-def what_if(path: str | os.PathLike[str], settings: dict[str, str]) -> tuple[Run, Run, Figures, Figures]:
-    """(recorded run, what-if run, recorded figures, predicted figures)."""
-    base_cfg = recording_config(path)
-    base = recompute(path, base_cfg)
-    new = recompute(path, with_settings(base_cfg, settings))
+def what_if(paths: Paths, settings: dict[str, str]) -> tuple[Run, Run, Figures, Figures]:
+    """(recorded run, what-if run, recorded figures, predicted figures) of a file or a session's files."""
+    files = _as_list(paths)
+    base_cfg = recording_config(files[0])
+    base = recompute(files, base_cfg)
+    new = recompute(files, with_settings(base_cfg, settings))
     rec = pass_figures(base.recorded_derived)
     rec.commands = len(base.recorded_commands)
     rec.corrections = sum(1 for c in base.recorded_commands if c.correcting)

@@ -33,8 +33,9 @@ linkage because the GNSS lost its fix would be the wrong call.
 from __future__ import annotations
 
 import math
+from bisect import bisect_left
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -74,9 +75,6 @@ class ControllerCore:
         self.config = config
         #: called with each command as soon as it is made (the node publishes it before anything else)
         self.on_command: Callable[[CommandOut], None] | None = None
-        self._blk_t = np.zeros(0, dtype=np.int64)
-        self._blk_pots: dict[str, np.ndarray] = {}
-        self._blk_derived: Derived[Any] | None = None
         self.publish_derived = derived
         self.tractor = tractor
         self.params = ModelParams.from_config(config)
@@ -105,6 +103,7 @@ class ControllerCore:
         self._n_seen = 0
         self._steps = 0
         self.faults: dict[str, _Fault] = {}
+        self._active = 0  #: faults with bits set (most blocks come when none is: nothing to look through)
         self.lowered = False
         self._lowered_since: int | None = None
         self.pass_id = 0
@@ -112,7 +111,6 @@ class ControllerCore:
         self.last_command: CommandOut | None = None
         self.counts = {"blocks": 0, "commands": 0, "rejected_requests": 0}
         self.last_depth_mm = math.nan
-        self._blk_sog = np.zeros(0)
         self._first_t_ns: int | None = None
         #: (chain, fault name, ns of silence beyond which it is missing)
         self._stale_limits = [
@@ -121,7 +119,6 @@ class ControllerCore:
         ]
         self._last_pred = math.nan
         self._last_pred_t = 0
-        self._blk_alpha = np.zeros(0)
 
     # settings --------------------------------------------------------------
 
@@ -166,27 +163,38 @@ class ControllerCore:
 
     def feed(self, block: ChainBlock) -> Outputs:
         """Take one block; control steps run on potentiometer blocks."""
-        self.counts["blocks"] += 1
-        out = Outputs()
-        prev = self.latest.get(block.chain)
-        if prev is not None and block.seq != prev.seq + 1 and block.seq > prev.seq:
-            self._raise(
-                out,
-                block.chain.upper() + "_SEQ",
-                MISSING,
-                block.t0_ns,
-                block.t0_ns,
-                f"{block.seq - prev.seq - 1} message(s) lost on chain {block.chain}",
-            )
-        self.latest[block.chain] = block
-        self._chain_flags(block, out)
-        if block.chain == "pots" and block.n:
-            self._control(block, out)
-        return out
+        return self.feed_many((block,))[0]
+
+    def feed_many(self, blocks: Sequence[ChainBlock]) -> list[Outputs]:
+        """Take blocks in order: what each produced, exactly as feeding them one
+        at a time would (the models and the smoothing's sums of a run of blocks
+        are computed together; the fault checks and the law step through them
+        block by block)."""
+        batch = _Batch(self, blocks) if any(b.chain == "pots" and b.n for b in blocks) else None
+        outs = []
+        for block in blocks:
+            self.counts["blocks"] += 1
+            out = Outputs()
+            prev = self.latest.get(block.chain)
+            if prev is not None and block.seq != prev.seq + 1 and block.seq > prev.seq:
+                self._raise(
+                    out,
+                    block.chain.upper() + "_SEQ",
+                    MISSING,
+                    block.t0_ns,
+                    block.t0_ns,
+                    f"{block.seq - prev.seq - 1} message(s) lost on chain {block.chain}",
+                )
+            self.latest[block.chain] = block
+            self._chain_flags(block, out)
+            if batch is not None and block.chain == "pots" and block.n:
+                self._control(batch, block, out)
+            outs.append(out)
+        return outs
 
     def _chain_flags(self, block: ChainBlock, out: Outputs) -> None:
         # what this block shows of each input: its newest sample time
-        if any(f.bits for f in self.faults.values()):
+        if self._active:
             names = [*block.channels, block.chain.upper(), block.chain.upper() + "_SEQ"]
             if block.chain == "gnss":
                 names.append("GNSS")
@@ -196,7 +204,7 @@ class ControllerCore:
                 f = self.faults.get(name)
                 if f is not None and f.bits:
                     f.seen_ns = max(f.seen_ns, block.t_end_ns)
-        for name, ch in block.channels.items():
+        for name, ch in block.channels.items() if block.flagged is not False else ():
             if ch.flags.size and ch.flags.any():
                 idx = np.flatnonzero(ch.flags)
                 bits = int(np.bitwise_or.reduce(ch.flags[idx]))
@@ -213,6 +221,7 @@ class ControllerCore:
         f = self.faults.get(name)
         if f is None or not f.bits:
             self.faults[name] = _Fault(bits, first_ns, last_ns, last_ns)
+            self._active += 1
             out.events.append(EventOut(first_ns, "fault_raised", name, bits, text=text))
         else:
             f.bits |= bits
@@ -222,6 +231,8 @@ class ControllerCore:
     def _clear_due(self, out: Outputs, t_ns: int, names: tuple[str, ...] | None = None) -> None:
         """Clear every fault whose input has been seen good for CLEAR_NS since
         its last bad sample, and whose last bad sample is CLEAR_NS before ``t_ns``."""
+        if not self._active:
+            return
         for name, f in self.faults.items():
             if (
                 f.bits
@@ -233,6 +244,7 @@ class ControllerCore:
                 if self.stops_control(name):
                     self._law_ready_ns = max(self._law_ready_ns, t_ns + self.flush_ns(name))
                 f.bits = 0
+                self._active -= 1
 
     @staticmethod
     def stops_control(name: str) -> bool:
@@ -251,21 +263,16 @@ class ControllerCore:
 
     def law_fault(self, t_ns: int | None = None) -> bool:
         """True while any fault that stops depth control is active (at ``t_ns``)."""
-        return any(
+        return bool(self._active) and any(
             f.bits and self.stops_control(n) and (t_ns is None or f.first_ns <= t_ns) for n, f in self.faults.items()
         )
 
     def active_fault_names(self) -> list[str]:
+        if not self._active:
+            return []
         return sorted(f"{n}:{'|'.join(flag_names(f.bits)) or 'implausible'}" for n, f in self.faults.items() if f.bits)
 
     # control ----------------------------------------------------------------
-
-    def _aligned(self, chain: str, t: np.ndarray, names: tuple[str, ...]) -> dict[str, np.ndarray]:
-        b = self.latest.get(chain)
-        if b is None or not b.n:
-            return {n: np.full(t.size, np.nan) for n in names}
-        idx = np.clip(np.rint((t - b.t0_ns) / b.period_ns).astype(np.int64), 0, b.n - 1)
-        return {n: (b.channels[n].value[idx] if n in b.channels else np.full(t.size, np.nan)) for n in names}
 
     def _stale(self, out: Outputs, t_ns: int) -> None:
         if self._first_t_ns is None:
@@ -277,44 +284,36 @@ class ControllerCore:
             if b is None or t_ns - b.t_end_ns > limit:
                 self._raise(out, name, MISSING, t_ns, t_ns, f"chain {chain} not delivering")
 
-    def _control(self, pots: ChainBlock, out: Outputs) -> None:
-        t = pots.times_ns()
-        n = pots.n
-        pv = {
-            name: (pots.channels[name].value if name in pots.channels else np.full(n, np.nan))
-            for name in ("ELP", "FAH", "RAH", "AID")
-        }
-        # what the law needs first (the command goes out before the display's figures are made)
-        iid, iid_pred, aid_corr = depth_inputs(pv["ELP"], pv["FAH"], pv["RAH"], pv["AID"], self.params)
-        self._blk_t, self._blk_pots, self._blk_derived = t, pv, None
-        depth = aid_corr if self.has_aid else iid_pred
-        ff = iid_pred - iid
-        depth = np.where(np.isfinite(depth), depth, np.nan)
-        self._stale(out, int(t[0]))
-        if self.has_aid and self.lowered:
+    def _control(self, batch: _Batch, pots: ChainBlock, out: Outputs) -> None:
+        j = batch.next_pots()
+        o, n = batch.off[j], pots.n
+        t0, period = pots.t0_ns, pots.period_ns
+        self._stale(out, t0)
+        if self.has_aid and self.lowered and batch.bad_any[j]:
             # a depth wheel far from the prediction is not measuring the tine's depth (lifted, broken arm)
-            bad = np.abs(aid_corr - iid_pred) > PLAUSIBLE_MM
-            if bad.any():
-                idx = np.flatnonzero(bad)
-                self._raise(
-                    out,
-                    "AID_PLAUSIBILITY",
-                    IMPLAUSIBLE,
-                    int(t[idx[0]]),
-                    int(t[idx[-1]]),
-                    f"depth wheel {aid_corr[idx[0]]:.0f} mm against predicted {iid_pred[idx[0]]:.0f} mm",
-                )
+            idx = np.flatnonzero(batch.bad[o : o + n])
+            aid_corr, iid_pred = batch.aid_corr, batch.iid_pred
+            self._raise(
+                out,
+                "AID_PLAUSIBILITY",
+                IMPLAUSIBLE,
+                t0 + int(idx[0]) * period,
+                t0 + int(idx[-1]) * period,
+                f"depth wheel {aid_corr[o + idx[0]]:.0f} mm against predicted {iid_pred[o + idx[0]]:.0f} mm",
+            )
         # smoothing: the mean of the last `window` samples at every `step`-th sample
-        first = (-self._n_seen - 1) % self.step
-        emits = np.arange(first, n, self.step)
         self._n_seen += n
-        d_s = self._win_d.push(depth, emits)
-        p_s = self._win_p.push(iid_pred, emits)
-        f_s = self._win_f.push(ff, emits)
-        for i, e in enumerate(emits.tolist()):
-            self._step(int(t[e]), d_s[i], f_s[i], p_s[i], e, out)
+        lo, hi = batch.pieces[j]
+        ends = batch.piece_ends[lo:hi]
+        d_s = self._win_d.push_pieces(batch.sum_d[lo:hi], batch.cnt_d[lo:hi], ends)
+        p_s = self._win_p.push_pieces(batch.sum_p[lo:hi], batch.cnt_p[lo:hi], ends)
+        f_s = self._win_f.push_pieces(batch.sum_f[lo:hi], batch.cnt_f[lo:hi], ends)
+        for i, e in enumerate(batch.emits[j]):
+            self._step(t0 + e * period, d_s[i], f_s[i], p_s[i], batch, j, e, out)
 
-    def _step(self, t_ns: int, depth_s: float, ff_s: float, pred_s: float, e: int, out: Outputs) -> None:
+    def _step(
+        self, t_ns: int, depth_s: float, ff_s: float, pred_s: float, batch: _Batch, j: int, e: int, out: Outputs
+    ) -> None:
         self._steps += 1
         self._update_lowered(t_ns, pred_s, out)
         self._clear_due(out, t_ns)
@@ -353,45 +352,17 @@ class ControllerCore:
         if self.on_command is not None:
             self.on_command(cmd)
         if self.publish_derived and self._steps % self.derived_every == 0:
-            out.derived.append(self._derived(t_ns, depth_s, self._full(), e))
+            out.derived.append(self._derived(t_ns, depth_s, batch.means(j, e)))
 
-    def _full(self) -> Derived[Any]:
-        """Every model over the current pots block, the other chains' samples held (made when needed)."""
-        if self._blk_derived is not None:
-            return self._blk_derived
-        t, pv = self._blk_t, self._blk_pots
-        v = dict(pv)
-        v.update(self._aligned("pins", t, ("LLP", "RLP")))
-        v.update(self._aligned("links", t, ("FTL", "LLR", "RLR")))
-        v.update(self._aligned("encoders", t, ("FOS", "FNS", "ROS", "RNS", "SOG")))
-        v.update(self._aligned("fuel", t, ("FUEL",)))
-        ch = Channels(
-            llp_kn=v["LLP"],
-            rlp_kn=v["RLP"],
-            ftl_kn=v["FTL"],
-            llr_kn=v["LLR"],
-            rlr_kn=v["RLR"],
-            alpha_deg=v["ELP"],
-            fah_mm=v["FAH"],
-            rah_mm=v["RAH"],
-            aid_mm=v["AID"],
-            fos_rad_s=v["FOS"],
-            fns_rad_s=v["FNS"],
-            ros_rad_s=v["ROS"],
-            rns_rad_s=v["RNS"],
-            sog_m_s=v["SOG"],
-            fuel_l_h=v["FUEL"],
-        )
-        self._blk_sog, self._blk_alpha = v["SOG"], v["ELP"]
-        self._blk_derived = evaluate(ch, self.params)
-        return self._blk_derived
+    def _aligned(self, b: ChainBlock | None, t: np.ndarray, names: tuple[str, ...]) -> dict[str, np.ndarray]:
+        """The samples of block ``b`` (another chain's latest) nearest to the times ``t``."""
+        if b is None or not b.n:
+            return {n: np.full(t.size, np.nan) for n in names}
+        idx = np.clip(np.rint((t - b.t0_ns) / b.period_ns).astype(np.int64), 0, b.n - 1)
+        return {n: (b.channels[n].value[idx] if n in b.channels else np.full(t.size, np.nan)) for n in names}
 
-    def _derived(self, t_ns: int, depth_s: float, d: Derived[Any], e: int) -> DerivedOut:
-        lo = max(0, e - self.step * self.derived_every + 1)
-        means = {f: _mean(getattr(d, f)[lo : e + 1]) for f in _DISPLAY_FIELDS}
+    def _derived(self, t_ns: int, depth_s: float, means: dict[str, float]) -> DerivedOut:
         means["depth_mm"] = depth_s
-        means["alpha_deg"] = _mean(self._blk_alpha[lo : e + 1])
-        means["speed_m_s"] = _mean(self._blk_sog[lo : e + 1])
         wr = means["work_rate_ha_h"]
         means["fuel_l_ha"] = means["fuel_l_h"] / wr if wr and wr > 1e-6 else math.nan
         if self.lowered:
@@ -472,6 +443,46 @@ def _mean(a: np.ndarray) -> float:
     return float(f.mean()) if f.size else math.nan
 
 
+def _sums(a: np.ndarray, starts: list[int], stops: list[int]) -> list[float]:
+    """``float(a[s:e].sum())`` for each (start, stop), bit for bit: slices of
+    one length are summed as the rows of one array, which numpy adds exactly
+    as it adds each slice alone (pairwise, from the first element)."""
+    if len(starts) <= 4:
+        return [float(a[s:e].sum()) for s, e in zip(starts, stops, strict=True)]
+    st = np.asarray(starts, dtype=np.int64)
+    ln = np.asarray(stops, dtype=np.int64) - st
+    out = np.empty(st.size)
+    for length in np.unique(ln).tolist():
+        m = ln == length
+        if length == 0:
+            out[m] = 0.0
+            continue
+        out[m] = a[st[m][:, None] + np.arange(length)].sum(axis=1)
+    return out.tolist()
+
+
+def _piece_sums(a: np.ndarray, starts: list[int], stops: list[int]) -> tuple[list[float], list[int]]:
+    """(sum, count) of the finite values of each slice: the plain sum where it
+    is finite, else the sum of the finite values alone (as ``_Window.push``)."""
+    sums = _sums(a, starts, stops)
+    counts = [e - s for s, e in zip(starts, stops, strict=True)]
+    for i, v in enumerate(sums):
+        if not math.isfinite(v):
+            seg = a[starts[i] : stops[i]]
+            fin = seg[np.isfinite(seg)]
+            sums[i], counts[i] = float(fin.sum()), int(fin.size)
+    return sums, counts
+
+
+def _means(a: np.ndarray, starts: list[int], stops: list[int]) -> list[float]:
+    """``_mean(a[s:e])`` for each (start, stop)."""
+    out = _sums(a, starts, stops)
+    for i, v in enumerate(out):
+        n = stops[i] - starts[i]
+        out[i] = v / n if math.isfinite(v) and n else _mean(a[starts[i] : stops[i]])
+    return out
+
+
 class _Window:
     """Moving mean of the finite values over the last ``steps`` control steps,
     taken at the end of each step. Keeps one (sum, count) per step, so a block
@@ -486,17 +497,29 @@ class _Window:
 
     def push(self, a: np.ndarray, at: np.ndarray) -> list[float]:
         """Add a block; ``at`` are the block indices where steps end."""
-        out: list[float] = []
+        starts, stops, ends = [], [], []
         start = 0
-        cs, cc = self._carry
         for e in at.tolist():
-            seg = a[start : e + 1]
-            tot = float(seg.sum())
-            if math.isfinite(tot):
-                cs, cc = cs + tot, cc + seg.size
-            else:
-                fin = seg[np.isfinite(seg)]
-                cs, cc = cs + float(fin.sum()), cc + fin.size
+            starts.append(start)
+            stops.append(e + 1)
+            ends.append(True)
+            start = e + 1
+        if start < a.size:
+            starts.append(start)
+            stops.append(a.size)
+            ends.append(False)
+        sums, counts = _piece_sums(a, starts, stops)
+        return self.push_pieces(sums, counts, ends)
+
+    def push_pieces(self, sums: list[float], counts: list[int], ends: list[bool]) -> list[float]:
+        """Add a block as its pieces in order: each piece's (sum, count) of its
+        finite samples, and whether a step ends with it."""
+        out: list[float] = []
+        cs, cc = self._carry
+        for tot, k, end in zip(sums, counts, ends, strict=True):
+            cs, cc = cs + tot, cc + k
+            if not end:
+                continue
             self._parts.append((cs, cc))
             self._sum += cs
             self._count += cc
@@ -506,13 +529,197 @@ class _Window:
                 self._count -= old_c
             out.append(self._sum / self._count if self._count else math.nan)
             cs, cc = 0.0, 0
-            start = e + 1
-        rest = a[start:]
-        if rest.size:
-            tot = float(rest.sum())
-            if not math.isfinite(tot):
-                rest = rest[np.isfinite(rest)]
-                tot = float(rest.sum())
-            cs, cc = cs + tot, cc + rest.size
         self._carry = (cs, cc)
         return out
+
+
+_CHAINS_HELD = (
+    ("pins", ("LLP", "RLP")),
+    ("links", ("FTL", "LLR", "RLR")),
+    ("encoders", ("FOS", "FNS", "ROS", "RNS", "SOG")),
+    ("fuel", ("FUEL",)),
+)
+
+
+class _Batch:
+    """What a run of blocks needs computed before the controller steps through
+    it block by block: the potentiometer blocks' depth inputs and the
+    smoothing's sums per piece (a piece: the samples of one block within one
+    control step), all before any command; and, when the first derived state
+    is due (after that step's command has gone out), every model over the
+    blocks a derived state comes from, with the other chains' samples held as
+    the controller held them then, and the means the derived states show."""
+
+    def __init__(self, core: ControllerCore, blocks: Sequence[ChainBlock]) -> None:
+        self.core = core
+        self.blocks = blocks
+        self.latest0 = dict(core.latest)  # the other chains' blocks from before this run
+        self.pos = [i for i, b in enumerate(blocks) if b.chain == "pots" and b.n]
+        self.pots = [blocks[i] for i in self.pos]
+        self.off = [0]
+        for b in self.pots:
+            self.off.append(self.off[-1] + b.n)
+        self._next = 0
+        pv = {name: self._cat(name) for name in ("ELP", "FAH", "RAH", "AID")}
+        self.pv = pv
+        iid, iid_pred, aid_corr = depth_inputs(pv["ELP"], pv["FAH"], pv["RAH"], pv["AID"], core.params)
+        self.iid_pred, self.aid_corr = iid_pred, aid_corr
+        depth = aid_corr if core.has_aid else iid_pred
+        ff = iid_pred - iid
+        depth = np.where(np.isfinite(depth), depth, np.nan)
+        if core.has_aid:
+            self.bad = np.abs(aid_corr - iid_pred) > PLAUSIBLE_MM
+            if len(self.pots) == 1:
+                self.bad_any = [bool(self.bad.any())]
+            else:
+                self.bad_any = np.logical_or.reduceat(self.bad, self.off[:-1]).tolist()
+        else:
+            self.bad, self.bad_any = np.zeros(0, dtype=bool), [False] * len(self.pots)
+        # the control steps: where each ends (block index), which ones make a derived state
+        step, seen, steps = core.step, core._n_seen, core._steps
+        self.emits: list[list[int]] = []
+        self.due: dict[tuple[int, int], int] = {}
+        starts: list[int] = []
+        stops: list[int] = []
+        ends: list[bool] = []
+        self.pieces: list[tuple[int, int]] = []
+        for j, b in enumerate(self.pots):
+            o = self.off[j]
+            first = (-(seen + o) - 1) % step
+            em = list(range(first, b.n, step))
+            self.emits.append(em)
+            lo = len(starts)
+            start = 0
+            for e in em:
+                starts.append(o + start)
+                stops.append(o + e + 1)
+                ends.append(True)
+                start = e + 1
+                steps += 1
+                if core.publish_derived and steps % core.derived_every == 0:
+                    self.due[(j, e)] = len(self.due)
+            if start < b.n:
+                starts.append(o + start)
+                stops.append(o + b.n)
+                ends.append(False)
+            self.pieces.append((lo, len(starts)))
+        self.piece_ends = ends
+        self.sum_d, self.cnt_d = _piece_sums(depth, starts, stops)
+        self.sum_p, self.cnt_p = _piece_sums(iid_pred, starts, stops)
+        self.sum_f, self.cnt_f = _piece_sums(ff, starts, stops)
+        self._means: list[dict[str, float]] | None = None
+
+    def _cat(self, name: str) -> np.ndarray:
+        parts = [b.channels[name].value if name in b.channels else np.full(b.n, np.nan) for b in self.pots]
+        return parts[0] if len(parts) == 1 else np.concatenate(parts)
+
+    def next_pots(self) -> int:
+        """The index of the next potentiometer block the controller steps through."""
+        j = self._next
+        self._next += 1
+        return j
+
+    def means(self, j: int, e: int) -> dict[str, float]:
+        """The derived state's means for the step ending at index ``e`` of pots block ``j``."""
+        if self._means is None:
+            self._means = self._all_means()
+        return self._means[self.due[(j, e)]]
+
+    def _held(self, chain: str) -> list[ChainBlock | None]:
+        """Per pots block that makes a derived state: ``chain``'s latest block at that point."""
+        at = [i for i, b in enumerate(self.blocks) if b.chain == chain]
+        out = []
+        for j in self._eval:
+            k = bisect_left(at, self.pos[j]) - 1
+            out.append(self.blocks[at[k]] if k >= 0 else self.latest0.get(chain))
+        return out
+
+    def _held_values(self, chain: str, names: tuple[str, ...], times: list[np.ndarray]) -> dict[str, np.ndarray]:
+        """``ControllerCore._aligned`` of each block ``chain`` had at each pots
+        block to evaluate, over its sample times, concatenated: one gather for
+        the run, index for index the same."""
+        held = self._held(chain)
+        core = self.core
+        if len(held) <= 2:
+            cols: dict[str, list[np.ndarray]] = {n: [] for n in names}
+            for b, t in zip(held, times, strict=True):
+                for n, x in core._aligned(b, t, names).items():
+                    cols[n].append(x)
+            return {n: xs[0] if len(xs) == 1 else np.concatenate(xs) for n, xs in cols.items()}
+        slot: dict[int, int] = {}
+        cands: list[ChainBlock] = []
+        which = []
+        for b in held:
+            if b is None or not b.n:
+                which.append(-1)
+                continue
+            k = slot.get(id(b))
+            if k is None:
+                k = slot[id(b)] = len(cands)
+                cands.append(b)
+            which.append(k)
+        t_all = np.concatenate(times)
+        if not cands:
+            return {n: np.full(t_all.size, np.nan) for n in names}
+        kk = np.repeat(np.asarray(which, dtype=np.int64), [t.size for t in times])
+        missing = kk < 0
+        kk[missing] = 0
+        t0 = np.array([b.t0_ns for b in cands], dtype=np.int64)[kk]
+        per = np.array([b.period_ns for b in cands], dtype=np.int64)[kk]
+        sizes = np.array([b.n for b in cands], dtype=np.int64)
+        base = (np.cumsum(sizes) - sizes)[kk]
+        idx = np.clip(np.rint((t_all - t0) / per).astype(np.int64), 0, sizes[kk] - 1) + base
+        any_missing = bool(missing.any())
+        out = {}
+        for name in names:
+            col = np.concatenate(
+                [b.channels[name].value if name in b.channels else np.full(b.n, np.nan) for b in cands]
+            )[idx]
+            if any_missing:
+                col[missing] = np.nan
+            out[name] = col
+        return out
+
+    def _all_means(self) -> list[dict[str, float]]:
+        core = self.core
+        self._eval = sorted({j for j, _e in self.due})
+        evs = self._eval
+        times = [self.pots[j].times_ns() for j in evs]
+        eoff = [0]
+        for t in times:
+            eoff.append(eoff[-1] + t.size)
+        v: dict[str, np.ndarray] = {}
+        for name, a in self.pv.items():
+            parts = [a[self.off[j] : self.off[j + 1]] for j in evs]
+            v[name] = parts[0] if len(parts) == 1 else np.concatenate(parts)
+        for chain, names in _CHAINS_HELD:
+            v.update(self._held_values(chain, names, times))
+        ch = Channels(
+            llp_kn=v["LLP"],
+            rlp_kn=v["RLP"],
+            ftl_kn=v["FTL"],
+            llr_kn=v["LLR"],
+            rlr_kn=v["RLR"],
+            alpha_deg=v["ELP"],
+            fah_mm=v["FAH"],
+            rah_mm=v["RAH"],
+            aid_mm=v["AID"],
+            fos_rad_s=v["FOS"],
+            fns_rad_s=v["FNS"],
+            ros_rad_s=v["ROS"],
+            rns_rad_s=v["RNS"],
+            sog_m_s=v["SOG"],
+            fuel_l_h=v["FUEL"],
+        )
+        d: Derived[Any] = evaluate(ch, core.params)
+        where = {j: k for k, j in enumerate(evs)}
+        starts, stops = [], []
+        for (j, e), _slot in sorted(self.due.items(), key=lambda kv: kv[1]):
+            lo = max(0, e - core.step * core.derived_every + 1)
+            base = eoff[where[j]]
+            starts.append(base + lo)
+            stops.append(base + e + 1)
+        cols = {f: _means(getattr(d, f), starts, stops) for f in _DISPLAY_FIELDS}
+        cols["alpha_deg"] = _means(v["ELP"], starts, stops)
+        cols["speed_m_s"] = _means(v["SOG"], starts, stops)
+        return [{f: c[k] for f, c in cols.items()} for k in range(len(starts))]

@@ -6,7 +6,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from processing.closedloop import fast_config, run
@@ -123,3 +123,72 @@ def test_smoothing_window_is_the_mean_of_the_last_whole_steps(values: list[float
             g = lo + e + 1
             want.append(float(a[max(0, g - steps * step) : g].mean()))
     assert got == pytest.approx(want, rel=1e-9, abs=1e-6)
+
+
+def _stream(preset, seconds: float):  # type: ignore[no-untyped-def]
+    """The blocks of a simulated run with faults on every kind of input, as
+    the publishers make them (the configured 10-sample blocks), in the order
+    the simulated tractor delivers them, and the commands of a controller fed
+    one block at a time."""
+    from processing.blocks import ChainBlock, ChainCalibrator
+    from processing.simrig import SimRig
+
+    faults = (
+        Fault("pin_open", 13.0, 0.6),
+        Fault("depth_wheel_lift", 15.0, 1.5),
+        Fault("encoder_dropout", 17.5, 0.5),
+        Fault("gnss_loss", 11.0, 1.0),
+        Fault("pot_stuck", 19.0, 0.8),
+    )
+    rig = SimRig(preset, _tlog_spec(preset, seed=8, field=FieldSpec(passes=1, length_m=60), faults=faults))
+    cals = {c: ChainCalibrator(preset, c) for c in preset.chains if c != "gnss"}
+    ctl = ControllerCore(preset)
+    blocks, gseq = [], 0
+    while rig.t_ns < seconds * 1e9:
+        _tr, raws = rig.advance()
+        for r in raws:
+            if r.gnss is not None:
+                b = ChainBlock("gnss", gseq, r.t0_ns, r.period_ns, 1, gnss=r.gnss)
+                gseq += 1
+            else:
+                b = cals[r.chain].calibrate(r.t0_ns, r.counts, r.supply_v, r.excitation_v)
+            blocks.append(b)
+            for c in ctl.feed(b).commands:
+                rig.sim.valve_command(rig.t_ns, c.command_v, c.active)
+    return blocks
+
+
+def _key(outs):  # type: ignore[no-untyped-def]
+    return [repr((o.commands, o.derived, o.events)) for o in outs]  # repr: exact floats, NaN as nan
+
+
+@pytest.fixture(scope="module")
+def stream(preset):  # type: ignore[no-untyped-def]
+    """(blocks, what a controller fed them one at a time made of each)."""
+    blocks = _stream(preset, 21.0)
+    one = ControllerCore(preset)
+    return blocks, _key([one.feed(b) for b in blocks])
+
+
+@settings(deadline=None, max_examples=8)
+@given(cuts=st.lists(st.integers(1, 300), min_size=1, max_size=8))
+def test_a_run_of_blocks_gives_what_they_give_one_at_a_time(stream, preset, cuts: list[int]) -> None:  # type: ignore[no-untyped-def]
+    """``feed_many`` (verification, offline recordings) is ``feed`` (the live
+    node), bit for bit, whatever the runs it is given: every fault kind, in
+    work and on the headland."""
+    stream, want = stream
+    many = ControllerCore(preset)
+    got, i, k = [], 0, 0
+    while i < len(stream):
+        n = cuts[k % len(cuts)]
+        got += _key(many.feed_many(stream[i : i + n]))
+        i, k = i + n, k + 1
+    assert got == want
+
+
+def test_the_equivalence_stream_covers_every_fault_kind(stream, preset) -> None:  # type: ignore[no-untyped-def]
+    ctl = ControllerCore(preset)
+    events = [e for o in ctl.feed_many(stream[0]) for e in o.events]
+    raised = {e.channel for e in events if e.kind == "fault_raised"}
+    assert {"LLP", "AID_PLAUSIBILITY", "ENCODERS", "GNSS", "ELP"} <= raised
+    assert any(e.kind == "pass_started" for e in events)

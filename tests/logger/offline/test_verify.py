@@ -147,3 +147,24 @@ def test_an_offline_simulated_recording_verifies_clean_and_is_in_receipt_order(p
     assert times == sorted(times)
     pots = [m for m in read_messages(s.files[0]) if m.topic.endswith("/pots/data")]
     assert len(pots) == 1200
+
+
+PRE = Path(__file__).resolve().parents[2] / "data" / "pre-issue-16"
+
+
+def test_a_split_recording_made_before_the_fast_path_verifies_clean_across_its_files() -> None:
+    """`tests/data/pre-issue-16/`: `tlog record` of the code before issue 16
+    (20 s split every 7 s, a lost GNSS fix, an open pin, a lifted depth wheel,
+    an encoder dropout and a stuck potentiometer). Its files verify as one
+    session, the controller's state carried from file to file, given as a
+    folder or as files in any order; a later file alone starts mid-way."""
+    files = sorted(PRE.glob("*.mcap"))
+    assert len(files) == 3
+    for args in ([str(PRE)], [str(f) for f in reversed(files)]):
+        r = runner.invoke(app, ["verify", *args])
+        assert r.exit_code == 0, r.output
+        assert "+ 2 file(s) of its session" in r.stdout and "verified: all 3000 agree" in r.stdout
+    rep = verify(files)
+    assert rep.ok and rep.run.files == 3 and len(rep.run.commands) == 2000
+    alone = runner.invoke(app, ["verify", str(files[1])])
+    assert alone.exit_code == 1 and "file 1 of its session" in alone.output
