@@ -12,7 +12,7 @@ import numpy as np
 from processing.blocks import GnssData, RawBlock, chain_channels, volts_to_codes
 from processing.config import Config
 from processing.nmea import format_gga, format_vtg
-from processing.simulator import BASE_RATE_HZ, GnssModel, SensorModel, SimSpec, TractorSim, Truth
+from processing.simulator import BASE_RATE_HZ, DT_NS, GnssModel, SensorModel, SimSpec, TractorSim, Truth
 from processing.validity import NOT_AVAILABLE
 
 #: 2026-06-01 06:00 UTC: the simulated receiver's clock at sim time 0
@@ -26,12 +26,30 @@ class _Buf:
     t0_ns: int = -1
     counts: dict[str, list[np.ndarray]] = field(default_factory=dict)
     size: int = 0
+    #: per buffered sample: its base-rate index, and whether the chain was not delivering
+    base: list[np.ndarray] = field(default_factory=list)
+    dropout: list[np.ndarray] = field(default_factory=list)
+
+
+@dataclass
+class Tick:
+    """What a chain-block period (one potentiometer block: 10 ms) delivers:
+    every block that came due in it, in the order the sources deliver them."""
+
+    t_end_ns: int  #: its last sample's time
+    blocks: list[RawBlock]
 
 
 class SimRig:
-    """The simulator with its sensors, delivering raw blocks chain by chain."""
+    """The simulator with its sensors, delivering raw blocks chain by chain.
 
-    def __init__(self, config: Config, spec: SimSpec) -> None:
+    ``advance`` moves the simulator on by a chunk (``chunk`` 1 kHz samples; a
+    potentiometer block by default) and returns the blocks that came due,
+    ordered by the tick (potentiometer block period) they came due in and,
+    within a tick, chain by chain: the order of a rig advanced one tick at a
+    time. :meth:`advance_ticks` gives them tick by tick."""
+
+    def __init__(self, config: Config, spec: SimSpec, chunk: int | None = None) -> None:
         self.config = config
         self.spec = spec
         self.sim = TractorSim(config, spec)
@@ -44,7 +62,15 @@ class SimRig:
                 raise ValueError(f"chains.{chain}.rate_hz: the simulator needs a divisor of {BASE_RATE_HZ} Hz")
             self._bufs[chain] = _Buf(round(ratio), cc.block_samples)
         self._n_base = 0
-        self.chunk = config.chains["pots"].block_samples * self._bufs["pots"].ratio
+        #: base samples per tick: a potentiometer block
+        self.tick = config.chains["pots"].block_samples * self._bufs["pots"].ratio
+        self.chunk = chunk or self.tick
+
+    @staticmethod
+    def tick_samples(config: Config) -> int:
+        """1 kHz samples per tick (a potentiometer block) of a configuration."""
+        cc = config.chains["pots"]
+        return cc.block_samples * round(BASE_RATE_HZ / cc.rate_hz)
 
     @property
     def t_ns(self) -> int:
@@ -55,21 +81,30 @@ class SimRig:
         return self.sim.finished
 
     def advance(self, n: int | None = None) -> tuple[Truth, list[RawBlock]]:
-        """Advance the simulator by ``n`` 1 kHz samples (a pots block by
+        """Advance the simulator by ``n`` 1 kHz samples (``chunk`` by
         default); the truth over them and every chain block that came due."""
-        n = self.chunk if n is None else n
+        tr, ticks = self._advance(self.chunk if n is None else n)
+        return tr, [b for t in ticks for b in t.blocks]
+
+    def advance_ticks(self, n: int | None = None) -> tuple[Truth, list[Tick]]:
+        """As :meth:`advance`, the blocks tick by tick (every tick the chunk
+        ends, those with no block too)."""
+        return self._advance(self.chunk if n is None else n)
+
+    def _advance(self, n: int) -> tuple[Truth, list[Tick]]:
+        base0 = self._n_base
         tr = self.sim.advance(n)
         raw = self.sensors.raw(tr)
-        out: list[RawBlock] = []
-        base_idx = self._n_base + np.arange(n)
+        due: list[tuple[int, int, RawBlock]] = []  # (tick, chain order, block)
+        base_idx = base0 + np.arange(n)
         self._n_base += n
-        for chain, buf in self._bufs.items():
+        for order, (chain, buf) in enumerate(self._bufs.items()):
             take = np.flatnonzero(base_idx % buf.ratio == buf.ratio - 1)
             if not take.size:
                 continue
             if chain == "gnss":
                 for k in take.tolist():
-                    out.append(self._gnss_block(tr, k, bool(raw.gnss_lost[k])))
+                    due.append(((base0 + k) // self.tick, order, self._gnss_block(tr, k, bool(raw.gnss_lost[k]))))
                 continue
             cc = self.config.chains[chain]
             for ch in chain_channels(self.config, chain):
@@ -81,20 +116,35 @@ class SimRig:
                     else volts_to_codes(sel, cc)
                 )
                 buf.counts.setdefault(ch, []).append(codes)
+            buf.base.append(base0 + take)
+            buf.dropout.append(raw.dropout[take])
             if buf.t0_ns < 0:
                 buf.t0_ns = int(tr.t_ns[take[0]])
             buf.size += take.size
-            dropped = chain == "encoders" and bool(raw.dropout[take].any())
+            if buf.size < buf.block:
+                continue
+            cat = {ch: np.concatenate(v) for ch, v in buf.counts.items()}
+            base = np.concatenate(buf.base)
+            drop = np.concatenate(buf.dropout)
+            lo = 0
             while buf.size >= buf.block:
-                cat = {ch: np.concatenate(v) for ch, v in buf.counts.items()}
-                blk = {ch: v[: buf.block] for ch, v in cat.items()}
-                rest = {ch: v[buf.block :] for ch, v in cat.items()}
-                if not dropped:
-                    out.append(RawBlock(chain, buf.t0_ns, cc.period_ns, blk, raw.supply_v, raw.excitation_v))
+                hi = lo + buf.block
+                # a chain not delivering (the encoders' dropout) loses the blocks it was silent in
+                if chain != "encoders" or not drop[lo:hi].any():
+                    blk = {ch: v[lo:hi] for ch, v in cat.items()}
+                    rb = RawBlock(chain, buf.t0_ns, cc.period_ns, blk, raw.supply_v, raw.excitation_v)
+                    due.append((int(base[hi - 1]) // self.tick, order, rb))
                 buf.t0_ns += buf.block * cc.period_ns
                 buf.size -= buf.block
-                buf.counts = {ch: [v] for ch, v in rest.items()}
-        return tr, out
+                lo = hi
+            buf.counts = {ch: [v[lo:]] for ch, v in cat.items()}
+            buf.base, buf.dropout = [base[lo:]], [drop[lo:]]
+        due.sort(key=lambda d: (d[0], d[1]))
+        first_tick, last_tick = base0 // self.tick, (self._n_base - 1) // self.tick
+        ticks = {k: Tick((k + 1) * self.tick * DT_NS, []) for k in range(first_tick, last_tick + 1)}
+        for k, _order, b in due:
+            ticks.setdefault(k, Tick((k + 1) * self.tick * DT_NS, [])).blocks.append(b)
+        return tr, [ticks[k] for k in sorted(ticks)]
 
     def _gnss_block(self, tr: Truth, k: int, lost: bool) -> RawBlock:
         fx = self.gnss.fix(tr, k, lost)

@@ -4,6 +4,7 @@ controller and the recorder, with the operator display or log lines."""
 from __future__ import annotations
 
 import contextlib
+import math
 import re
 import threading
 import time
@@ -73,6 +74,12 @@ def record(
     listen: Annotated[Optional[list[str]], typer.Option(help="Zenoh endpoint to listen on.")] = None,
     connect: Annotated[Optional[list[str]], typer.Option(help="Zenoh endpoint to connect to.")] = None,
     info: Annotated[bool, typer.Option(help="Print `tlog info` of the files at the end.")] = True,
+    in_process: Annotated[
+        bool,
+        typer.Option(
+            "--in-process", help="Simulated tractor: every node in this process (threads) instead of its own."
+        ),
+    ] = False,
     db: RecordDbOption = None,
     write_summary: SummaryOption = True,
     cell_m: CellMOption = 5.0,
@@ -83,8 +90,9 @@ def record(
     and recorder all started here). Stops cleanly on Ctrl-C, SIGTERM, q or --duration."""
     from logger.runtime.bus import BusConfig
     from logger.runtime.clock import FollowClock
+    from logger.runtime.procs import SimProcesses
     from logger.runtime.record import RecordSession
-    from logger.runtime.session import LiveSim
+    from logger.runtime.session import LiveSim, tractor_id
     from processing.simrig import UTC_EPOCH_NS
 
     cfg = with_control(load_config(config), mode, set_depth)
@@ -122,10 +130,16 @@ def record(
     restore = stop_on_signals(stop)
     console = Console()
     err = Console(stderr=True)
+    bc = BusConfig(tuple(listen or ()), tuple(connect or ()))
+    live_cm: Any = (
+        LiveSim(cfg, spec, speed=speed, bus_config=bc)
+        if in_process
+        else SimProcesses(cfg, spec, tractor_id(cfg), speed=speed, duration_s=duration, bus_config=bc)
+    )
+    sensor_error: Any = None
     try:
-        with LiveSim(cfg, spec, speed=speed, bus_config=BusConfig(tuple(listen or ()), tuple(connect or ()))) as live:
-            sim = live.source
-            clock = FollowClock(UTC_EPOCH_NS, lambda: sim.sim_t_ns)
+        with live_cm as live:
+            clock = FollowClock(UTC_EPOCH_NS, lambda: live.sim_t_ns)
             try:
                 rs = RecordSession(
                     live.sessions[0],
@@ -145,28 +159,65 @@ def record(
                 err.print(f"tlog record: {exc}")
                 raise typer.Exit(EXIT_FAILED) from None
             rs.start()
-            if duration is not None:
-                sim.duration_ns = int(duration * 1e9)
+            if duration is not None and in_process:
+                live.source.duration_ns = int(duration * 1e9)
             live.start()
-            assert live.sensors is not None
             display = not no_display and console.is_terminal
-            _watch(live, rs, stop, console, display, log_every, live.sensors.finished.is_set)
-            live.sensors.close()
+            pace = Pace(speed, lambda: live.sim_t_ns, lambda: live.fell_behind)
+            _watch(live, rs, stop, console, display, log_every, live.finished, pace)
+            live.stop_sources()
             time.sleep(0.05)  # the controller's last outputs
             summary = rs.stop()
-            sensor_error = live.sensors.error
+            sensor_error = live.error or None
+    except RuntimeError as exc:  # a node that did not start
+        err.print(f"tlog record: {exc}")
+        raise typer.Exit(EXIT_FAILED) from None
     finally:
         restore()
     print_summary(console, summary)
     if info:
         for f in summary.files:
             print_info(console, f)
-    if summary.error or sensor_error is not None:
-        err.print(f"tlog record: {summary.error or repr(sensor_error)}")
+    if summary.error or sensor_error:
+        why = summary.error or (sensor_error if isinstance(sensor_error, str) else repr(sensor_error))
+        err.print(f"tlog record: {why}")
         raise typer.Exit(EXIT_FAILED)
     if summary.stop_reason:
         err.print(f"tlog record: {summary.stop_reason}")
         raise typer.Exit(EXIT_FAILED)
+
+
+class Pace:
+    """The simulated tractor's real speed against the one asked for: the factor
+    over the last few seconds of wall time, and (once) the words when the
+    machine cannot hold it."""
+
+    def __init__(self, asked: float, sim_ns: Callable[[], int], fell_behind: Callable[[], int]) -> None:
+        self.asked = asked
+        self._sim_ns, self._fell = sim_ns, fell_behind
+        self._hist: list[tuple[float, int]] = []
+        self.said = False
+
+    def factor(self) -> float:
+        """Simulated seconds per wall second over the last 5 s (NaN until there are two readings)."""
+        now, sim = time.monotonic(), self._sim_ns()
+        self._hist.append((now, sim))
+        while len(self._hist) > 2 and now - self._hist[0][0] > 5.0:
+            self._hist.pop(0)
+        t0, s0 = self._hist[0]
+        return (sim - s0) / 1e9 / (now - t0) if now - t0 > 0.5 else math.nan
+
+    def warning(self) -> str:
+        """Once, when the simulated tractor fell behind and gave up catching up: why the factor is lower."""
+        if self.said or not self.asked or not self._fell():
+            return ""
+        self.said = True
+        f = self.factor()
+        about = f" (about {f:.1f}x)" if math.isfinite(f) else ""
+        return (
+            f"tlog record: this machine cannot hold --speed {self.asked:g}: running as fast as it can{about}; "
+            "the recording is complete, only slower"
+        )
 
 
 def _source_options(items: list[str]) -> dict[str, dict[str, Any]]:
@@ -234,12 +285,14 @@ def _record_hardware(
         raise typer.Exit(EXIT_FAILED)
 
 
-def _health(rs: Any, meter: Any, t0: float) -> Any:
+def _health(rs: Any, meter: Any, t0: float, pace: Pace | None = None) -> Any:
     from logger.runtime.display import Health
 
     tot = rs.recorder.totals()
     w = rs.sink.writer
     return Health(
+        speed_x=pace.factor() if pace is not None else math.nan,
+        speed_asked=pace.asked if pace is not None else math.nan,
         rates_hz=meter.update(rs.recorder),
         gaps=tot.gaps,
         missing=tot.missing,
@@ -271,6 +324,7 @@ def _watch(
     display: bool,
     log_every: float,
     finished: Callable[[], bool],
+    pace: Pace | None = None,
 ) -> None:
     """Until the source ends, the recorder stops, or ``stop``: the display or log lines."""
     from logger.runtime.display import KeyReader, RateMeter, key_request, render, status_line
@@ -288,8 +342,11 @@ def _watch(
         while not done():
             time.sleep(0.1)
             printed = _print_pass_events(console, rs.recorder, printed)
+            said = pace.warning() if pace is not None else ""
+            if said:
+                Console(stderr=True).print(said, highlight=False, soft_wrap=True)
             if time.monotonic() >= next_log:
-                console.print(status_line(rs.recorder, _health(rs, meter, t0)), highlight=False)
+                console.print(status_line(rs.recorder, _health(rs, meter, t0, pace)), highlight=False)
                 next_log += log_every
         return
     from rich.live import Live
@@ -306,10 +363,15 @@ def _watch(
     keys = KeyReader(on_key).start() if KeyReader.available() else None
     title = f"tlog record · {live.config.tractor.name} · {live.config.implement.name}"
     try:
-        with Live(render(rs.recorder, _health(rs, meter, t0), title), console=console, refresh_per_second=4) as lv:
+        with Live(
+            render(rs.recorder, _health(rs, meter, t0, pace), title), console=console, refresh_per_second=4
+        ) as lv:
             while not done():
                 time.sleep(0.25)
-                lv.update(render(rs.recorder, _health(rs, meter, t0), title))
+                said = pace.warning() if pace is not None else ""
+                if said:
+                    lv.console.print(said, highlight=False, soft_wrap=True)
+                lv.update(render(rs.recorder, _health(rs, meter, t0, pace), title))
     finally:
         if keys is not None:
             keys.close()

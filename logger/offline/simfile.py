@@ -2,16 +2,18 @@
 record`` makes of the same field, deterministic and as fast as the CPU allows.
 
 The loop is the live one, node for node, in one thread: the simulated
-tractor delivers each 10 ms of raw blocks (the configured block sizes, in the
-order its sensor node publishes them); each chain's publisher calibrates and
-encodes its block; the recorder writes it; the controller takes the payload
-decoded as it arrives over the bus (float32 values) and its valve command,
-derived state and events follow the block that made them; the simulated
-valve applies each command as it arrives (decoded, at the simulator's time).
-Log times are the recording clock of ``tlog record`` on the simulated
-tractor (simulated time from the simulator's epoch) as it reads when the
-messages of a step arrive: the step's last sample time. Benchmarks and tests
-use it for long recordings; ``tlog verify`` finds them clean."""
+tractor (``logger.runtime.sources.sim``: the simulator run in chunks, its
+blocks delivered tick by tick) delivers each 10 ms of raw blocks (the
+configured block sizes, in the order its sensor node publishes them); each
+chain's publisher calibrates and encodes its block; the recorder writes it;
+the controller takes the payload decoded as it arrives over the bus (float32
+values) and its valve command, derived state and events follow the block that
+made them; the simulated valve applies each command, decoded, at its own
+sample time. Log times are the recording clock of ``tlog record`` on the
+simulated tractor (simulated time from the simulator's epoch) as it reads
+when the messages of a tick arrive: the tick's last sample time. Benchmarks
+and tests use it for long recordings; ``tlog verify`` finds them clean, and a
+``tlog record`` of the same field and seed holds the same sensor messages."""
 
 from __future__ import annotations
 
@@ -30,6 +32,7 @@ from logger.runtime.record import (
     recording_metadata,
 )
 from logger.runtime.recorder import Recorder
+from logger.runtime.sources.sim import sim_chunk
 from processing.blocks import ChainBlock, ChainCalibrator
 from processing.config import Config
 from processing.controller import ControllerCore
@@ -55,7 +58,7 @@ def simulated_messages(config: Config, spec: SimSpec, duration_s: float, tractor
     """Every message of a simulated session in the order the recorder of
     ``tlog record`` receives them when every node keeps up; log times on the
     simulator's UTC clock."""
-    rig = SimRig(config, spec)
+    rig = SimRig(config, spec, chunk=sim_chunk(config, spec))
     cals = {c: ChainCalibrator(config, c, tractor, SOURCE) for c in config.chains if c != "gnss"}
     core = ControllerCore(config, tractor)
     keys = {c: bus.chain_key(tractor, c) for c in config.chains}
@@ -63,25 +66,32 @@ def simulated_messages(config: Config, spec: SimSpec, duration_s: float, tractor
     seq = {"valve": 0, "derived": 0, "event": 0}
     gnss_seq = 0
     end_ns = int(duration_s * 1e9)
-    while not rig.finished and rig.t_ns < end_ns:
-        _truth, raws = rig.advance()
-        log_ns = UTC_EPOCH_NS + rig.t_ns
+    t_ns = 0
+    while not rig.finished and t_ns < end_ns:
+        _truth, ticks = rig.advance_ticks()
+        # the chunk's ticks as the sensor node delivers them (up to the duration, as the live source stops)
+        sent: list[tuple[int, ChainBlock, bytes]] = []
+        for tick in ticks:
+            if t_ns >= end_ns:
+                break
+            t_ns = tick.t_end_ns
+            for raw in tick.blocks:
+                if raw.gnss is not None:
+                    block = ChainBlock("gnss", gnss_seq, raw.t0_ns, raw.period_ns, 1, SOURCE, tractor, gnss=raw.gnss)
+                    gnss_seq += 1
+                else:
+                    block = cals[raw.chain].calibrate(raw.t0_ns, raw.counts, raw.supply_v, raw.excitation_v)
+                sent.append((UTC_EPOCH_NS + t_ns, block, schemas.encode(block_to_msg(block))))
+        # the controller takes the blocks as the bus delivers them: decoded from their payloads
+        got = [
+            msg_to_block(b.chain, schemas.decode(schemas.CHAIN_TYPES[b.chain], p), with_raw=False) for _t, b, p in sent
+        ]
         commands: list[pb.ValveCommand] = []
-        for raw in raws:
-            if raw.gnss is not None:
-                block = ChainBlock("gnss", gnss_seq, raw.t0_ns, raw.period_ns, 1, SOURCE, tractor, gnss=raw.gnss)
-                gnss_seq += 1
-            else:
-                block = cals[raw.chain].calibrate(raw.t0_ns, raw.counts, raw.supply_v, raw.excitation_v)
-            payload = schemas.encode(block_to_msg(block))
+        for (log_ns, block, payload), out in zip(sent, core.feed_many(got), strict=True):
             yield SimMessage(keys[block.chain], payload, log_ns, block.n * len(block.channels))
-            # the controller takes the block as the bus delivers it: decoded from the payload
-            got = msg_to_block(block.chain, schemas.decode(schemas.CHAIN_TYPES[block.chain], payload), with_raw=False)
-            out = core.feed(got)
             for c in out.commands:
-                m = command_to_msg(c, tractor, seq["valve"])
+                data = schemas.encode(command_to_msg(c, tractor, seq["valve"]))
                 seq["valve"] += 1
-                data = schemas.encode(m)
                 commands.append(schemas.decode(pb.ValveCommand, data))
                 yield SimMessage(vk, data, log_ns, 0)
             for d in out.derived:
@@ -90,9 +100,9 @@ def simulated_messages(config: Config, spec: SimSpec, duration_s: float, tractor
             for e in out.events:
                 yield SimMessage(ek, schemas.encode(event_to_msg(e, tractor, seq["event"])), log_ns, 0)
                 seq["event"] += 1
-        # the simulated valve: each command as received, at the simulator's time (logger.runtime.nodes.ValveNode)
+        # the simulated valve: each command as it arrives, at its own sample time (logger.runtime.nodes.ValveNode)
         for cmd in commands:
-            rig.sim.valve_command(rig.t_ns, cmd.command_v, cmd.active)
+            rig.sim.valve_command(cmd.t_ns, cmd.command_v, cmd.active)
 
 
 def write_simulated_recording(

@@ -44,6 +44,9 @@ class Health:
     free_bytes: int = 0
     file_name: str = ""
     elapsed_s: float = 0.0
+    #: the simulated tractor's real speed (simulated s per wall s) and the one asked for; NaN on hardware
+    speed_x: float = math.nan
+    speed_asked: float = math.nan
 
 
 class RateMeter:
@@ -166,6 +169,7 @@ def render(recorder: Recorder, health: Health, title: str) -> Group:
         f"{health.free_bytes / 2**30:.1f} GiB  ",
         ("recording ", "bold"),
         f"{health.elapsed_s:.0f} s",
+        *_speed(health),
     )
     events = [event_line(k, e) for k, e in list(recorder.events)[-4:]]
     return Group(
@@ -175,6 +179,15 @@ def render(recorder: Recorder, health: Health, title: str) -> Group:
         Panel(Text("\n".join(events) or "no events yet"), title="events", title_align="left"),
         Text(KEYS_HELP, style="dim"),
     )
+
+
+def _speed(h: Health) -> tuple[Any, ...]:
+    """The simulated tractor's real speed beside the one asked for (nothing on hardware)."""
+    if not math.isfinite(h.speed_asked):
+        return ()
+    real = f"{h.speed_x:.1f}x" if math.isfinite(h.speed_x) else "…"
+    slow = math.isfinite(h.speed_x) and h.speed_asked > 0 and h.speed_x < 0.9 * h.speed_asked
+    return ("  ", ("speed ", "bold"), (f"{real} (asked {h.speed_asked:g}x)", "yellow" if slow else ""))
 
 
 def event_line(key: str, e: pb.Event) -> str:
@@ -198,6 +211,9 @@ def status_line(recorder: Recorder, health: Health) -> str:
         )
     parts.append(f"msgs {sum(health.rates_hz.values()):.0f}/s gaps {health.gaps} rejected {health.rejected}")
     parts.append(f"file {health.file_bytes / 2**20:.1f} MiB free {health.free_bytes / 2**30:.1f} GiB")
+    if math.isfinite(health.speed_asked):
+        real = f"{health.speed_x:.1f}x" if math.isfinite(health.speed_x) else "?"
+        parts.append(f"speed {real} of {health.speed_asked:g}x")
     return " | ".join(parts)
 
 

@@ -251,15 +251,19 @@ class ControllerNode:
 
 
 class ValveNode:
-    """The simulated linkage valve: applies tlog's commands to the simulator."""
+    """The simulated linkage valve: applies tlog's commands to the simulator
+    (``apply(volts, active, t_ns)``: each at the sample time it was made at)."""
 
-    def __init__(self, session: zenoh.Session, tractor: str, apply: Callable[[float, bool], None]) -> None:
+    def __init__(self, session: zenoh.Session, tractor: str, apply: Callable[[float, bool, int], None]) -> None:
         self.apply = apply
         self.received = 0
         self.rejected = 0
         self.last: pb.ValveCommand | None = None
         self.latency_probe: Callable[[pb.ValveCommand, int], None] | None = None
-        self._sub = session.declare_subscriber(bus.valve_key(tractor), self._on)
+        # in delivery order (the delivering thread, as the controller's): each command acts on the one before
+        self._sub = session.declare_subscriber(
+            bus.valve_key(tractor), zenoh.handlers.Callback(self._on, indirect=False)
+        )
 
     def _on(self, sample: zenoh.Sample) -> None:
         t = time.perf_counter_ns()
@@ -272,7 +276,7 @@ class ValveNode:
         self.last = cmd
         if self.latency_probe is not None:
             self.latency_probe(cmd, t)
-        self.apply(cmd.command_v, cmd.active)
+        self.apply(cmd.command_v, cmd.active, cmd.t_ns)
 
     def close(self) -> None:
         self._sub.undeclare()

@@ -174,10 +174,24 @@ class LiveSim(LiveSession):
         super().__enter__()
         return self
 
+    def start(self) -> None:
+        self.source.start_clock()
+        super().start()
+
     @property
     def sensors(self) -> SensorNode | None:
         """The simulated tractor's sensor node."""
         return self.nodes[0] if self.nodes else None
+
+    @property
+    def sim_t_ns(self) -> int:
+        """Simulated time: the last tick the simulated tractor delivered."""
+        return self.source.sim_t_ns
+
+    @property
+    def fell_behind(self) -> int:
+        """Times the simulated tractor could not hold its speed (and gave up catching up)."""
+        return self.source.fell_behind
 
     def run(self, duration_s: float | None = None, stop: threading.Event | None = None) -> LiveSummary:
         """Run until the field ends, ``duration_s`` of simulated time, or ``stop``."""

@@ -1,8 +1,21 @@
-"""The simulated tractor as a source: every chain, paced by a clock."""
+"""The simulated tractor as a source: every chain, paced by a clock.
+
+The simulator runs ahead in chunks (``CHUNK_MS`` of simulated time, shorter
+than the hydraulics' shortest dead time) and its blocks are delivered tick by
+tick (one potentiometer block period, 10 ms), each when its time is due.
+tlog's valve commands act at their own sample time: a command's effect comes
+a dead time later, beyond the chunk being delivered, so it is in time for the
+chunk it acts in when the controller has answered the blocks before; the
+source waits for that (at most ``COMMAND_WAIT_S``) before it runs the next
+chunk. Given its seed the simulated tractor is then deterministic, however
+fast or slow the machine: what ``logger.offline.simfile`` records offline.
+"""
 
 from __future__ import annotations
 
 import threading
+import time
+from collections import deque
 from typing import Any
 
 from logger.runtime.clock import Clock, WallClock
@@ -10,8 +23,21 @@ from logger.runtime.sources import Source
 from processing.blocks import RawBlock
 from processing.compare import RunStats
 from processing.config import Config
-from processing.simrig import SimRig
+from processing.simrig import SimRig, Tick
 from processing.simulator import SimSpec
+
+CHUNK_MS = 250  #: simulated time per simulator run (below the 388 ms lowering dead time)
+COMMAND_WAIT_S = 1.0  #: wall time the source waits for the controller's commands before going on without
+BEHIND_S = 0.5  #: this far behind its schedule (wall) the source stops trying to catch up
+
+
+def sim_chunk(config: Config, spec: SimSpec) -> int:
+    """1 kHz samples per simulator run: ``CHUNK_MS``, a whole number of ticks,
+    at least 50 ms shorter than the shortest dead time."""
+    rig_tick = SimRig.tick_samples(config)
+    dead_ms = 1000.0 * min(spec.hydraulics.lower_delay_s, spec.hydraulics.lift_delay_s)
+    ms = min(CHUNK_MS, dead_ms - 50.0)
+    return max(rig_tick, int(ms // rig_tick) * rig_tick)
 
 
 class SimSource(Source):
@@ -30,33 +56,84 @@ class SimSource(Source):
     ) -> None:
         super().__init__(config, **options)
         self.spec = spec or SimSpec()
-        self.rig = SimRig(config, self.spec)
+        self.rig = SimRig(config, self.spec, chunk=sim_chunk(config, self.spec))
         self.speed = speed
         self.clock = clock or WallClock()
         self._t0_clock = self.clock.now_ns()
         self._lock = threading.Lock()
+        self._commands = threading.Condition(self._lock)
         self.stats = RunStats("sim", config.control.set_depth_mm, width_m=config.implement.width_m)
         self.stop = threading.Event()
         self.duration_ns: int | None = None
+        self._ticks: deque[Tick] = deque()
+        self._t_ns = 0  #: the last delivered tick's end
+        self._last_cmd_ns: int | None = None
+        self._step_ns = config.chains["pots"].period_ns * config.chains["pots"].block_samples
+        self._dead_ns = int(1e9 * min(self.spec.hydraulics.lower_delay_s, self.spec.hydraulics.lift_delay_s))
+        #: times the source fell BEHIND_S behind its schedule and gave up catching up
+        self.fell_behind = 0
+        #: simulator runs that went ahead without the controller's commands (it did not answer in time)
+        self.late_commands = 0
+        #: called with the simulated time of each tick as it is delivered
+        self.on_tick: Any = None
+
+    def start_clock(self) -> None:
+        """Simulated time 0 is now on the clock (pacing starts here)."""
+        self._t0_clock = self.clock.now_ns()
 
     def read(self, timeout_s: float | None = None) -> list[RawBlock]:
-        if self.rig.finished or (self.duration_ns is not None and self.rig.t_ns >= self.duration_ns):
-            raise EOFError("simulated field finished")
+        if self.duration_ns is not None and self._t_ns >= self.duration_ns:
+            raise EOFError("simulated duration reached")
+        if not self._ticks:
+            if self.rig.finished:
+                raise EOFError("simulated field finished")
+            self._wait_for_commands()
+            with self._lock:
+                truth, ticks = self.rig.advance_ticks()
+            self.stats.add(truth)
+            self.last_truth = truth
+            self._ticks.extend(ticks)
+        tick = self._ticks[0]
         if self.speed > 0:
-            due = self._t0_clock + int((self.rig.t_ns + self.rig.chunk * 1_000_000) / self.speed)
-            if not self.clock.sleep_until_ns(due, self.stop):
+            due = self._t0_clock + int(tick.t_end_ns / self.speed)
+            late = self.clock.now_ns() - due
+            if late > BEHIND_S * 1e9:
+                # the machine cannot hold the speed: run as fast as it can from here, without a burst to catch up
+                self._t0_clock += late
+                self.fell_behind += 1
+            elif not self.clock.sleep_until_ns(due, self.stop):
                 return []
-        with self._lock:
-            truth, blocks = self.rig.advance()
-        self.stats.add(truth)
-        self.last_truth = truth
-        return blocks
+        self._ticks.popleft()
+        self._t_ns = tick.t_end_ns
+        if self.on_tick is not None:
+            self.on_tick(tick.t_end_ns)
+        return tick.blocks
 
-    def valve_command(self, volts: float, active: bool) -> None:
-        """tlog's command, effective now in simulated time."""
-        with self._lock:
-            self.rig.sim.valve_command(self.rig.t_ns, volts, active)
+    def _wait_for_commands(self) -> None:
+        """Before a simulator run: the commands that act within it, those of
+        the blocks up to a dead time before its end, have come (when tlog
+        drives the hitch and a controller answers at all)."""
+        if self.spec.hitch.mode != "tlog":
+            return
+        need = self.rig.t_ns + self.rig.chunk * 1_000_000 - self._dead_ns - self._step_ns
+        deadline = time.monotonic() + COMMAND_WAIT_S
+        with self._commands:
+            while self._last_cmd_ns is not None and self._last_cmd_ns <= need and not self.stop.is_set():
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    self.late_commands += 1
+                    return
+                self._commands.wait(min(left, 0.05))
+
+    def valve_command(self, volts: float, active: bool, t_ns: int | None = None) -> None:
+        """tlog's command made at sample time ``t_ns`` (now in simulated time when not given)."""
+        with self._commands:
+            t = self.rig.t_ns if t_ns is None else int(t_ns)
+            self.rig.sim.valve_command(t, volts, active)
+            self._last_cmd_ns = t if self._last_cmd_ns is None else max(self._last_cmd_ns, t)
+            self._commands.notify_all()
 
     @property
     def sim_t_ns(self) -> int:
-        return self.rig.t_ns
+        """Simulated time: the end of the last tick delivered."""
+        return self._t_ns

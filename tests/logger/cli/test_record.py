@@ -122,3 +122,47 @@ def test_min_free_above_the_free_space_refuses_with_a_clear_message(tmp_path: Pa
     )
     assert r.exit_code == 1
     assert "below --min-free" in r.output
+
+
+def test_a_live_recording_is_the_offline_simulated_one_message_for_message(tmp_path: Path, preset) -> None:  # type: ignore[no-untyped-def]
+    """`tlog record` on the simulated tractor (its nodes on the bus, paced by
+    the wall clock) and ``logger.offline.simfile`` (no bus, as fast as it
+    goes) record the same field and seed alike: every sensor message, valve
+    command, derived state and event, byte for byte, the loop closed through
+    the valve and the implement lowered into work."""
+    from logger.cli.common import default_dial
+    from logger.offline.simfile import write_simulated_recording
+    from logger.runtime.record import RecordOptions
+    from processing.simulator import FieldSpec, HitchSpec, SimSpec
+    from storage.mcap_io import WriterOptions
+    from storage.mcap_scan import ScanReport, scan
+
+    r = CliRunner().invoke(
+        app,
+        [
+            "record", "--out", str(tmp_path / "live"), "--duration", "14", "--speed", "8", "--passes", "1",
+            "--length", "60", "--no-display", "--no-fsync", "--no-info", "--min-free", "0", "--no-summary",
+        ],
+    )  # fmt: skip
+    assert r.exit_code == 0, r.output
+    dial = default_dial(preset, "tlog", preset.control.set_depth_mm)
+    spec = SimSpec(seed=1, field=FieldSpec(passes=1, length_m=60), hitch=HitchSpec(mode="tlog", dial=dial))
+    off = write_simulated_recording(
+        preset, spec, 14.0, RecordOptions(tmp_path / "off", writer=WriterOptions(fsync=False), min_free_bytes=0)
+    )
+
+    def by_key(f: Path) -> dict[str, list[bytes]]:
+        rep, out = ScanReport(str(f)), {}  # type: ignore[var-annotated]
+        for m in scan(f, rep):
+            out.setdefault(rep.channels[m.channel_id].topic, []).append(m.data)
+        return out
+
+    live, offline = by_key(sorted((tmp_path / "live").glob("*.mcap"))[0]), by_key(off.files[0])
+    assert live.keys() == offline.keys()
+    for k in live:
+        assert live[k] == offline[k], k
+    assert len(live["tlog/mf8480/pots/data"]) == 1400
+    from schemas import decode, pb
+
+    events = [decode(pb.Event, d) for d in live["tlog/mf8480/event/controller"]]
+    assert [e.kind for e in events] == [pb.PASS_STARTED]  # in work: tlog's valve commands drove the hitch

@@ -1,0 +1,263 @@
+"""The simulated tractor's live loop with its nodes in processes of their own:
+the sensor node (the simulated tractor, a publisher per chain and the
+simulated valve) and the controller each in a process (``multiprocessing``,
+spawned: nothing of this process's Zenoh session is inherited), the recorder
+and the display in the process that starts them. Each process has its own
+interpreter and so its own core: on two cores the nodes no longer share one
+GIL, and a simulated hour records in minutes.
+
+The processes meet on Zenoh: this process listens on a loopback port (and on
+the endpoints given), the controller listens on one of its own and connects
+here, the sensor node connects to both. The sensor node writes the simulated
+time of each tick it delivers into shared memory: the recording clock here
+(log times in simulated time) reads it.
+
+Small on purpose: the nodes are started, watched (a node that dies stops the
+recording with its error, never silently) and stopped; restarting a killed
+node is the supervisor's (issue 18).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import multiprocessing as mp
+import socket
+import time
+import traceback
+from dataclasses import dataclass
+from types import TracebackType
+from typing import Any
+
+from logger.runtime import bus
+from processing.config import Config
+from processing.simulator import SimSpec
+
+_CTX = mp.get_context("spawn")
+READY_S = 120.0  #: how long a node may take to start (imports, session)
+#: slots of the shared array the sensor node writes
+SIM_T, FELL_BEHIND, LATE_COMMANDS, FINISHED = range(4)
+
+
+def free_port() -> int:
+    """A TCP port on loopback nobody listens on now."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _report(errors: Any, name: str) -> None:
+    with contextlib.suppress(Exception):
+        errors.put(f"{name}: {traceback.format_exc(limit=8)}")
+
+
+def controller_main(config: Config, tractor: str, bc: bus.BusConfig, ready: Any, stop: Any, errors: Any) -> None:
+    """The controller node in a process of its own, until ``stop``."""
+    try:
+        from logger.runtime.nodes import ControllerNode
+
+        s = bus.open_session(bc)
+        node = ControllerNode(s, config, tractor)
+        ready.set()
+        stop.wait()
+        node.close()
+        s.close()
+    except BaseException:
+        _report(errors, "controller")
+        raise
+
+
+def sensors_main(
+    config: Config,
+    spec: SimSpec,
+    speed: float,
+    duration_ns: int | None,
+    tractor: str,
+    bc: bus.BusConfig,
+    shared: Any,
+    ready: Any,
+    go: Any,
+    stop: Any,
+    errors: Any,
+) -> None:
+    """The simulated tractor's sensor node and its valve in a process of their
+    own: ticks delivered from ``go`` until the field or ``duration_ns`` ends, or ``stop``."""
+    try:
+        from logger.runtime.nodes import SensorNode, ValveNode
+        from logger.runtime.sources.sim import SimSource
+
+        s = bus.open_session(bc)
+        src = SimSource(config, spec, speed=speed)
+        src.duration_ns = duration_ns
+
+        def on_tick(t_ns: int) -> None:
+            shared[SIM_T] = t_ns
+            shared[FELL_BEHIND] = src.fell_behind
+            shared[LATE_COMMANDS] = src.late_commands
+
+        src.on_tick = on_tick
+        valve = ValveNode(s, tractor, src.valve_command)
+        node = SensorNode(s, src, config, tractor)
+        ready.set()
+        while not go.wait(0.1):
+            if stop.is_set():
+                break
+        else:
+            src.start_clock()  # the schedule starts now, not when the process did
+            node.start()
+            while not node.finished.wait(0.1) and not stop.is_set():
+                pass
+        node.close()
+        shared[FINISHED] = 1
+        if node.error is not None:
+            errors.put(f"sensor node: {node.error!r}")
+        time.sleep(0.2)  # the valve's last commands, the publishers' last puts on their way
+        valve.close()
+        src.close()
+        s.close()
+    except BaseException:
+        _report(errors, "sensor node")
+        raise
+
+
+@dataclass
+class NodeProcess:
+    """One node's process: started, waited for, watched, stopped."""
+
+    name: str
+    process: Any
+    ready: Any
+    stop_event: Any
+
+    def wait_ready(self, errors: Any) -> None:
+        deadline = time.monotonic() + READY_S
+        while not self.ready.wait(0.1):
+            if not self.process.is_alive() or time.monotonic() > deadline:
+                why = _drain(errors) or f"exit code {self.process.exitcode}"
+                raise RuntimeError(f"the {self.name} did not start: {why}")
+
+    def alive(self) -> bool:
+        return bool(self.process.is_alive())
+
+    def stop(self, timeout_s: float = 10.0) -> None:
+        self.stop_event.set()
+        self.process.join(timeout_s)
+        if self.process.is_alive():
+            self.process.terminate()
+            self.process.join(5.0)
+
+
+def _drain(errors: Any) -> str:
+    out = []
+    with contextlib.suppress(Exception):
+        while not errors.empty():
+            out.append(str(errors.get_nowait()))
+    return "\n".join(out)
+
+
+class SimProcesses:
+    """The simulated tractor's nodes in processes of their own, beside a
+    session here for the recorder and the display (``sessions[0]``)."""
+
+    def __init__(
+        self,
+        config: Config,
+        spec: SimSpec,
+        tractor: str,
+        speed: float = 1.0,
+        duration_s: float | None = None,
+        bus_config: bus.BusConfig | None = None,
+    ) -> None:
+        self.config = config
+        self.spec = spec
+        self.tractor = tractor
+        self.speed = speed
+        self.duration_ns = int(duration_s * 1e9) if duration_s is not None else None
+        self.bus_config = bus_config or bus.BusConfig()
+        self.sessions: list[Any] = []
+        self.shared = _CTX.Array("q", 4, lock=False)
+        self.errors = _CTX.Queue()
+        self.nodes: list[NodeProcess] = []
+        self._go = _CTX.Event()
+        self.error = ""
+
+    def __enter__(self) -> SimProcesses:
+        here = f"tcp/127.0.0.1:{free_port()}"
+        ctl = f"tcp/127.0.0.1:{free_port()}"
+        bc = self.bus_config
+        self.sessions.append(bus.open_session(bus.BusConfig((*bc.listen, here), bc.connect, bc.mode)))
+        try:
+            stop = _CTX.Event()
+            ready = _CTX.Event()
+            p = _CTX.Process(
+                target=controller_main,
+                args=(self.config, self.tractor, bus.BusConfig(listen=(ctl,), connect=(here,)), ready, stop,
+                      self.errors),
+                name="tlog-controller",
+                daemon=True,
+            )  # fmt: skip
+            p.start()
+            self.nodes.append(NodeProcess("controller", p, ready, stop))
+            self.nodes[0].wait_ready(self.errors)
+            stop = _CTX.Event()
+            ready = _CTX.Event()
+            p = _CTX.Process(
+                target=sensors_main,
+                args=(self.config, self.spec, self.speed, self.duration_ns, self.tractor,
+                      bus.BusConfig(connect=(here, ctl)), self.shared, ready, self._go, stop, self.errors),
+                name="tlog-sensors",
+                daemon=True,
+            )  # fmt: skip
+            p.start()
+            self.nodes.append(NodeProcess("sensor node", p, ready, stop))
+            self.nodes[-1].wait_ready(self.errors)
+            time.sleep(0.5)  # every node's subscriptions reach the others before the first sample
+        except BaseException:
+            self._close()
+            raise
+        return self
+
+    def start(self) -> None:
+        """The simulated tractor starts delivering."""
+        self._go.set()
+
+    @property
+    def sim_t_ns(self) -> int:
+        """Simulated time: the last tick the sensor node delivered."""
+        return int(self.shared[SIM_T])
+
+    @property
+    def fell_behind(self) -> int:
+        """Times the sensor node could not hold the speed (and gave up catching up)."""
+        return int(self.shared[FELL_BEHIND])
+
+    @property
+    def late_commands(self) -> int:
+        return int(self.shared[LATE_COMMANDS])
+
+    def finished(self) -> bool:
+        """The simulated tractor has ended (its field or duration), or a node died."""
+        if self.shared[FINISHED]:
+            return True
+        dead = [n.name for n in self.nodes if not n.alive()]
+        if dead:
+            self.error = self.error or f"the {', '.join(dead)} stopped: " + (_drain(self.errors) or "killed")
+            return True
+        return False
+
+    def stop_sources(self) -> None:
+        """Stop the sensor node (its last blocks go out), then give the controller a moment for its last outputs."""
+        self.nodes[-1].stop()
+        time.sleep(0.1)
+
+    def _close(self) -> None:
+        for n in reversed(self.nodes):
+            n.stop()
+        msg = _drain(self.errors)
+        if msg and not self.error:
+            self.error = msg
+        for s in self.sessions:
+            with contextlib.suppress(Exception):
+                s.close()
+
+    def __exit__(self, et: type[BaseException] | None, ev: BaseException | None, tb: TracebackType | None) -> None:
+        self._close()
