@@ -18,6 +18,7 @@ import numpy as np
 import numpy.typing as npt
 
 from processing._num import FloatArray
+from processing.calibration import BridgeCal, KmbPinCal, LinearCal
 from processing.config import CHANNELS, ChainConfig, Config
 from processing.validity import MISSING, ChannelCheck
 
@@ -143,6 +144,8 @@ class ChainCalibrator:
             (ch, config.cal(ch), self.is_pulse(ch), *self.scale(ch), self._checks[ch]) for ch in self.channels
         ]
         self._pulses = [ch for ch in self.channels if self.is_pulse(ch)]
+        self._period_ns = self.cc.period_ns
+        self._full = self._groups(self._plan)  # every channel present: the usual block
 
     def is_pulse(self, ch: str) -> bool:
         return self.config.cal(ch).kind in PULSE_KINDS
@@ -161,13 +164,14 @@ class ChainCalibrator:
         excitation_v: float = math.nan,
     ) -> ChainBlock:
         """One block from raw codes per channel (all of equal length)."""
-        dt_s = self.cc.period_ns / 1e9
+        period = self._period_ns
+        dt_s = period / 1e9
         n = len(next(iter(counts.values()))) if counts else 0
         block = ChainBlock(
             self.chain,
             self.seq,
             int(t0_ns),
-            self.cc.period_ns,
+            period,
             n,
             self.source,
             self.tractor,
@@ -175,33 +179,86 @@ class ChainCalibrator:
             excitation_v=excitation_v,
         )
         self.seq += 1
-        gap = self._next_t0 is not None and t0_ns > self._next_t0 + self.cc.period_ns // 2
-        self._next_t0 = int(t0_ns) + n * self.cc.period_ns
-        rates = self._rates([ch for ch in self._pulses if ch in counts], counts, gap)
+        gap = self._next_t0 is not None and t0_ns > self._next_t0 + period // 2
+        self._next_t0 = int(t0_ns) + n * period
+        plan = [p for p in self._plan if p[0] in counts]
+        codes = {ch: np.asarray(counts[ch], dtype=np.int64) for ch, *_r in plan}
+        values = self._values(plan, codes, counts, gap, supply_v, excitation_v, dt_s)
         flagged = False
-        for ch, cal, pulse, rs, ro, check in self._plan:
-            if ch not in counts:
-                continue
-            c = np.asarray(counts[ch], dtype=np.int64)
-            if pulse:
-                value = np.asarray(cal.to_eng(rates[ch], dt_s=dt_s), dtype=np.float64)  # type: ignore[call-arg]
-                raw = c.astype(np.float64)
-            else:
-                raw = c * rs + ro  # type: ignore[assignment]
-                if cal.kind == "kmb" and math.isfinite(supply_v):
-                    value = cal.to_eng(raw, supply_v=supply_v)  # type: ignore[call-arg]
-                elif cal.kind == "bridge" and math.isfinite(excitation_v):
-                    value = cal.to_eng(raw, excitation_v=excitation_v)  # type: ignore[call-arg]
-                else:
-                    value = cal.to_eng(raw)
-            flags = check.check(raw if not pulse else value, value, dt_s)
+        for ch, cal, _pulse, rs, ro, check in plan:
+            raw, value, raw_l, value_l = values[ch]
+            flags = check.check(raw, value, dt_s, (raw_l, value_l))
             if gap and n:
                 flags[0] |= MISSING
             flagged = flagged or (gap and n > 0) or check.flagged
-            value = np.asarray(value, np.float64)
-            block.channels[ch] = ChannelData(ch, cal.unit, cal.raw_unit, rs, ro, c, value, flags)
+            block.channels[ch] = ChannelData(ch, cal.unit, cal.raw_unit, rs, ro, codes[ch], value, flags)
         block.flagged = flagged
         return block
+
+    @staticmethod
+    def _groups(plan: list[Any]) -> tuple[list[Any], list[tuple[Any, list[int]]], list[tuple[Any, list[str]]]]:
+        """How a block's channels are converted together: (the ADC channels'
+        plans, their groups by calibration kind (KmbPinCal, BridgeCal,
+        LinearCal: one pass for unequal ones) or by equal calibration, with
+        their rows; the pulse channels by equal calibration)."""
+        adc = [p for p in plan if not p[2]]
+        groups: dict[Any, list[int]] = {}
+        for i, p in enumerate(adc):
+            cal = p[1]
+            groups.setdefault(type(cal) if isinstance(cal, LinearCal | KmbPinCal | BridgeCal) else cal, []).append(i)
+        pulses: dict[Any, list[str]] = {}
+        for p in plan:
+            if p[2]:
+                pulses.setdefault(p[1], []).append(p[0])
+        return adc, list(groups.items()), list(pulses.items())
+
+    def _values(
+        self,
+        plan: list[Any],
+        codes: dict[str, IntArray],
+        counts: dict[str, Any],
+        gap: bool,
+        supply_v: float,
+        excitation_v: float,
+        dt_s: float,
+    ) -> dict[str, tuple[FloatArray, FloatArray, list[float], list[float]]]:
+        """Per channel: (what its checks read: the raw reading, or the rate of a
+        pulse counter; the calibrated value; both as floats). The chain's
+        channels are converted together, a calibration kind at a time: each
+        row is what its own calibration's ``to_eng`` gives, operation for operation."""
+        out: dict[str, tuple[FloatArray, FloatArray, list[float], list[float]]] = {}
+        adc, groups, pulses = self._full if len(plan) == len(self._plan) else self._groups(plan)
+        if adc:
+            rs, ro = adc[0][3], adc[0][4]  # one converter per chain
+            raw2d = np.array([codes[p[0]] for p in adc]) * rs + ro
+            if len(groups) == 1 and len(adc) == 1:
+                val2d = self._convert(groups[0][0], [adc[0][1]], raw2d, supply_v, excitation_v)
+            else:
+                val2d = np.empty_like(raw2d)
+                for key, rows in groups:
+                    part = raw2d[rows] if len(rows) < len(adc) else raw2d
+                    val2d[rows] = self._convert(key, [adc[i][1] for i in rows], part, supply_v, excitation_v)
+            raw_l, val_l = raw2d.tolist(), val2d.tolist()
+            for i, p in enumerate(adc):
+                out[p[0]] = (raw2d[i], val2d[i], raw_l[i], val_l[i])
+        if pulses:
+            rates = self._rates([ch for _cal, names in pulses for ch in names], counts, gap)
+            for cal, names in pulses:
+                v2d = np.asarray(cal.to_eng(np.array([rates[ch] for ch in names]), dt_s=dt_s), dtype=np.float64)
+                v_l = v2d.tolist()
+                for k, ch in enumerate(names):
+                    out[ch] = (v2d[k], v2d[k], v_l[k], v_l[k])
+        return out
+
+    @staticmethod
+    def _convert(key: Any, cals: list[Any], raw: FloatArray, supply_v: float, excitation_v: float) -> FloatArray:
+        if key is KmbPinCal:
+            return KmbPinCal.rows_to_eng(cals, raw, supply_v if math.isfinite(supply_v) else None)
+        if key is BridgeCal:
+            return BridgeCal.rows_to_eng(cals, raw, excitation_v if math.isfinite(excitation_v) else None)
+        if key is LinearCal:
+            return LinearCal.rows_to_eng(cals, raw)
+        return np.asarray(cals[0].to_eng(raw), dtype=np.float64)  # one calibration (equal ones share it)
 
     def _rates(self, names: list[str], counts: dict[str, Any], gap: bool) -> dict[str, FloatArray]:
         """Pulses per sample over the window from each running counter, the

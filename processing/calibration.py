@@ -54,6 +54,13 @@ class LinearCal:
     def raw_window(self) -> tuple[float, float]:
         return (self.raw_min, self.raw_max)
 
+    @staticmethod
+    def rows_to_eng(cals: list[LinearCal], raw: FloatArray) -> FloatArray:
+        """``to_eng`` of each row of ``raw`` by its calibration, in one pass (the same operations)."""
+        zero = np.array([[c.zero_raw] for c in cals])
+        sens = np.array([[c.sensitivity] for c in cals])
+        return (raw - zero) / sens  # type: ignore[no-any-return]
+
 
 @dataclass(frozen=True)
 class PolyCal:
@@ -126,6 +133,16 @@ class KmbPinCal:
             s * (self.zero_fraction + self.overload_pressure * self.span_fraction),
         )
 
+    @staticmethod
+    def rows_to_eng(cals: list[KmbPinCal], raw: FloatArray, supply_v: float | None = None) -> FloatArray:
+        """``to_eng`` of each row of ``raw`` by its calibration, in one pass (the same operations)."""
+        ss = [c.supply_v if supply_v is None else supply_v for c in cals]
+        sign = np.array([[c.sign] for c in cals])
+        zero = np.array([[c.zero_fraction * s] for c, s in zip(cals, ss, strict=True)])
+        span = np.array([[c.span_fraction * s] for c, s in zip(cals, ss, strict=True)])
+        rng = np.array([[c.range_kn] for c in cals])
+        return sign * (raw - zero) / span * rng  # type: ignore[no-any-return]
+
 
 @dataclass(frozen=True)
 class BridgeCal:
@@ -165,6 +182,13 @@ class BridgeCal:
     def raw_window(self) -> tuple[float, float]:
         # an amplifier at its rail is saturated, not measuring
         return (self.amp_min_v + 0.05, self.amp_max_v - 0.05)
+
+    @staticmethod
+    def rows_to_eng(cals: list[BridgeCal], raw: FloatArray, excitation_v: float | None = None) -> FloatArray:
+        """``to_eng`` of each row of ``raw`` by its calibration, in one pass (the same operations)."""
+        zero = np.array([[c.zero_v] for c in cals])
+        per = np.array([[c._v_per_kn(excitation_v)] for c in cals])
+        return (raw - zero) / per  # type: ignore[no-any-return]
 
 
 @dataclass(frozen=True)

@@ -61,11 +61,18 @@ class ChannelCheck:
         # short blocks are checked over floats, where only finite limits keep infinities out of the rate check
         self._finite_limits = math.isfinite(self.valid_min) and math.isfinite(self.valid_max)
 
-    def check(self, raw: FloatArray, value: FloatArray, dt_s: float) -> npt.NDArray[np.uint32]:
-        """Flag words for a block of samples (raw and engineering values)."""
+    def check(
+        self,
+        raw: FloatArray,
+        value: FloatArray,
+        dt_s: float,
+        floats: tuple[list[float], list[float]] | None = None,
+    ) -> npt.NDArray[np.uint32]:
+        """Flag words for a block of samples (raw and engineering values;
+        ``floats``: the same as lists of floats, when the caller has them)."""
         raw = np.asarray(raw, dtype=np.float64)
         value = np.asarray(value, dtype=np.float64)
-        if value.size and self._all_good(raw, value, dt_s):
+        if value.size and self._all_good(raw, value, dt_s, floats):
             self.flagged = False
             return np.zeros(value.shape, dtype=np.uint32)
         flags = np.zeros(value.shape, dtype=np.uint32)
@@ -86,10 +93,13 @@ class ChannelCheck:
         self.flagged = bool(flags.any())
         return flags
 
-    def _all_good(self, raw: FloatArray, value: FloatArray, dt_s: float) -> bool:
+    def _all_good(
+        self, raw: FloatArray, value: FloatArray, dt_s: float, floats: tuple[list[float], list[float]] | None = None
+    ) -> bool:
         """The common case, in a few reductions: nothing to flag. Updates the carried state."""
         if value.size <= SMALL_BLOCK and self._finite_limits:
-            return self._all_good_small(raw.tolist(), value.tolist(), dt_s)
+            raw_l, value_l = floats if floats is not None else (raw.tolist(), value.tolist())
+            return self._all_good_small(raw_l, value_l, dt_s)
         vmin, vmax = float(value.min()), float(value.max())
         if not (self.valid_min <= vmin and vmax <= self.valid_max):  # also false for NaN
             return False

@@ -57,12 +57,21 @@ def block_to_msg(b: ChainBlock) -> Message:
         m.supply_v = b.supply_v  # type: ignore[attr-defined]
     if b.chain == "links" and b.excitation_v == b.excitation_v:
         m.excitation_v = b.excitation_v  # type: ignore[attr-defined]
+    unflagged = b.flagged is False  # no channel's flags to look through
     for ch, fname in _FIELDS_BY_CHAIN[b.chain]:
         c = b.channels.get(ch)
         if c is None:
             continue
         schemas.fill_channel(
-            getattr(m, fname), ch, c.unit, c.raw_unit, c.raw_scale, c.raw_offset, c.counts, c.value, c.flags
+            getattr(m, fname),
+            ch,
+            c.unit,
+            c.raw_unit,
+            c.raw_scale,
+            c.raw_offset,
+            c.counts,
+            c.value,
+            None if unflagged else c.flags,
         )
     return m
 

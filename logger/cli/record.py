@@ -208,15 +208,17 @@ class Pace:
         return (sim - s0) / 1e9 / (now - t0) if now - t0 > 0.5 else math.nan
 
     def warning(self) -> str:
-        """Once, when the simulated tractor fell behind and gave up catching up: why the factor is lower."""
+        """Once, when the simulated tractor fell behind and gave up catching up
+        (and its real speed is known): why the factor is lower."""
         if self.said or not self.asked or not self._fell():
             return ""
-        self.said = True
         f = self.factor()
-        about = f" (about {f:.1f}x)" if math.isfinite(f) else ""
+        if not math.isfinite(f) or time.monotonic() - self._hist[0][0] < 2.0:
+            return ""  # a factor over two seconds at least: the start is slower than the run
+        self.said = True
         return (
-            f"tlog record: this machine cannot hold --speed {self.asked:g}: running as fast as it can{about}; "
-            "the recording is complete, only slower"
+            f"tlog record: this machine cannot hold --speed {self.asked:.10g}: running as fast as it can "
+            f"(about {f:.1f}x); the recording is complete, only slower"
         )
 
 

@@ -187,7 +187,7 @@ def _speed(h: Health) -> tuple[Any, ...]:
         return ()
     real = f"{h.speed_x:.1f}x" if math.isfinite(h.speed_x) else "…"
     slow = math.isfinite(h.speed_x) and h.speed_asked > 0 and h.speed_x < 0.9 * h.speed_asked
-    return ("  ", ("speed ", "bold"), (f"{real} (asked {h.speed_asked:g}x)", "yellow" if slow else ""))
+    return ("  ", ("speed ", "bold"), (f"{real} (asked {h.speed_asked:.10g}x)", "yellow" if slow else ""))
 
 
 def event_line(key: str, e: pb.Event) -> str:
@@ -213,7 +213,7 @@ def status_line(recorder: Recorder, health: Health) -> str:
     parts.append(f"file {health.file_bytes / 2**20:.1f} MiB free {health.free_bytes / 2**30:.1f} GiB")
     if math.isfinite(health.speed_asked):
         real = f"{health.speed_x:.1f}x" if math.isfinite(health.speed_x) else "?"
-        parts.append(f"speed {real} of {health.speed_asked:g}x")
+        parts.append(f"speed {real} of {health.speed_asked:.10g}x")
     return " | ".join(parts)
 
 

@@ -51,7 +51,8 @@ class ChainPublisher:
         self.pub.put(schemas.encode(block_to_msg(block)))
         self.messages += 1
         self.samples += block.n
-        self.flagged += sum(int((c.flags != 0).sum()) for c in block.channels.values())
+        if block.flagged is not False:
+            self.flagged += sum(int((c.flags != 0).sum()) for c in block.channels.values())
         if self.on_block is not None:
             self.on_block(block)
         return block

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import contextlib
 import multiprocessing as mp
+import signal
 import socket
 import time
 import traceback
@@ -34,8 +35,15 @@ from processing.simulator import SimSpec
 
 _CTX = mp.get_context("spawn")
 READY_S = 120.0  #: how long a node may take to start (imports, session)
-#: slots of the shared array the sensor node writes
-SIM_T, FELL_BEHIND, LATE_COMMANDS, FINISHED = range(4)
+#: slots of the shared array: what the sensor node writes, and each node's ready and stop flags (flags, not
+#: multiprocessing Events: a node killed while waiting on an Event leaves it unable to be set)
+SIM_T, FELL_BEHIND, LATE_COMMANDS, FINISHED, GO, CTL_READY, CTL_STOP, SEN_READY, SEN_STOP = range(9)
+
+
+def _wait_flag(shared: Any, slot: int, also: int = -1, poll_s: float = 0.05) -> None:
+    """Until ``shared[slot]`` (or ``shared[also]``) is set."""
+    while not shared[slot] and not (also >= 0 and shared[also]):
+        time.sleep(poll_s)
 
 
 def free_port() -> int:
@@ -45,20 +53,29 @@ def free_port() -> int:
         return int(s.getsockname()[1])
 
 
+def _quiet_signals() -> None:
+    """A node takes its stop from the process that started it: Ctrl-C (SIGINT to
+    the terminal's process group) or a SIGTERM to the group must not kill it
+    before the recorder has had its last messages."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+
+
 def _report(errors: Any, name: str) -> None:
     with contextlib.suppress(Exception):
         errors.put(f"{name}: {traceback.format_exc(limit=8)}")
 
 
-def controller_main(config: Config, tractor: str, bc: bus.BusConfig, ready: Any, stop: Any, errors: Any) -> None:
-    """The controller node in a process of its own, until ``stop``."""
+def controller_main(config: Config, tractor: str, bc: bus.BusConfig, shared: Any, errors: Any) -> None:
+    """The controller node in a process of its own, until its stop flag."""
+    _quiet_signals()
     try:
         from logger.runtime.nodes import ControllerNode
 
         s = bus.open_session(bc)
         node = ControllerNode(s, config, tractor)
-        ready.set()
-        stop.wait()
+        shared[CTL_READY] = 1
+        _wait_flag(shared, CTL_STOP, poll_s=0.1)
         node.close()
         s.close()
     except BaseException:
@@ -74,13 +91,12 @@ def sensors_main(
     tractor: str,
     bc: bus.BusConfig,
     shared: Any,
-    ready: Any,
-    go: Any,
-    stop: Any,
     errors: Any,
 ) -> None:
     """The simulated tractor's sensor node and its valve in a process of their
-    own: ticks delivered from ``go`` until the field or ``duration_ns`` ends, or ``stop``."""
+    own: ticks delivered from the go flag until the field or ``duration_ns``
+    ends, or its stop flag."""
+    _quiet_signals()
     try:
         from logger.runtime.nodes import SensorNode, ValveNode
         from logger.runtime.sources.sim import SimSource
@@ -97,14 +113,12 @@ def sensors_main(
         src.on_tick = on_tick
         valve = ValveNode(s, tractor, src.valve_command)
         node = SensorNode(s, src, config, tractor)
-        ready.set()
-        while not go.wait(0.1):
-            if stop.is_set():
-                break
-        else:
+        shared[SEN_READY] = 1
+        _wait_flag(shared, GO, also=SEN_STOP, poll_s=0.01)
+        if not shared[SEN_STOP]:
             src.start_clock()  # the schedule starts now, not when the process did
             node.start()
-            while not node.finished.wait(0.1) and not stop.is_set():
+            while not node.finished.wait(0.1) and not shared[SEN_STOP]:
                 pass
         node.close()
         shared[FINISHED] = 1
@@ -125,24 +139,26 @@ class NodeProcess:
 
     name: str
     process: Any
-    ready: Any
-    stop_event: Any
+    shared: Any
+    ready: int  #: its slots in the shared array
+    stop_slot: int
 
     def wait_ready(self, errors: Any) -> None:
         deadline = time.monotonic() + READY_S
-        while not self.ready.wait(0.1):
+        while not self.shared[self.ready]:
             if not self.process.is_alive() or time.monotonic() > deadline:
                 why = _drain(errors) or f"exit code {self.process.exitcode}"
                 raise RuntimeError(f"the {self.name} did not start: {why}")
+            time.sleep(0.05)
 
     def alive(self) -> bool:
         return bool(self.process.is_alive())
 
     def stop(self, timeout_s: float = 10.0) -> None:
-        self.stop_event.set()
+        self.shared[self.stop_slot] = 1
         self.process.join(timeout_s)
         if self.process.is_alive():
-            self.process.terminate()
+            self.process.kill()  # it ignores SIGTERM (see _quiet_signals)
             self.process.join(5.0)
 
 
@@ -174,10 +190,9 @@ class SimProcesses:
         self.duration_ns = int(duration_s * 1e9) if duration_s is not None else None
         self.bus_config = bus_config or bus.BusConfig()
         self.sessions: list[Any] = []
-        self.shared = _CTX.Array("q", 4, lock=False)
+        self.shared = _CTX.Array("q", 9, lock=False)
         self.errors = _CTX.Queue()
         self.nodes: list[NodeProcess] = []
-        self._go = _CTX.Event()
         self.error = ""
 
     def __enter__(self) -> SimProcesses:
@@ -186,29 +201,25 @@ class SimProcesses:
         bc = self.bus_config
         self.sessions.append(bus.open_session(bus.BusConfig((*bc.listen, here), bc.connect, bc.mode)))
         try:
-            stop = _CTX.Event()
-            ready = _CTX.Event()
             p = _CTX.Process(
                 target=controller_main,
-                args=(self.config, self.tractor, bus.BusConfig(listen=(ctl,), connect=(here,)), ready, stop,
+                args=(self.config, self.tractor, bus.BusConfig(listen=(ctl,), connect=(here,)), self.shared,
                       self.errors),
                 name="tlog-controller",
                 daemon=True,
             )  # fmt: skip
             p.start()
-            self.nodes.append(NodeProcess("controller", p, ready, stop))
+            self.nodes.append(NodeProcess("controller", p, self.shared, CTL_READY, CTL_STOP))
             self.nodes[0].wait_ready(self.errors)
-            stop = _CTX.Event()
-            ready = _CTX.Event()
             p = _CTX.Process(
                 target=sensors_main,
                 args=(self.config, self.spec, self.speed, self.duration_ns, self.tractor,
-                      bus.BusConfig(connect=(here, ctl)), self.shared, ready, self._go, stop, self.errors),
+                      bus.BusConfig(connect=(here, ctl)), self.shared, self.errors),
                 name="tlog-sensors",
                 daemon=True,
             )  # fmt: skip
             p.start()
-            self.nodes.append(NodeProcess("sensor node", p, ready, stop))
+            self.nodes.append(NodeProcess("sensor node", p, self.shared, SEN_READY, SEN_STOP))
             self.nodes[-1].wait_ready(self.errors)
             time.sleep(0.5)  # every node's subscriptions reach the others before the first sample
         except BaseException:
@@ -218,7 +229,7 @@ class SimProcesses:
 
     def start(self) -> None:
         """The simulated tractor starts delivering."""
-        self._go.set()
+        self.shared[GO] = 1
 
     @property
     def sim_t_ns(self) -> int:

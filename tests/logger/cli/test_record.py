@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import signal
 import subprocess
 import sys
@@ -166,3 +167,46 @@ def test_a_live_recording_is_the_offline_simulated_one_message_for_message(tmp_p
 
     events = [decode(pb.Event, d) for d in live["tlog/mf8480/event/controller"]]
     assert [e.kind for e in events] == [pb.PASS_STARTED]  # in work: tlog's valve commands drove the hitch
+
+
+def test_asked_for_more_than_the_machine_can_do_it_says_so_once_and_shows_the_real_speed(tmp_path: Path) -> None:
+    r = runner.invoke(
+        app,
+        [
+            "record", "--out", str(tmp_path), "--duration", "30", "--speed", "1000000", "--no-display",
+            "--no-fsync", "--no-info", "--min-free", "0", "--no-summary", "--log-every", "0.5",
+            "--passes", "1", "--length", "60",
+        ],
+    )  # fmt: skip
+    assert r.exit_code == 0, r.output
+    text = " ".join(r.output.split())  # the console wraps long lines
+    said = re.findall(r"cannot hold --speed 1000000: running as fast as it can \(about ([0-9.]+)x\)", text)
+    assert len(said) == 1 and 0.0 < float(said[0]) < 100_000, r.output
+    speeds = [float(m) for m in re.findall(r"speed ([0-9.]+)x of 1000000x", text)]
+    assert speeds and all(0.0 < x < 100_000 for x in speeds), r.output  # the real factor, not the one asked
+
+
+def test_a_node_that_dies_stops_the_recording_with_its_error_and_the_file_finished(tmp_path: Path) -> None:
+    import psutil
+
+    out = tmp_path / "rec"
+    exe = Path(sys.prefix) / "bin" / "tlog"
+    p = subprocess.Popen(
+        [str(exe), "record", "--out", str(out), "--speed", "2", "--no-display", "--no-fsync", "--no-summary"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+    deadline = time.monotonic() + 90
+    while time.monotonic() < deadline and p.poll() is None:
+        files = list(out.glob("*.mcap"))
+        if files and files[0].stat().st_size > 100_000:
+            break
+        time.sleep(0.1)
+    nodes = [c for c in psutil.Process(p.pid).children() if "spawn_main" in " ".join(c.cmdline())]
+    assert len(nodes) == 2
+    nodes[0].kill()
+    text, _ = p.communicate(timeout=60)
+    assert p.returncode == 1, text
+    assert re.search(r"the (controller|sensor node) stopped", text), text
+    assert describe(sorted(out.glob("*.mcap"))[0]).finalised
