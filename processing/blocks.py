@@ -27,7 +27,7 @@ IntArray = npt.NDArray[np.int64]
 FlagArray = npt.NDArray[np.uint32]
 
 
-@dataclass
+@dataclass(slots=True)
 class ChannelData:
     """One channel over a block."""
 
@@ -46,7 +46,7 @@ class ChannelData:
         return self.counts * self.raw_scale + self.raw_offset  # type: ignore[return-value]
 
 
-@dataclass
+@dataclass(slots=True)
 class GnssData:
     """One GNSS fix."""
 
@@ -63,7 +63,7 @@ class GnssData:
     nmea: list[str] = field(default_factory=list)
 
 
-@dataclass
+@dataclass(slots=True)
 class RawBlock:
     """What a chain's hardware delivers (every source's ``read`` returns these):
     raw codes per channel for n samples, or one GNSS fix."""
@@ -81,7 +81,7 @@ class RawBlock:
         return 1 if self.gnss is not None else len(next(iter(self.counts.values()))) if self.counts else 0
 
 
-@dataclass
+@dataclass(slots=True)
 class ChainBlock:
     """A block of samples of one chain: sample i at t0_ns + i * period_ns."""
 

@@ -80,7 +80,8 @@ def msg_to_block(chain: str, m: Message, with_raw: bool = True) -> ChainBlock:
     """A chain's message back into a block (values as float64); without
     ``with_raw`` the raw codes are left out (the controller needs values only)."""
     h = m.header  # type: ignore[attr-defined]
-    b = ChainBlock(chain, h.seq, h.t0_ns, h.period_ns, h.n_samples, h.source, h.tractor)
+    n = h.n_samples
+    b = ChainBlock(chain, h.seq, h.t0_ns, h.period_ns, n, h.source, h.tractor)
     if chain == "gnss":
         b.n = 1
         b.gnss = GnssData(
@@ -99,9 +100,8 @@ def msg_to_block(chain: str, m: Message, with_raw: bool = True) -> ChainBlock:
         return b
     if chain == "pins":
         b.supply_v = m.supply_v if m.supply_v else float("nan")  # type: ignore[attr-defined]
-    if chain == "links":
+    elif chain == "links":
         b.excitation_v = m.excitation_v if m.excitation_v else float("nan")  # type: ignore[attr-defined]
-    n = b.n
     present = [(ch, getattr(m, fname), fname) for ch, fname in _FIELDS_BY_CHAIN[chain] if m.HasField(fname)]
     # every channel's values in one array (and its flag words in another), each channel a slice of its own
     values: list[float] = []
@@ -112,17 +112,24 @@ def msg_to_block(chain: str, m: Message, with_raw: bool = True) -> ChainBlock:
     every = np.array(values, dtype=np.float64)
     every_flags = np.zeros(every.size, dtype=np.uint32)
     flagged = False
-    for k, (ch, c, fname) in enumerate(present):
-        value, flags = every[k * n : (k + 1) * n], every_flags[k * n : (k + 1) * n]
+    channels = b.channels
+    lo = 0
+    for ch, c, fname in present:
+        hi = lo + n
+        flags = every_flags[lo:hi]
         if len(c.flag_index):
             flagged = True
             idx = np.array(c.flag_index, dtype=np.int64)
             ok = idx < n
             flags[idx[ok]] = np.array(c.flag_bits, dtype=np.uint32)[: idx.size][ok]
-        counts = np.array(c.raw_counts, dtype=np.int64) if with_raw else _NO_COUNTS
-        if with_raw and counts.size != n:
-            raise schemas.DecodeError(f"{chain}.{fname}: {counts.size} raw readings for {n} samples")
-        b.channels[ch] = ChannelData(ch, c.unit, c.raw_unit, c.raw_scale, c.raw_offset, counts, value, flags)
+        if with_raw:
+            counts = np.array(c.raw_counts, dtype=np.int64)
+            if counts.size != n:
+                raise schemas.DecodeError(f"{chain}.{fname}: {counts.size} raw readings for {n} samples")
+        else:
+            counts = _NO_COUNTS
+        channels[ch] = ChannelData(ch, c.unit, c.raw_unit, c.raw_scale, c.raw_offset, counts, every[lo:hi], flags)
+        lo = hi
     b.flagged = flagged
     return b
 

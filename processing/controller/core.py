@@ -608,6 +608,7 @@ class _Batch:
         self.sum_p, self.cnt_p = _piece_sums(iid_pred, starts, stops)
         self.sum_f, self.cnt_f = _piece_sums(ff, starts, stops)
         self._means: list[dict[str, float]] | None = None
+        self._at: dict[str, list[int]] | None = None  #: each chain's block positions in the run
 
     def _cat(self, name: str) -> np.ndarray:
         parts = [b.channels[name].value if name in b.channels else np.full(b.n, np.nan) for b in self.pots]
@@ -627,7 +628,11 @@ class _Batch:
 
     def _held(self, chain: str) -> list[ChainBlock | None]:
         """Per pots block that makes a derived state: ``chain``'s latest block at that point."""
-        at = [i for i, b in enumerate(self.blocks) if b.chain == chain]
+        if self._at is None:
+            self._at = {}
+            for i, b in enumerate(self.blocks):
+                self._at.setdefault(b.chain, []).append(i)
+        at = self._at.get(chain, [])
         out = []
         for j in self._eval:
             k = bisect_left(at, self.pos[j]) - 1

@@ -67,3 +67,64 @@ def test_a_block_says_whether_any_sample_is_flagged(preset) -> None:  # type: ig
     noisy = {ch: c + rng.integers(-3, 4, 10) for ch, c in code.items()}
     bad = cal.calibrate(10_000_000, {**noisy, "FAH": np.zeros(10)})
     assert bad.flagged is True and bad.channels["FAH"].flags.all()
+
+
+def test_a_chain_calibrated_at_once_is_each_channel_calibrated_alone(preset) -> None:  # type: ignore[no-untyped-def]
+    """The calibrator (a chain's channels converted together, short blocks
+    checked over floats) against the plain reference: each channel alone,
+    its calibration's ``to_eng`` and the checks' numpy path, on a simulated
+    run with an open pin, a stuck potentiometer, a lifted depth wheel and an
+    encoder dropout."""
+    import copy
+    import math
+
+    from processing.simrig import SimRig
+    from processing.simulator import Fault, FieldSpec, SimSpec
+
+    faults = (
+        Fault("pin_open", 3.0, 0.6),
+        Fault("depth_wheel_lift", 4.0, 1.0),
+        Fault("encoder_dropout", 5.5, 0.5),
+        Fault("pot_stuck", 6.5, 0.8),
+    )
+    rig = SimRig(preset, SimSpec(seed=8, field=FieldSpec(passes=1, length_m=60), faults=faults))
+    cals = {c: ChainCalibrator(preset, c) for c in preset.chains if c != "gnss"}
+    ref_checks = {c: copy.deepcopy(cal._checks) for c, cal in cals.items()}
+    for checks in ref_checks.values():
+        for chk in checks.values():
+            chk._all_good = lambda *a: False  # type: ignore[method-assign]
+    ref_hist: dict[str, np.ndarray | None] = {}
+    next_t0: dict[str, int] = {}
+    flagged = 0
+    while rig.t_ns < 8e9:
+        for r in rig.advance()[1]:
+            if r.gnss is not None:
+                continue
+            cal = cals[r.chain]
+            b = cal.calibrate(r.t0_ns, r.counts, r.supply_v, r.excitation_v)
+            per = cal.cc.period_ns
+            gap = r.chain in next_t0 and r.t0_ns > next_t0[r.chain] + per // 2
+            next_t0[r.chain] = r.t0_ns + b.n * per
+            for ch, data in b.channels.items():
+                c = preset.cal(ch)
+                counts = np.asarray(r.counts[ch], dtype=np.int64)
+                if cal.is_pulse(ch):
+                    rate, ref_hist[ch] = _rate_alone(ref_hist.get(ch), counts, cal._window, gap)
+                    value = c.to_eng(rate, dt_s=per / 1e9)  # type: ignore[call-arg]
+                    raw = value
+                else:
+                    raw = counts * cal.cc.lsb_v + cal.cc.adc_min_v
+                    if c.kind == "kmb" and math.isfinite(r.supply_v):
+                        value = c.to_eng(raw, supply_v=r.supply_v)  # type: ignore[call-arg]
+                    elif c.kind == "bridge" and math.isfinite(r.excitation_v):
+                        value = c.to_eng(raw, excitation_v=r.excitation_v)  # type: ignore[call-arg]
+                    else:
+                        value = c.to_eng(raw)
+                flags = ref_checks[r.chain][ch].check(raw, value, per / 1e9)
+                if gap and b.n:
+                    flags[0] |= 16  # MISSING
+                assert np.array_equal(data.value, value), (ch, b.t0_ns)
+                assert np.array_equal(data.flags, flags), (ch, b.t0_ns)
+                flagged += int(flags.any())
+            assert b.flagged == any(d.flags.any() for d in b.channels.values())
+    assert flagged > 20  # the faults were there to be flagged

@@ -114,3 +114,23 @@ def test_vectorised_equals_scalar(cal) -> None:  # type: ignore[no-untyped-def]
         assert s == pytest.approx(v, abs=1e-12)
     back = cal.to_raw(vec)
     assert np.allclose(back, xs)
+
+
+def test_a_chains_channels_converted_together_are_each_converted_alone() -> None:
+    """``rows_to_eng`` (the calibrator converts a chain's channels of one kind
+    in one pass) gives each row what its own ``to_eng`` gives, bit for bit."""
+    import numpy as np
+
+    from processing.calibration import BridgeCal, KmbPinCal, LinearCal
+
+    rng = np.random.default_rng(4)
+    raw = rng.normal(3.0, 2.0, (3, 10))
+    lin = [LinearCal(0.3, 0.005), LinearCal(1.48, 0.005), LinearCal(0.5, 0.01279)]
+    kmb = [KmbPinCal(), KmbPinCal(sign=1.0, range_kn=80.0, zero_fraction=0.45), KmbPinCal(supply_v=9.0)]
+    bri = [BridgeCal(5.0, 1000.0, 24.81), BridgeCal(5.0, 1000.0, 30.46), BridgeCal(4.8, 800.0, 31.57, zero_v=0.01)]
+    for i in range(3):
+        assert np.array_equal(LinearCal.rows_to_eng(lin, raw)[i], lin[i].to_eng(raw[i]))
+        assert np.array_equal(KmbPinCal.rows_to_eng(kmb, raw)[i], kmb[i].to_eng(raw[i]))
+        assert np.array_equal(KmbPinCal.rows_to_eng(kmb, raw, 9.7)[i], kmb[i].to_eng(raw[i], supply_v=9.7))
+        assert np.array_equal(BridgeCal.rows_to_eng(bri, raw)[i], bri[i].to_eng(raw[i]))
+        assert np.array_equal(BridgeCal.rows_to_eng(bri, raw, 4.9)[i], bri[i].to_eng(raw[i], excitation_v=4.9))
