@@ -140,9 +140,27 @@ class SensorNode:
 class ControllerNode:
     """Subscribes to the chains, runs the controller core, publishes the valve
     command, derived state and events. A malformed payload is counted, reported
-    as an event and changes nothing."""
+    as an event and changes nothing.
 
-    def __init__(self, session: zenoh.Session, config: Config, tractor: str) -> None:
+    One subscription for every key, taken in delivery order, the order a
+    recorder sees, so that ``tlog verify`` can feed a recording the same way.
+    (Plain Python callbacks are dispatched to several threads: the order of
+    two chains' blocks was then a race.) By default each sample is taken in
+    the thread that delivers it (``indirect=False``: the publisher's, for a
+    local put; the link's, for a remote one), one block at a time: the
+    shortest path from a sensor block to its valve command. With ``runs`` the
+    samples go into one FIFO that a thread of the node's own drains, whatever
+    has arrived taken as one run (``feed_many``: the same outputs as one block
+    at a time), cheaper per block the further it has fallen behind, so it
+    catches up: the simulated tractor recording faster than real time uses it.
+    Each valve command is published the moment it is made."""
+
+    #: samples taken from the FIFO at a time, at most
+    MAX_RUN = 512
+
+    def __init__(
+        self, session: zenoh.Session, config: Config, tractor: str, runs: bool = False, capacity: int = 4096
+    ) -> None:
         self.core = ControllerCore(config, tractor)
         self.core.on_command = self._send_command
         self.tractor = tractor
@@ -153,37 +171,90 @@ class ControllerNode:
         self.seq = Counter[str]()
         self.events: list[EventOut] = []
         self.last_derived: pb.DerivedState | None = None
+        #: runs taken and the longest (how far behind the controller fell)
+        self.runs = 0
+        self.longest_run = 0
         self._lock = threading.Lock()
         self._closed = False
-        # One subscriber for every key with a direct callback: Zenoh runs it in
-        # the thread that delivers the sample (the publisher's, for a local put;
-        # the link's, for a remote one), so the controller takes the chains in
-        # delivery order, the order a recorder sees, and `tlog verify` can feed a
-        # recording the same way. (Plain Python callbacks are dispatched to
-        # several threads: the order of two chains' blocks was then a race.)
         self._chain_of = {bus.chain_key(tractor, c): c for c in schemas.CHAIN_TYPES}
         self._request_key = bus.request_key(tractor)
-        self._sub = session.declare_subscriber(
-            bus.all_keys(tractor), zenoh.handlers.Callback(self._on_sample, indirect=False)
-        )
+        self._thread: threading.Thread | None = None
+        self._sub: Any
+        if runs:
+            self._sub = session.declare_subscriber(bus.all_keys(tractor), zenoh.handlers.FifoChannel(capacity))
+            self._fifo = self._sub.handler
+            self._thread = threading.Thread(target=self._drain, name="tlog-controller", daemon=True)
+            self._thread.start()
+        else:
+            self._sub = session.declare_subscriber(
+                bus.all_keys(tractor), zenoh.handlers.Callback(self._on_sample, indirect=False)
+            )
 
     def _on_sample(self, sample: zenoh.Sample) -> None:
-        key = str(sample.key_expr)
-        chain = self._chain_of.get(key)
         try:
-            if chain is not None:
-                self.handle(chain, sample.payload.to_bytes(), key)
-            elif key == self._request_key:
-                self._on_request(sample)
+            self._take([sample])
         except Exception:  # never lose the controller to one bad sample
-            log.exception("controller: sample on %s", key)
+            log.exception("controller: sample on %s", sample.key_expr)
+
+    def _drain(self) -> None:
+        recv, try_recv = self._fifo.recv, self._fifo.try_recv
+        while not self._closed:
+            try:
+                first = recv()
+            except Exception:  # closed: the node is closing
+                return
+            run = [first]
+            while len(run) < self.MAX_RUN:
+                try:
+                    s = try_recv()
+                except Exception:
+                    break
+                if s is None:
+                    break
+                run.append(s)
+            self.runs += 1
+            self.longest_run = max(self.longest_run, len(run))
+            try:
+                self._take(run)
+            except Exception:  # never lose the controller to one bad sample
+                log.exception("controller: a run of %d samples", len(run))
+
+    def _take(self, samples: list[zenoh.Sample]) -> None:
+        """Samples in order: the chains' blocks fed together, a control request in its place."""
+        blocks: list[ChainBlock] = []
+        for sample in samples:
+            key = str(sample.key_expr)
+            chain = self._chain_of.get(key)
+            if chain is not None:
+                try:
+                    blocks.append(self._decode(chain, sample.payload.to_bytes()))
+                except schemas.DecodeError as exc:
+                    self._feed(blocks)
+                    blocks = []
+                    self._reject(key, str(exc))
+            elif key == self._request_key:
+                self._feed(blocks)
+                blocks = []
+                self._on_request(sample)
+        self._feed(blocks)
+
+    @staticmethod
+    def _decode(chain: str, payload: bytes) -> ChainBlock:
+        return msg_to_block(chain, schemas.decode(schemas.CHAIN_TYPES[chain], payload), with_raw=False)
+
+    def _feed(self, blocks: list[ChainBlock]) -> None:
+        if not blocks or self._closed:
+            return
+        with self._lock:
+            for out in self.core.feed_many(blocks):
+                self._publish(out)
 
     def handle(self, chain: str, payload: bytes, key: str = "") -> Outputs:
         """Decode and feed one chain payload; publish what it produced."""
         if self._closed:
             return Outputs()
         try:
-            block = msg_to_block(chain, schemas.decode(schemas.CHAIN_TYPES[chain], payload), with_raw=False)
+            block = self._decode(chain, payload)
         except schemas.DecodeError as exc:
             return self._reject(key or bus.chain_key(self.tractor, chain), str(exc))
         with self._lock:
@@ -245,6 +316,8 @@ class ControllerNode:
             return
         with contextlib.suppress(Exception):  # the session may be closed already
             self._sub.undeclare()
+        if self._thread is not None:
+            self._thread.join(5)  # what was queued is taken first
         with self._lock:
             self._closed = True
             for p in (self.valve_pub, self.derived_pub, self.event_pub):

@@ -73,7 +73,7 @@ def controller_main(config: Config, tractor: str, bc: bus.BusConfig, shared: Any
         from logger.runtime.nodes import ControllerNode
 
         s = bus.open_session(bc)
-        node = ControllerNode(s, config, tractor)
+        node = ControllerNode(s, config, tractor, runs=True)  # faster than real time: it catches up in runs
         shared[CTL_READY] = 1
         _wait_flag(shared, CTL_STOP, poll_s=0.1)
         node.close()
