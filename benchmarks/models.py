@@ -15,6 +15,8 @@ Figures:
   the controller calls them when it verifies a recording (``tlog verify``'s
   path, ``logger.offline.verify.feed``): potentiometer samples the controller
   took over the time spent inside those two functions. Target >= 5 million/s.
+  chain_live_msamples_per_s: the same functions as the live node calls
+  them, one 10-sample block at a time (the per-call cost a live block pays).
 - controller_msamples_per_s: the whole controller on that path (every chain's
   blocks: fault checks, models, smoothing, the law, derived state), pots
   samples over wall time. Its multiple of real time is controller_x_real_time.
@@ -75,8 +77,9 @@ class _Timed:
         return r
 
 
-def model_rate(stream: list[ChainBlock], pots_samples: int) -> tuple[float, float, int]:
-    """(model chain samples/s, controller samples/s, model calls) on the verify path."""
+def model_rate(stream: list[ChainBlock], pots_samples: int, live: bool = False) -> tuple[float, float, int]:
+    """(model chain samples/s, controller samples/s, model calls) on the verify
+    path, or (``live``) fed one block at a time as the live node feeds it."""
     cfg = load_preset("mf8480")
     di = _Timed(core_mod.depth_inputs, None)
     ev = _Timed(core_mod.evaluate, None)
@@ -85,7 +88,11 @@ def model_rate(stream: list[ChainBlock], pots_samples: int) -> tuple[float, floa
     try:
         core = ControllerCore(cfg, "mf8480")
         t = time.perf_counter()
-        verify_mod.feed(core, stream)
+        if live:
+            for b in stream:
+                core.feed(b)
+        else:
+            verify_mod.feed(core, stream)
         wall = time.perf_counter() - t
     finally:
         core_mod.depth_inputs, core_mod.evaluate = saved
@@ -120,6 +127,7 @@ def main() -> None:
     rates = [model_rate(stream, pots_samples) for _ in range(2)]
     chain = max(r[0] for r in rates)
     ctl = max(r[1] for r in rates)
+    chain_live = model_rate(stream, pots_samples, live=True)[0]
     live = [live_costs(stream) for _ in range(2)]
     pots_us = min(x[0] for x in live)
     other_us = min(x[1] for x in live)
@@ -128,6 +136,7 @@ def main() -> None:
         ("session_simulated_s", span_s, "", ""),
         ("chain_msamples_per_s", chain / 1e6, ">= 5", "PASS" if chain >= 5e6 else "MISS"),
         ("chain_model_calls", float(rates[0][2]), "", ""),
+        ("chain_live_msamples_per_s", chain_live / 1e6, "", ""),
         ("controller_msamples_per_s", ctl / 1e6, "", ""),
         ("controller_x_real_time", ctl / 1000.0, "", ""),
         ("live_block_us", pots_us, "", ""),

@@ -18,6 +18,11 @@ Figures:
 - record_keys_missing: of the keys every node publishes (each chain, the
   valve command, derived state), those with no message. Target 0.
 - record_speed_warnings: the lines saying the machine cannot hold the speed.
+- record_cpu_s_per_sim_s, and _main / _node_1 / _node_2: CPU seconds per
+  simulated second of the whole process tree and of each process (the one
+  started, the recorder and display; its nodes, the controller started first,
+  then the sensor node), start-up included: what a core must give each to hold
+  the speed (1 / speed each at most, two cores in all).
 """
 
 from __future__ import annotations
@@ -76,6 +81,28 @@ def read_back(files: list[Path]) -> dict[str, float]:
     }
 
 
+def _watch_cpu(p: subprocess.Popen[str]) -> list[float]:
+    """CPU seconds (user + system) of the process and of each child, by start order, until it exits."""
+    import psutil
+
+    root = psutil.Process(p.pid)
+    last: dict[int, tuple[float, float]] = {}  # pid -> (create time, cpu)
+    while p.poll() is None:
+        try:
+            procs = [root, *root.children(recursive=True)]
+        except psutil.Error:
+            break
+        for q in procs:
+            try:
+                c = q.cpu_times()
+                last[q.pid] = (q.create_time(), c.user + c.system)
+            except psutil.Error:
+                pass
+        time.sleep(0.25)
+    ordered = sorted(last.items(), key=lambda kv: (kv[0] != p.pid, kv[1][0]))
+    return [cpu for _pid, (_t, cpu) in ordered if cpu > 0.1 or _pid == p.pid]
+
+
 def main() -> None:
     args = parse(__doc__ or "")
     duration = 200.0 if args.quick else 3600.0
@@ -86,13 +113,15 @@ def main() -> None:
             "--passes", "24", "--no-display", "--no-info", "--no-summary", "--log-every", "30",
         ]  # fmt: skip
         t = time.perf_counter()
-        p = subprocess.run(cmd, capture_output=True, text=True)
+        p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        cpu = _watch_cpu(p)
+        stdout, stderr = p.communicate()
         wall = time.perf_counter() - t
         if p.returncode != 0:
-            raise SystemExit(f"tlog record failed ({p.returncode}):\n{p.stdout}\n{p.stderr}")
+            raise SystemExit(f"tlog record failed ({p.returncode}):\n{stdout}\n{stderr}")
         files = sorted(out.glob("*.mcap"))
         got = read_back(files)
-        warnings = len(re.findall(r"cannot (hold|keep)", p.stdout + p.stderr))
+        warnings = len(re.findall(r"cannot (hold|keep)", stdout + stderr))
     finally:
         shutil.rmtree(out, ignore_errors=True)
     per_hour = wall * 3600.0 / duration
@@ -109,7 +138,11 @@ def main() -> None:
         ("record_not_delivering_faults", got["not_delivering"], "= 0", "PASS" if not got["not_delivering"] else "MISS"),
         ("record_keys_missing", got["keys_missing"], "= 0", "PASS" if not got["keys_missing"] else "MISS"),
         ("record_speed_warnings", float(warnings), "", ""),
+        ("record_cpu_s_per_sim_s", sum(cpu) / duration, "", ""),
     ]
+    for i, c in enumerate(cpu[:3]):
+        name = f"record_cpu_s_per_sim_s_{'main' if i == 0 else f'node_{i}'}"
+        rows.append((name, c / duration, f"<= {1 / SPEED:.3f}", ""))
     report(f"tlog record --speed {SPEED:g} on the simulated tractor", rows, args.json)
 
 

@@ -3,7 +3,14 @@ state and events out. One module on purpose, past 400 lines: ControllerCore is
 a single state machine (fault windows, the hold, the law's step and the
 smoothing window it reads), and its fault-clearing logic (``_control``,
 ``_step``, ``_clear_due``, ``law_fault``, ``_Window``) stays together so that
-changes to it read and merge as one.
+changes to it read and merge as one; ``_Batch`` is the numpy half of one
+pass over a run of blocks, and must stay in step with it.
+
+Blocks come one at a time (``feed``, the live node) or as a run
+(``feed_many``, verification and offline recordings): a run's depth inputs,
+smoothing sums and derived-state models are computed together, the rest steps
+through it block by block, and the outputs are exactly those of one block at
+a time (``feed`` is ``feed_many`` of one block).
 
 No clock (time is the samples' time), no I/O: the live Zenoh node, ``sim
 compare`` and replay verification all drive this class. The outputs' types and
