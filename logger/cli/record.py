@@ -21,13 +21,20 @@ from logger.cli.common import (
     EXIT_USAGE,
     CellMOption,
     ConfigOption,
+    PasswordFileOption,
     RecordDbOption,
     SummaryOption,
+    SyncEveryOption,
+    TlsRootOption,
+    UserOption,
     default_dial,
     load_config,
     parse_fault,
     record_options,
+    start_fleet_agent,
+    stop_fleet_agent,
     stop_on_signals,
+    tractor_bus_config,
     with_control,
 )
 from logger.cli.info import print_info
@@ -83,12 +90,21 @@ def record(
     db: RecordDbOption = None,
     write_summary: SummaryOption = True,
     cell_m: CellMOption = 5.0,
+    tractor: Annotated[
+        Optional[str], typer.Option(help="Tractor id: the key prefix tlog/ID/ (default: from the configuration).")
+    ] = None,
+    user: UserOption = None,
+    password_file: PasswordFileOption = None,
+    tls_root_ca: TlsRootOption = None,
+    sync_every: SyncEveryOption = 60.0,
 ) -> None:
     """Record every sample into MCAP with the operator display. The sources are
     --source, else those the configuration has [inputs.NAME] tables for; with no
     hardware configured, the simulated tractor (publishers, controller, valve
-    and recorder all started here). Stops cleanly on Ctrl-C, SIGTERM, q or --duration."""
-    from logger.runtime.bus import BusConfig
+    and recorder all started here). Stops cleanly on Ctrl-C, SIGTERM, q or --duration.
+    With --connect to the office's router, --user and --password-file the tractor
+    joins the fleet: its stream goes up live, and `tlog sync` runs every --sync-every
+    seconds; the recording here goes on whatever the link does."""
     from logger.runtime.clock import FollowClock
     from logger.runtime.procs import SimProcesses
     from logger.runtime.record import RecordSession
@@ -96,6 +112,8 @@ def record(
     from processing.simrig import UTC_EPOCH_NS
 
     cfg = with_control(load_config(config), mode, set_depth)
+    tractor_name = tractor or tractor_id(cfg)
+    bc = tractor_bus_config(tractor_name, listen, connect, user, password_file, tls_root_ca)
     # the sources: --source, else those the configuration has [inputs] for, else the simulated tractor
     names = source or list(cfg.inputs) or ["sim"]
     if names != ["sim"] and "sim" in names:
@@ -122,19 +140,22 @@ def record(
             duration,
             no_display,
             log_every,
-            BusConfig(tuple(listen or ()), tuple(connect or ())),
+            bc,
             info,
+            tractor_name,
+            (user, sync_every),
         )
         return
     stop = threading.Event()
     restore = stop_on_signals(stop)
     console = Console()
     err = Console(stderr=True)
-    bc = BusConfig(tuple(listen or ()), tuple(connect or ()))
+    # the fleet's bus (credentials, a client of the appliance's router) keeps every node on this session
+    one_process = in_process or user is not None or bc.mode != "peer" or bool(bc.extra)
     live_cm: Any = (
-        LiveSim(cfg, spec, speed=speed, bus_config=bc)
-        if in_process
-        else SimProcesses(cfg, spec, tractor_id(cfg), speed=speed, duration_s=duration, bus_config=bc)
+        LiveSim(cfg, spec, speed=speed, bus_config=bc, tractor=tractor_name)
+        if one_process
+        else SimProcesses(cfg, spec, tractor_name, speed=speed, duration_s=duration, bus_config=bc)
     )
     sensor_error: Any = None
     try:
@@ -158,8 +179,9 @@ def record(
             except (RuntimeError, OSError) as exc:
                 err.print(f"tlog record: {exc}")
                 raise typer.Exit(EXIT_FAILED) from None
+            agent = start_fleet_agent(live.sessions[0], live.tractor, rs, user, sync_every)
             rs.start()
-            if duration is not None and in_process:
+            if duration is not None and one_process:
                 live.source.duration_ns = int(duration * 1e9)
             live.start()
             display = not no_display and console.is_terminal
@@ -168,6 +190,7 @@ def record(
             live.stop_sources()
             time.sleep(0.05)  # the controller's last outputs
             summary = rs.stop()
+            stop_fleet_agent(agent, console)
             sensor_error = live.error or None
     except RuntimeError as exc:  # a node that did not start
         err.print(f"tlog record: {exc}")
@@ -246,17 +269,18 @@ def _record_hardware(
     log_every: float,
     bc: Any,
     info: bool,
+    tractor: str,
+    fleet: tuple[str | None, float],
 ) -> None:
     """`tlog record` on real inputs: receipt times from the UTC wall clock."""
     from logger.runtime.clock import UtcClock
     from logger.runtime.record import RecordSession
-    from logger.runtime.session import LiveSession, open_sources, tractor_id
+    from logger.runtime.session import LiveSession, open_sources
 
     sources = open_sources(cfg, names, cli_opts)  # a SourceError: the app's handler, exit 2
     stop = threading.Event()
     restore = stop_on_signals(stop)
     console = Console()
-    tractor = tractor_id(cfg)
     try:
         with LiveSession(cfg, sources, bus_config=bc, tractor=tractor) as live:
             try:
@@ -264,6 +288,7 @@ def _record_hardware(
             except (RuntimeError, OSError) as exc:
                 typer.echo(f"tlog record: {exc}", err=True)
                 raise typer.Exit(EXIT_FAILED) from None
+            agent = start_fleet_agent(live.sessions[0], tractor, rs, *fleet)
             rs.start()
             live.start()
             t_end = time.monotonic() + duration if duration is not None else None
@@ -275,6 +300,7 @@ def _record_hardware(
             live.stop_sources()
             time.sleep(0.05)
             summary = rs.stop()
+            stop_fleet_agent(agent, console)
             error = live.error
     finally:
         restore()
