@@ -109,6 +109,11 @@ class ChainBlock:
         return self.t0_ns + np.arange(self.n, dtype=np.int64) * self.period_ns
 
 
+def _same(a: float, b: float) -> bool:
+    """Equal, NaN equal to NaN (a supply or excitation not measured)."""
+    return a == b or (a != a and b != b)
+
+
 def volts_to_codes(volts: FloatArray, cc: ChainConfig) -> IntArray:
     """Volts -> ADC codes of a chain's converter (clamped to its range)."""
     full = 2**cc.adc_bits - 1
@@ -194,6 +199,65 @@ class ChainCalibrator:
             block.channels[ch] = ChannelData(ch, cal.unit, cal.raw_unit, rs, ro, codes[ch], value, flags)
         block.flagged = flagged
         return block
+
+    def calibrate_many(self, raws: list[RawBlock]) -> list[ChainBlock]:
+        """:meth:`calibrate` of each raw block in turn, the very same blocks:
+        a run of blocks that follow on (each starting where the one before
+        ended, with the same channels, supply and excitation) is calibrated as
+        one array, its checks carried through it as from block to block, and
+        cut into its blocks. (The simulated tractor's publishers calibrate a
+        chunk's blocks this way ahead of delivering them.)"""
+        out: list[ChainBlock] = []
+        period = self._period_ns
+        i = 0
+        while i < len(raws):
+            r0 = raws[i]
+            j, t_next = i + 1, r0.t0_ns + r0.n * period
+            while (
+                j < len(raws)
+                and raws[j].t0_ns == t_next
+                and raws[j].n > 0
+                and raws[j].counts.keys() == r0.counts.keys()
+                and _same(raws[j].supply_v, r0.supply_v)
+                and _same(raws[j].excitation_v, r0.excitation_v)
+            ):
+                t_next += raws[j].n * period
+                j += 1
+            if j - i == 1 or not r0.n:
+                out.append(self.calibrate(r0.t0_ns, r0.counts, r0.supply_v, r0.excitation_v))
+                i += 1
+                continue
+            run = raws[i:j]
+            counts = {ch: np.concatenate([np.asarray(r.counts[ch], dtype=np.int64) for r in run]) for ch in r0.counts}
+            seq0 = self.seq
+            whole = self.calibrate(r0.t0_ns, counts, r0.supply_v, r0.excitation_v)
+            self.seq = seq0 + len(run)
+            lo = 0
+            for k, r in enumerate(run):
+                hi = lo + r.n
+                b = ChainBlock(
+                    self.chain,
+                    seq0 + k,
+                    int(r.t0_ns),
+                    period,
+                    r.n,
+                    self.source,
+                    self.tractor,
+                    supply_v=r.supply_v,
+                    excitation_v=r.excitation_v,
+                )
+                flagged = False
+                for ch, c in whole.channels.items():
+                    f = c.flags[lo:hi]
+                    flagged = flagged or (whole.flagged is not False and bool(f.any()))
+                    b.channels[ch] = ChannelData(
+                        ch, c.unit, c.raw_unit, c.raw_scale, c.raw_offset, c.counts[lo:hi], c.value[lo:hi], f
+                    )
+                b.flagged = flagged
+                out.append(b)
+                lo = hi
+            i = j
+        return out
 
     @staticmethod
     def _groups(plan: list[Any]) -> tuple[list[Any], list[tuple[Any, list[int]]], list[tuple[Any, list[str]]]]:

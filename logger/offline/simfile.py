@@ -33,7 +33,7 @@ from logger.runtime.record import (
 )
 from logger.runtime.recorder import Recorder
 from logger.runtime.sources.sim import sim_chunk
-from processing.blocks import ChainBlock, ChainCalibrator
+from processing.blocks import ChainBlock, ChainCalibrator, RawBlock
 from processing.config import Config
 from processing.controller import ControllerCore
 from processing.simrig import UTC_EPOCH_NS, SimRig
@@ -70,18 +70,28 @@ def simulated_messages(config: Config, spec: SimSpec, duration_s: float, tractor
     while not rig.finished and t_ns < end_ns:
         _truth, ticks = rig.advance_ticks()
         # the chunk's ticks as the sensor node delivers them (up to the duration, as the live source stops)
-        sent: list[tuple[int, ChainBlock, bytes]] = []
+        delivered = []
         for tick in ticks:
             if t_ns >= end_ns:
                 break
             t_ns = tick.t_end_ns
+            delivered.append(tick)
+        # each chain's publisher calibrates the chunk's blocks together, as the live sensor node does
+        by_chain: dict[str, list[RawBlock]] = {}
+        for tick in ticks:
+            for raw in tick.blocks:
+                if raw.gnss is None:
+                    by_chain.setdefault(raw.chain, []).append(raw)
+        ready = {id(r): b for c, rs in by_chain.items() for r, b in zip(rs, cals[c].calibrate_many(rs), strict=True)}
+        sent: list[tuple[int, ChainBlock, bytes]] = []
+        for tick in delivered:
             for raw in tick.blocks:
                 if raw.gnss is not None:
                     block = ChainBlock("gnss", gnss_seq, raw.t0_ns, raw.period_ns, 1, SOURCE, tractor, gnss=raw.gnss)
                     gnss_seq += 1
                 else:
-                    block = cals[raw.chain].calibrate(raw.t0_ns, raw.counts, raw.supply_v, raw.excitation_v)
-                sent.append((UTC_EPOCH_NS + t_ns, block, schemas.encode(block_to_msg(block))))
+                    block = ready[id(raw)]
+                sent.append((UTC_EPOCH_NS + tick.t_end_ns, block, schemas.encode(block_to_msg(block))))
         # the controller takes the blocks as the bus delivers them: decoded from their payloads
         got = [
             msg_to_block(b.chain, schemas.decode(schemas.CHAIN_TYPES[b.chain], p), with_raw=False) for _t, b, p in sent

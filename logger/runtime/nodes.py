@@ -41,9 +41,20 @@ class ChainPublisher:
         self.samples = 0
         self.flagged = 0
         self.on_block: Callable[[ChainBlock], None] | None = None
+        self._ready: dict[int, ChainBlock] = {}  #: blocks calibrated ahead, by their raw block's id
+
+    def prepare(self, raws: list[RawBlock]) -> None:
+        """Calibrate blocks to come, together (``ChainCalibrator.calibrate_many``:
+        the same blocks as one at a time); each is published when its raw block is."""
+        if self.cal is not None and raws:
+            for raw, block in zip(raws, self.cal.calibrate_many(raws), strict=True):
+                self._ready[id(raw)] = block
 
     def publish(self, raw: RawBlock) -> ChainBlock:
-        if self.cal is not None:
+        ready = self._ready.pop(id(raw), None) if self._ready else None
+        if ready is not None:
+            block = ready
+        elif self.cal is not None:
             block = self.cal.calibrate(raw.t0_ns, raw.counts, raw.supply_v, raw.excitation_v)
         else:
             block = ChainBlock("gnss", self.seq, raw.t0_ns, raw.period_ns, 1, self.source, self.tractor, gnss=raw.gnss)
@@ -93,6 +104,14 @@ class SensorNode:
                     blocks = self.source.read(timeout_s=0.2)
                 except EOFError:
                     break
+                ahead = self.source.lookahead() if hasattr(self.source, "lookahead") else []
+                if ahead:  # a source that knows its next blocks (the simulated tractor): calibrated together
+                    by_chain: dict[str, list[RawBlock]] = {}
+                    for raw in ahead:
+                        by_chain.setdefault(raw.chain, []).append(raw)
+                    for chain, raws in by_chain.items():
+                        if chain in self.publishers:
+                            self.publishers[chain].prepare(raws)
                 for raw in blocks:
                     p = self.publishers.get(raw.chain)
                     if p is None:

@@ -128,3 +128,36 @@ def test_a_chain_calibrated_at_once_is_each_channel_calibrated_alone(preset) -> 
                 flagged += int(flags.any())
             assert b.flagged == any(d.flags.any() for d in b.channels.values())
     assert flagged > 20  # the faults were there to be flagged
+
+
+def test_a_run_of_blocks_calibrated_at_once_gives_the_blocks_one_at_a_time_gives(preset) -> None:  # type: ignore[no-untyped-def]
+    """``calibrate_many`` (a chunk's blocks ahead of their delivery) is
+    ``calibrate`` block after block: values, flags, codes, numbers, times,
+    across the faults and the encoders' dropout (a gap: a run ends there)."""
+    from processing.simrig import SimRig
+    from processing.simulator import Fault, FieldSpec, SimSpec
+
+    faults = (
+        Fault("pin_open", 3.0, 0.6),
+        Fault("depth_wheel_lift", 4.0, 1.0),
+        Fault("encoder_dropout", 5.5, 0.5),
+        Fault("pot_stuck", 6.5, 0.8),
+    )
+    rig = SimRig(preset, SimSpec(seed=8, field=FieldSpec(passes=1, length_m=60), faults=faults), chunk=250)
+    one = {c: ChainCalibrator(preset, c) for c in preset.chains if c != "gnss"}
+    many = {c: ChainCalibrator(preset, c) for c in preset.chains if c != "gnss"}
+    flagged = 0
+    while rig.t_ns < 9e9:
+        raws = [r for r in rig.advance()[1] if r.gnss is None]
+        for chain, cal in many.items():
+            mine = [r for r in raws if r.chain == chain]
+            for r, b in zip(mine, cal.calibrate_many(mine), strict=True):
+                a = one[chain].calibrate(r.t0_ns, r.counts, r.supply_v, r.excitation_v)
+                assert (a.seq, a.t0_ns, a.n, a.flagged) == (b.seq, b.t0_ns, b.n, b.flagged)
+                assert a.channels.keys() == b.channels.keys()
+                for ch in a.channels:
+                    x, y = a.channels[ch], b.channels[ch]
+                    assert np.array_equal(x.value, y.value) and np.array_equal(x.flags, y.flags), (ch, a.t0_ns)
+                    assert np.array_equal(x.counts, y.counts)
+                flagged += bool(a.flagged)
+    assert flagged > 10

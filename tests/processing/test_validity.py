@@ -36,10 +36,10 @@ from hypothesis import given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
 
-@settings(max_examples=200)
+@settings(max_examples=200, deadline=None)
 @given(
     blocks=st.lists(
-        st.lists(st.sampled_from([1.0, 1.0, 1.0, 2.0, 2.5, 9.0, float("nan")]), min_size=1, max_size=12),
+        st.lists(st.sampled_from([1.0, 1.0, 1.0, 2.0, 2.5, 9.0, float("nan")]), min_size=1, max_size=60),
         min_size=1,
         max_size=6,
     ),

@@ -66,6 +66,7 @@ class SimSource(Source):
         self.stop = threading.Event()
         self.duration_ns: int | None = None
         self._ticks: deque[Tick] = deque()
+        self._fresh: list[RawBlock] = []  #: the blocks of the chunk run last, until looked ahead at
         self._t_ns = 0  #: the last delivered tick's end
         self._last_cmd_ns: int | None = None
         self._step_ns = config.chains["pots"].period_ns * config.chains["pots"].block_samples
@@ -93,6 +94,7 @@ class SimSource(Source):
             self.stats.add(truth)
             self.last_truth = truth
             self._ticks.extend(ticks)
+            self._fresh = [b for t in ticks for b in t.blocks]
         tick = self._ticks[0]
         if self.speed > 0:
             due = self._t0_clock + int(tick.t_end_ns / self.speed)
@@ -108,6 +110,12 @@ class SimSource(Source):
         if self.on_tick is not None:
             self.on_tick(tick.t_end_ns)
         return tick.blocks
+
+    def lookahead(self) -> list[RawBlock]:
+        """Once per simulator run: every block of it, in delivery order, the
+        ones not yet delivered included (their publishers calibrate them together)."""
+        fresh, self._fresh = self._fresh, []
+        return fresh
 
     def _wait_for_commands(self) -> None:
         """Before a simulator run: the commands that act within it, those of
