@@ -18,6 +18,7 @@ import numpy as np
 import numpy.typing as npt
 
 from processing._num import FloatArray
+from processing.calibration import BridgeCal, KmbPinCal, LinearCal
 from processing.config import CHANNELS, ChainConfig, Config
 from processing.validity import MISSING, ChannelCheck
 
@@ -26,7 +27,7 @@ IntArray = npt.NDArray[np.int64]
 FlagArray = npt.NDArray[np.uint32]
 
 
-@dataclass
+@dataclass(slots=True)
 class ChannelData:
     """One channel over a block."""
 
@@ -45,7 +46,7 @@ class ChannelData:
         return self.counts * self.raw_scale + self.raw_offset  # type: ignore[return-value]
 
 
-@dataclass
+@dataclass(slots=True)
 class GnssData:
     """One GNSS fix."""
 
@@ -62,7 +63,7 @@ class GnssData:
     nmea: list[str] = field(default_factory=list)
 
 
-@dataclass
+@dataclass(slots=True)
 class RawBlock:
     """What a chain's hardware delivers (every source's ``read`` returns these):
     raw codes per channel for n samples, or one GNSS fix."""
@@ -80,7 +81,7 @@ class RawBlock:
         return 1 if self.gnss is not None else len(next(iter(self.counts.values()))) if self.counts else 0
 
 
-@dataclass
+@dataclass(slots=True)
 class ChainBlock:
     """A block of samples of one chain: sample i at t0_ns + i * period_ns."""
 
@@ -95,6 +96,9 @@ class ChainBlock:
     supply_v: float = math.nan
     excitation_v: float = math.nan
     gnss: GnssData | None = None
+    #: False when no channel has a flagged sample (known without looking: the decoder, the calibrator);
+    #: None when not known
+    flagged: bool | None = None
 
     @property
     def t_end_ns(self) -> int:
@@ -103,6 +107,11 @@ class ChainBlock:
 
     def times_ns(self) -> IntArray:
         return self.t0_ns + np.arange(self.n, dtype=np.int64) * self.period_ns
+
+
+def _same(a: float, b: float) -> bool:
+    """Equal, NaN equal to NaN (a supply or excitation not measured)."""
+    return a == b or (a != a and b != b)
 
 
 def volts_to_codes(volts: FloatArray, cc: ChainConfig) -> IntArray:
@@ -135,6 +144,13 @@ class ChainCalibrator:
             sc = config.sensors[ch]
             lo, hi = sc.calibration.raw_window()
             self._checks[ch] = ChannelCheck(sc.valid_min, sc.valid_max, lo, hi, sc.max_rate_per_s, sc.stuck_samples)
+        #: per channel, what calibrating it takes: (name, calibration, pulse counter?, raw scale, raw offset, check)
+        self._plan = [
+            (ch, config.cal(ch), self.is_pulse(ch), *self.scale(ch), self._checks[ch]) for ch in self.channels
+        ]
+        self._pulses = [ch for ch in self.channels if self.is_pulse(ch)]
+        self._period_ns = self.cc.period_ns
+        self._full = self._groups(self._plan)  # every channel present: the usual block
 
     def is_pulse(self, ch: str) -> bool:
         return self.config.cal(ch).kind in PULSE_KINDS
@@ -153,13 +169,14 @@ class ChainCalibrator:
         excitation_v: float = math.nan,
     ) -> ChainBlock:
         """One block from raw codes per channel (all of equal length)."""
-        dt_s = self.cc.period_ns / 1e9
+        period = self._period_ns
+        dt_s = period / 1e9
         n = len(next(iter(counts.values()))) if counts else 0
         block = ChainBlock(
             self.chain,
             self.seq,
             int(t0_ns),
-            self.cc.period_ns,
+            period,
             n,
             self.source,
             self.tractor,
@@ -167,46 +184,171 @@ class ChainCalibrator:
             excitation_v=excitation_v,
         )
         self.seq += 1
-        gap = self._next_t0 is not None and t0_ns > self._next_t0 + self.cc.period_ns // 2
-        self._next_t0 = int(t0_ns) + n * self.cc.period_ns
-        for ch in self.channels:
-            if ch not in counts:
-                continue
-            cal = self.config.cal(ch)
-            c = np.asarray(counts[ch], dtype=np.int64)
-            rs, ro = self.scale(ch)
-            if self.is_pulse(ch):
-                value = self._rate(ch, c, dt_s, gap)
-                raw = c.astype(np.float64)
-            else:
-                raw = c * rs + ro  # type: ignore[assignment]
-                if cal.kind == "kmb" and math.isfinite(supply_v):
-                    value = cal.to_eng(raw, supply_v=supply_v)  # type: ignore[call-arg]
-                elif cal.kind == "bridge" and math.isfinite(excitation_v):
-                    value = cal.to_eng(raw, excitation_v=excitation_v)  # type: ignore[call-arg]
-                else:
-                    value = cal.to_eng(raw)
-            flags = self._checks[ch].check(raw if not self.is_pulse(ch) else value, value, dt_s)
+        gap = self._next_t0 is not None and t0_ns > self._next_t0 + period // 2
+        self._next_t0 = int(t0_ns) + n * period
+        plan = [p for p in self._plan if p[0] in counts]
+        codes = {ch: np.asarray(counts[ch], dtype=np.int64) for ch, *_r in plan}
+        values = self._values(plan, codes, counts, gap, supply_v, excitation_v, dt_s)
+        flagged = False
+        for ch, cal, _pulse, rs, ro, check in plan:
+            raw, value, raw_l, value_l = values[ch]
+            flags = check.check(raw, value, dt_s, (raw_l, value_l))
             if gap and n:
                 flags[0] |= MISSING
-            block.channels[ch] = ChannelData(
-                ch, cal.unit, cal.raw_unit, rs, ro, c, np.asarray(value, np.float64), flags
-            )
+            flagged = flagged or (gap and n > 0) or check.flagged
+            block.channels[ch] = ChannelData(ch, cal.unit, cal.raw_unit, rs, ro, codes[ch], value, flags)
+        block.flagged = flagged
         return block
 
-    def _rate(self, ch: str, c: IntArray, dt_s: float, gap: bool) -> FloatArray:
-        """Pulse rate over the window from a running counter."""
-        prev = self._hist.get(ch)
-        if prev is None or gap:
-            prev = np.full(1, c[0] if c.size else 0, dtype=np.int64)
-        hist = np.concatenate((prev, c))
-        w = self._window
-        idx = np.arange(prev.size, hist.size)
-        back = np.maximum(idx - w, 0)
-        span = (idx - back).astype(np.float64)
-        delta = (hist[idx] - hist[back]).astype(np.float64)
-        self._hist[ch] = hist[-w:]
-        with np.errstate(invalid="ignore", divide="ignore"):
-            per_sample = np.where(span > 0, delta / span, 0.0)
-        cal = self.config.cal(ch)
-        return np.asarray(cal.to_eng(per_sample, dt_s=dt_s), dtype=np.float64)  # type: ignore[call-arg]
+    def calibrate_many(self, raws: list[RawBlock]) -> list[ChainBlock]:
+        """:meth:`calibrate` of each raw block in turn, the very same blocks:
+        a run of blocks that follow on (each starting where the one before
+        ended, with the same channels, supply and excitation) is calibrated as
+        one array, its checks carried through it as from block to block, and
+        cut into its blocks. (The simulated tractor's publishers calibrate a
+        chunk's blocks this way ahead of delivering them.)"""
+        out: list[ChainBlock] = []
+        period = self._period_ns
+        i = 0
+        while i < len(raws):
+            r0 = raws[i]
+            j, t_next = i + 1, r0.t0_ns + r0.n * period
+            while (
+                j < len(raws)
+                and raws[j].t0_ns == t_next
+                and raws[j].n > 0
+                and raws[j].counts.keys() == r0.counts.keys()
+                and _same(raws[j].supply_v, r0.supply_v)
+                and _same(raws[j].excitation_v, r0.excitation_v)
+            ):
+                t_next += raws[j].n * period
+                j += 1
+            if j - i == 1 or not r0.n:
+                out.append(self.calibrate(r0.t0_ns, r0.counts, r0.supply_v, r0.excitation_v))
+                i += 1
+                continue
+            run = raws[i:j]
+            counts = {ch: np.concatenate([np.asarray(r.counts[ch], dtype=np.int64) for r in run]) for ch in r0.counts}
+            seq0 = self.seq
+            whole = self.calibrate(r0.t0_ns, counts, r0.supply_v, r0.excitation_v)
+            self.seq = seq0 + len(run)
+            lo = 0
+            for k, r in enumerate(run):
+                hi = lo + r.n
+                b = ChainBlock(
+                    self.chain,
+                    seq0 + k,
+                    int(r.t0_ns),
+                    period,
+                    r.n,
+                    self.source,
+                    self.tractor,
+                    supply_v=r.supply_v,
+                    excitation_v=r.excitation_v,
+                )
+                flagged = False
+                for ch, c in whole.channels.items():
+                    f = c.flags[lo:hi]
+                    flagged = flagged or (whole.flagged is not False and bool(f.any()))
+                    b.channels[ch] = ChannelData(
+                        ch, c.unit, c.raw_unit, c.raw_scale, c.raw_offset, c.counts[lo:hi], c.value[lo:hi], f
+                    )
+                b.flagged = flagged
+                out.append(b)
+                lo = hi
+            i = j
+        return out
+
+    @staticmethod
+    def _groups(plan: list[Any]) -> tuple[list[Any], list[tuple[Any, list[int]]], list[tuple[Any, list[str]]]]:
+        """How a block's channels are converted together: (the ADC channels'
+        plans, their groups by calibration kind (KmbPinCal, BridgeCal,
+        LinearCal: one pass for unequal ones) or by equal calibration, with
+        their rows; the pulse channels by equal calibration)."""
+        adc = [p for p in plan if not p[2]]
+        groups: dict[Any, list[int]] = {}
+        for i, p in enumerate(adc):
+            cal = p[1]
+            groups.setdefault(type(cal) if isinstance(cal, LinearCal | KmbPinCal | BridgeCal) else cal, []).append(i)
+        pulses: dict[Any, list[str]] = {}
+        for p in plan:
+            if p[2]:
+                pulses.setdefault(p[1], []).append(p[0])
+        return adc, list(groups.items()), list(pulses.items())
+
+    def _values(
+        self,
+        plan: list[Any],
+        codes: dict[str, IntArray],
+        counts: dict[str, Any],
+        gap: bool,
+        supply_v: float,
+        excitation_v: float,
+        dt_s: float,
+    ) -> dict[str, tuple[FloatArray, FloatArray, list[float], list[float]]]:
+        """Per channel: (what its checks read: the raw reading, or the rate of a
+        pulse counter; the calibrated value; both as floats). The chain's
+        channels are converted together, a calibration kind at a time: each
+        row is what its own calibration's ``to_eng`` gives, operation for operation."""
+        out: dict[str, tuple[FloatArray, FloatArray, list[float], list[float]]] = {}
+        adc, groups, pulses = self._full if len(plan) == len(self._plan) else self._groups(plan)
+        if adc:
+            rs, ro = adc[0][3], adc[0][4]  # one converter per chain
+            raw2d = np.array([codes[p[0]] for p in adc]) * rs + ro
+            if len(groups) == 1 and len(adc) == 1:
+                val2d = self._convert(groups[0][0], [adc[0][1]], raw2d, supply_v, excitation_v)
+            else:
+                val2d = np.empty_like(raw2d)
+                for key, rows in groups:
+                    part = raw2d[rows] if len(rows) < len(adc) else raw2d
+                    val2d[rows] = self._convert(key, [adc[i][1] for i in rows], part, supply_v, excitation_v)
+            raw_l, val_l = raw2d.tolist(), val2d.tolist()
+            for i, p in enumerate(adc):
+                out[p[0]] = (raw2d[i], val2d[i], raw_l[i], val_l[i])
+        if pulses:
+            rates = self._rates([ch for _cal, names in pulses for ch in names], counts, gap)
+            for cal, names in pulses:
+                v2d = np.asarray(cal.to_eng(np.array([rates[ch] for ch in names]), dt_s=dt_s), dtype=np.float64)
+                v_l = v2d.tolist()
+                for k, ch in enumerate(names):
+                    out[ch] = (v2d[k], v2d[k], v_l[k], v_l[k])
+        return out
+
+    @staticmethod
+    def _convert(key: Any, cals: list[Any], raw: FloatArray, supply_v: float, excitation_v: float) -> FloatArray:
+        if key is KmbPinCal:
+            return KmbPinCal.rows_to_eng(cals, raw, supply_v if math.isfinite(supply_v) else None)
+        if key is BridgeCal:
+            return BridgeCal.rows_to_eng(cals, raw, excitation_v if math.isfinite(excitation_v) else None)
+        if key is LinearCal:
+            return LinearCal.rows_to_eng(cals, raw)
+        return np.asarray(cals[0].to_eng(raw), dtype=np.float64)  # one calibration (equal ones share it)
+
+    def _rates(self, names: list[str], counts: dict[str, Any], gap: bool) -> dict[str, FloatArray]:
+        """Pulses per sample over the window from each running counter, the
+        chain's pulse channels with histories of one length at once."""
+        if not names:
+            return {}
+        groups: dict[int, list[str]] = {}
+        for ch in names:
+            prev = self._hist.get(ch)
+            groups.setdefault(-1 if prev is None or gap else prev.size, []).append(ch)
+        out: dict[str, FloatArray] = {}
+        for size, group in groups.items():
+            c = np.array([np.asarray(counts[ch], dtype=np.int64) for ch in group])
+            if size < 0:  # no history (or a gap): the rate starts afresh from the first count
+                prev = c[:, :1] if c.shape[1] else np.zeros((len(group), 1), dtype=np.int64)
+            else:
+                prev = np.array([self._hist[ch] for ch in group])
+            hist = np.concatenate((prev, c), axis=1)
+            w = self._window
+            idx = np.arange(prev.shape[1], hist.shape[1])
+            back = np.maximum(idx - w, 0)
+            span = (idx - back).astype(np.float64)
+            delta = (hist[:, idx] - hist[:, back]).astype(np.float64)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                per_sample = np.where(span > 0, delta / span, 0.0)
+            for k, ch in enumerate(group):
+                self._hist[ch] = hist[k, -w:]
+                out[ch] = per_sample[k]
+        return out

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import bisect
 import itertools
+import math
 from dataclasses import replace
 
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from processing.closedloop import fast_config, run
@@ -181,3 +183,103 @@ def test_pde_from_the_engines_own_power_where_eec1_tells_it(preset) -> None:  # 
     # the advice of a deep pass: the maximum working speed, the frame's tine counts, no wider frame
     text = " ".join(late[-1].advice)
     assert "km/h" in text and "per tine" in text and "20.0 km/h" not in text
+
+
+def _stream(preset, seconds: float):  # type: ignore[no-untyped-def]
+    """The blocks of a simulated run with faults on every kind of input, as
+    the publishers make them (the configured 10-sample blocks), in the order
+    the simulated tractor delivers them, and the commands of a controller fed
+    one block at a time."""
+    from processing.blocks import ChainBlock, ChainCalibrator
+    from processing.simrig import SimRig
+
+    faults = (
+        Fault("pin_open", 13.0, 0.6),
+        Fault("depth_wheel_lift", 15.0, 1.5),
+        Fault("encoder_dropout", 17.5, 0.5),
+        Fault("gnss_loss", 11.0, 1.0),
+        Fault("pot_stuck", 19.0, 0.8),
+    )
+    rig = SimRig(preset, _tlog_spec(preset, seed=8, field=FieldSpec(passes=1, length_m=60), faults=faults))
+    cals = {c: ChainCalibrator(preset, c) for c in preset.chains if c != "gnss"}
+    ctl = ControllerCore(preset)
+    blocks, gseq = [], 0
+    while rig.t_ns < seconds * 1e9:
+        _tr, raws = rig.advance()
+        for r in raws:
+            if r.gnss is not None:
+                b = ChainBlock("gnss", gseq, r.t0_ns, r.period_ns, 1, gnss=r.gnss)
+                gseq += 1
+            else:
+                b = cals[r.chain].calibrate(r.t0_ns, r.counts, r.supply_v, r.excitation_v)
+            blocks.append(b)
+            for c in ctl.feed(b).commands:
+                rig.sim.valve_command(rig.t_ns, c.command_v, c.active)
+    return blocks
+
+
+#: J1939 EEC1 between blocks (s, rpm, % torque): fresh from 12 s, a flagged one (NaN) at 16.5 s, none after
+_EEC1 = [(12.0 + 0.5 * k, 1500.0 + 10 * k, 60.0 - k) for k in range(9)] + [(16.5, math.nan, math.nan)]
+
+
+def _engine_at(blocks):  # type: ignore[no-untyped-def]
+    """{block index: (rpm, % torque)}: each EEC1 message comes before the first block at or after its time."""
+    t0 = [b.t0_ns for b in blocks]
+    return {bisect.bisect_left(t0, int(t * 1e9)): (rpm, pct) for t, rpm, pct in _EEC1}
+
+
+def _key(outs):  # type: ignore[no-untyped-def]
+    return [repr((o.commands, o.derived, o.events)) for o in outs]  # repr: exact floats, NaN as nan
+
+
+def _feed_runs(core, blocks, engine, cuts):  # type: ignore[no-untyped-def]
+    """``feed_many`` over runs of ``cuts`` blocks, a run also ending where an EEC1 message comes (the node's and
+    verify's way: a message that is not a block ends the run)."""
+    outs, i, k = [], 0, 0
+    while i < len(blocks):
+        if i in engine:
+            core.engine(*engine[i])
+        nxt = min([i + cuts[k % len(cuts)], *(j for j in engine if j > i)])
+        outs += core.feed_many(blocks[i:nxt])
+        i, k = nxt, k + 1
+    return outs
+
+
+@pytest.fixture(scope="module")
+def stream(preset):  # type: ignore[no-untyped-def]
+    """(blocks, EEC1 messages, what a controller fed them one at a time made of each block)."""
+    blocks = _stream(preset, 21.0)
+    engine = _engine_at(blocks)
+    one = ControllerCore(preset)
+    want = []
+    for i, b in enumerate(blocks):
+        if i in engine:
+            one.engine(*engine[i])
+        want.append(one.feed(b))
+    return blocks, engine, _key(want)
+
+
+@settings(deadline=None, max_examples=8)
+@given(cuts=st.lists(st.integers(1, 300), min_size=1, max_size=8))
+def test_a_run_of_blocks_gives_what_they_give_one_at_a_time(stream, preset, cuts: list[int]) -> None:  # type: ignore[no-untyped-def]
+    """``feed_many`` (verification, offline recordings, the simulated
+    tractor's controller process) is ``feed`` (the live node), bit for bit,
+    whatever the runs it is given: every fault kind, in work and on the
+    headland, the law correcting toward the set depth, PDE from EEC1 and
+    from the fixed engine point."""
+    blocks, engine, want = stream
+    assert _key(_feed_runs(ControllerCore(preset), blocks, engine, cuts)) == want
+
+
+def test_the_equivalence_stream_covers_every_fault_kind(stream, preset) -> None:  # type: ignore[no-untyped-def]
+    blocks, engine, _want = stream
+    outs = _feed_runs(ControllerCore(preset), blocks, engine, [len(blocks)])
+    events = [e for o in outs for e in o.events]
+    raised = {e.channel for e in events if e.kind == "fault_raised"}
+    assert {"LLP", "AID_PLAUSIBILITY", "ENCODERS", "GNSS", "ELP"} <= raised
+    assert any(e.kind == "pass_started" for e in events)
+    cmds = [c for o in outs for c in o.commands]
+    assert any(c.correcting for c in cmds)
+    lowered = [d for o in outs for d in o.derived if d.lowered]
+    assert {d.values["pde_engine"] for d in lowered} == {0.0, 1.0}
+    assert len(engine) == len(_EEC1)
