@@ -149,22 +149,113 @@ def test_an_offline_simulated_recording_verifies_clean_and_is_in_receipt_order(p
     assert len(pots) == 1200
 
 
-PRE = Path(__file__).resolve().parents[2] / "data" / "pre-issue-16"
+def test_a_split_recording_verifies_clean_across_its_files(preset, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    """A session split every 5 s (an open pin and a lifted depth wheel across
+    the splits) verifies as one session under today's law, the controller's
+    state carried from file to file, given as a folder or as files in any
+    order; a later file alone starts mid-way and does not."""
+    from logger.offline.simfile import write_simulated_recording
+    from logger.runtime.record import RecordOptions
+    from processing.simulator import Fault, FieldSpec, SimSpec
+    from storage.mcap_io import WriterOptions
+    from storage.recording import SplitPolicy
 
-
-def test_a_split_recording_made_before_the_fast_path_verifies_clean_across_its_files() -> None:
-    """`tests/data/pre-issue-16/`: `tlog record` of the code before issue 16
-    (20 s split every 7 s, a lost GNSS fix, an open pin, a lifted depth wheel,
-    an encoder dropout and a stuck potentiometer). Its files verify as one
-    session, the controller's state carried from file to file, given as a
-    folder or as files in any order; a later file alone starts mid-way."""
-    files = sorted(PRE.glob("*.mcap"))
+    faults = (Fault("pin_open", 3.7, 0.6), Fault("depth_wheel_lift", 7.5, 1.0))
+    out = tmp_path / "split"
+    s = write_simulated_recording(
+        preset,
+        SimSpec(seed=5, field=FieldSpec(passes=1, length_m=40.0), faults=faults),
+        12.0,
+        RecordOptions(
+            out, writer=WriterOptions(fsync=False), min_free_bytes=0, split=SplitPolicy(duration_ns=5 * 10**9)
+        ),
+    )
+    files = sorted(Path(f) for f in s.files)
     assert len(files) == 3
-    for args in ([str(PRE)], [str(f) for f in reversed(files)]):
+    rep = verify(files)
+    assert rep.ok, rep.first
+    assert rep.run.files == 3 and len(rep.run.commands) == len(rep.run.recorded_commands) == 1200
+    for args in ([str(out)], [str(f) for f in reversed(files)]):
         r = runner.invoke(app, ["verify", *args])
         assert r.exit_code == 0, r.output
-        assert "+ 2 file(s) of its session" in r.stdout and "verified: all 3000 agree" in r.stdout
-    rep = verify(files)
-    assert rep.ok and rep.run.files == 3 and len(rep.run.commands) == 2000
+        assert "+ 2 file(s) of its session" in r.stdout and f"verified: all {rep.compared} agree" in r.stdout
     alone = runner.invoke(app, ["verify", str(files[1])])
     assert alone.exit_code == 1 and "file 1 of its session" in alone.output
+
+
+PRE = Path(__file__).resolve().parents[2] / "data" / "pre-issue-16"
+#: what issue 13 (the simulator's own physics) changed in the derived state a recording made before it carries
+MODELS_13 = {"dzf_kn", "dzr_kn", "slip_front", "slip_rear"}  # free-body weight transfer, rolling radius
+ADDED_13 = {"engine_kw", "advice"}  # PDE from EEC1 (absent before: read as 0.0); the new advice
+
+
+def _diverging_fields(rep) -> dict[str, int]:  # type: ignore[no-untyped-def]
+    """Per field of the derived state: how many messages differ (verify's fields and tolerance)."""
+    import math
+
+    from logger.offline.verify import _SKIP, ABS_TOL, REL_TOL
+    from schemas import pb
+
+    out: dict[str, int] = {}
+    for data, new in zip(rep.run.recorded_derived_data, rep.run.derived, strict=True):
+        rec = pb.DerivedState.FromString(data)
+        for f in rec.DESCRIPTOR.fields:
+            if f.name in _SKIP:
+                continue
+            a, b = getattr(rec, f.name), getattr(new, f.name)
+            if isinstance(a, float):
+                same = (math.isnan(a) and math.isnan(b)) or abs(a - b) <= ABS_TOL + REL_TOL * abs(a)
+            elif isinstance(a, int | str | bytes):
+                same = a == b
+            else:  # a repeated field
+                same = list(a) == list(b)
+            if not same:
+                out[f.name] = out.get(f.name, 0) + 1
+    return out
+
+
+def test_a_split_recording_made_before_issues_13_and_16_and_what_differs_in_it() -> None:
+    """`tests/data/pre-issue-16/`: `tlog record` of the code before issue 16
+    and issue 13 (20 s split every 7 s, a lost GNSS fix, an open pin, a lifted
+    depth wheel, an encoder dropout and a stuck potentiometer), made under the
+    earlier law and models. It does NOT verify clean today, and this test says
+    where, message for message:
+
+    - its configuration has the one ``linkage_speed_mm_s`` that issue 13 split
+      into lift and lower speeds: ``tlog verify`` says so and stops (exit 2);
+    - with that key dropped (the lift and lower speeds' defaults), its three
+      files go through one controller as one session, and all 2000 of its
+      valve commands agree: in depth mode the band's middle is the set depth,
+      so the law's new target is the old one, and after its one lowering
+      correction (15.7 s) the law makes no other;
+    - every derived state differs, in the models issue 13 changed (free-body
+      weight transfer: dzf, dzr; the rolling radius: the slips) and in what it
+      added (``engine_kw``, NaN without EEC1, is 0.0 in a message that predates
+      it; the advice); with the study's models configured back, only in what
+      it added."""
+    import json
+
+    from processing.config import config_from_plain
+    from storage.mcap_scan import ScanReport, scan
+
+    files = sorted(PRE.glob("*.mcap"))
+    assert len(files) == 3
+    r = runner.invoke(app, ["verify", str(PRE)])
+    assert r.exit_code == 2 and "control.linkage_speed_mm_s: unknown key" in r.output
+    rep0 = ScanReport(str(files[0]))
+    for _ in scan(files[0], rep0):
+        pass
+    plain = json.loads(next(a.data for a in rep0.attachments if a.name == "tlog-config.json"))
+    assert plain["control"].pop("linkage_speed_mm_s") == 31.0
+    for models, differing in (
+        ({}, MODELS_13 | ADDED_13),
+        ({"weight_transfer": "published", "rolling_radius_factor": 1.0}, ADDED_13),
+    ):
+        plain["tractor"].update(models)
+        rep = verify(files, config_from_plain(plain, source="pre-issue-16"))
+        assert rep.run.files == 3 and len(rep.run.commands) == len(rep.run.recorded_commands) == 2000
+        assert [c.SerializeToString() for c in rep.run.commands] == rep.run.recorded_command_data
+        assert sum(c.correcting for c in rep.run.commands) == 2
+        assert len(rep.run.derived) == len(rep.run.recorded_derived_data) == 1000
+        assert rep.diverging == 1000 and rep.first is not None and rep.first.channel == "derived/state"
+        assert set(_diverging_fields(rep)) == differing
