@@ -166,18 +166,23 @@ def test_a_live_recording_is_the_offline_simulated_one_message_for_message(tmp_p
     from schemas import decode, pb
 
     events = [decode(pb.Event, d) for d in live["tlog/mf8480/event/controller"]]
-    assert [e.kind for e in events] == [pb.PASS_STARTED]  # in work: tlog's valve commands drove the hitch
+    kinds = [e.kind for e in events]
+    assert kinds[0] == pb.PASS_STARTED and pb.PASS_ENDED not in kinds  # in work: tlog's valve commands drove the hitch
+    # issue 13's simulator: entering work the depth wheel lags the prediction for a moment (AID_PLAUSIBILITY
+    # raised and cleared within a second; the physics branch's controller raises it at the same sample)
+    assert {e.channel for e in events if e.kind == pb.FAULT_RAISED} <= {"AID_PLAUSIBILITY"}
 
 
 def test_asked_for_more_than_the_machine_can_do_it_says_so_once_and_shows_the_real_speed(tmp_path: Path) -> None:
     r = runner.invoke(
         app,
         [
-            "record", "--out", str(tmp_path), "--duration", "30", "--speed", "1000000", "--no-display",
+            "record", "--out", str(tmp_path), "--duration", "90", "--speed", "1000000", "--no-display",
             "--no-fsync", "--no-info", "--min-free", "0", "--no-summary", "--log-every", "0.5",
-            "--passes", "1", "--length", "60",
+            "--passes", "1", "--length", "200",
         ],
     )  # fmt: skip
+    # 90 simulated seconds: several seconds of wall time even at 30x (the warning waits for a factor over 2 s)
     assert r.exit_code == 0, r.output
     text = " ".join(r.output.split())  # the console wraps long lines
     said = re.findall(r"cannot hold --speed 1000000: running as fast as it can \(about ([0-9.]+)x\)", text)
