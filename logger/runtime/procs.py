@@ -15,6 +15,12 @@ time of each tick it delivers into shared memory: the recording clock here
 Small on purpose: the nodes are started, watched (a node that dies stops the
 recording with its error, never silently) and stopped; restarting a killed
 node is the supervisor's (issue 18).
+
+Which is for what: this module is the fast path, ``tlog record`` of the
+simulated tractor in simulated time (its clock in shared memory, a
+deterministic recording, as fast as two cores go); ``logger.runtime.supervisor``
+is the live all-day loop, the nodes as ``tlog node`` child processes on the
+wall clock, each restarted when it dies.
 """
 
 from __future__ import annotations
