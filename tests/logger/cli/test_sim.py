@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 
 from typer.testing import CliRunner
 
@@ -69,7 +70,11 @@ def test_sim_run_with_a_fault_lists_it(endpoint: str) -> None:
         ],
     )
     assert r.exit_code == 0, r.output
-    assert "faults raised: 1" in r.output and "LLP" in r.output
+    # the pin's fault, listed; issue 13's field may add the depth wheel's as the implement enters work
+    # (the live loop's 250 ms simulator chunks give this seed that moment: AID_PLAUSIBILITY at 11.09 s)
+    listed = re.findall(r"^\s+[0-9.]+s ([A-Z_]+):", r.output, flags=re.M)
+    assert "LLP" in listed and set(listed) <= {"LLP", "AID_PLAUSIBILITY"}, r.output
+    assert f"faults raised: {len(listed)}" in r.output
 
 
 def test_sim_run_rejects_a_bad_fault() -> None:
