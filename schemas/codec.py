@@ -61,12 +61,21 @@ def block_to_msg(b: ChainBlock) -> Message:
         m.supply_v = b.supply_v  # type: ignore[attr-defined]
     if b.chain == "links" and b.excitation_v == b.excitation_v:
         m.excitation_v = b.excitation_v  # type: ignore[attr-defined]
+    unflagged = b.flagged is False  # no channel's flags to look through
     for ch, fname in _FIELDS_BY_CHAIN[b.chain]:
         c = b.channels.get(ch)
         if c is None:
             continue
         schemas.fill_channel(
-            getattr(m, fname), ch, c.unit, c.raw_unit, c.raw_scale, c.raw_offset, c.counts, c.value, c.flags
+            getattr(m, fname),
+            ch,
+            c.unit,
+            c.raw_unit,
+            c.raw_scale,
+            c.raw_offset,
+            c.counts,
+            c.value,
+            None if unflagged else c.flags,
         )
     return m
 
@@ -75,7 +84,8 @@ def msg_to_block(chain: str, m: Message, with_raw: bool = True) -> ChainBlock:
     """A chain's message back into a block (values as float64); without
     ``with_raw`` the raw codes are left out (the controller needs values only)."""
     h = m.header  # type: ignore[attr-defined]
-    b = ChainBlock(chain, h.seq, h.t0_ns, h.period_ns, h.n_samples, h.source, h.tractor)
+    n = h.n_samples
+    b = ChainBlock(chain, h.seq, h.t0_ns, h.period_ns, n, h.source, h.tractor)
     if chain == "gnss":
         b.n = 1
         b.gnss = GnssData(
@@ -94,19 +104,37 @@ def msg_to_block(chain: str, m: Message, with_raw: bool = True) -> ChainBlock:
         return b
     if chain == "pins":
         b.supply_v = m.supply_v if m.supply_v else float("nan")  # type: ignore[attr-defined]
-    if chain == "links":
+    elif chain == "links":
         b.excitation_v = m.excitation_v if m.excitation_v else float("nan")  # type: ignore[attr-defined]
-    for ch, fname in _FIELDS_BY_CHAIN[chain]:
-        if not m.HasField(fname):
-            continue
-        c = getattr(m, fname)
-        value, flags = schemas.channel_values(c)
-        if value.size != b.n:
-            raise schemas.DecodeError(f"{chain}.{fname}: {value.size} values for {b.n} samples")
-        counts = np.array(c.raw_counts, dtype=np.int64) if with_raw else _NO_COUNTS
-        if with_raw and counts.size != b.n:
-            raise schemas.DecodeError(f"{chain}.{fname}: {counts.size} raw readings for {b.n} samples")
-        b.channels[ch] = ChannelData(ch, c.unit, c.raw_unit, c.raw_scale, c.raw_offset, counts, value, flags)
+    present = [(ch, getattr(m, fname), fname) for ch, fname in _FIELDS_BY_CHAIN[chain] if m.HasField(fname)]
+    # every channel's values in one array (and its flag words in another), each channel a slice of its own
+    values: list[float] = []
+    for _ch, c, fname in present:
+        if len(c.value) != n:
+            raise schemas.DecodeError(f"{chain}.{fname}: {len(c.value)} values for {n} samples")
+        values.extend(c.value)
+    every = np.array(values, dtype=np.float64)
+    every_flags = np.zeros(every.size, dtype=np.uint32)
+    flagged = False
+    channels = b.channels
+    lo = 0
+    for ch, c, fname in present:
+        hi = lo + n
+        flags = every_flags[lo:hi]
+        if len(c.flag_index):
+            flagged = True
+            idx = np.array(c.flag_index, dtype=np.int64)
+            ok = idx < n
+            flags[idx[ok]] = np.array(c.flag_bits, dtype=np.uint32)[: idx.size][ok]
+        if with_raw:
+            counts = np.array(c.raw_counts, dtype=np.int64)
+            if counts.size != n:
+                raise schemas.DecodeError(f"{chain}.{fname}: {counts.size} raw readings for {n} samples")
+        else:
+            counts = _NO_COUNTS
+        channels[ch] = ChannelData(ch, c.unit, c.raw_unit, c.raw_scale, c.raw_offset, counts, every[lo:hi], flags)
+        lo = hi
+    b.flagged = flagged
     return b
 
 

@@ -146,8 +146,8 @@ def node_valve(
     session = open_session(tractor_bus_config(t, listen, connect, None, None, None))
     wire = session.declare_publisher(_drive_key(t))
 
-    def apply(volts: float, active: bool) -> None:
-        wire.put(schemas.encode(pb.ValveCommand(tractor=t, command_v=volts, active=active)))
+    def apply(volts: float, active: bool, t_ns: int) -> None:
+        wire.put(schemas.encode(pb.ValveCommand(tractor=t, t_ns=t_ns, command_v=volts, active=active)))
 
     def handback() -> None:
         wire.put(schemas.encode(pb.ValveCommand(tractor=t, command_v=float("nan"), active=False)))
@@ -182,7 +182,7 @@ def _drive_wire(session: Any, tractor: str, sim: Any, watchdog_ms: float, clock:
             return
         with lock:
             state["last"], state["driven"] = clock.now_ns(), bool(cmd.active)
-        sim.valve_command(cmd.command_v, cmd.active)
+        sim.valve_command(cmd.command_v, cmd.active, cmd.t_ns or None)  # a hand-back carries no sample time
 
     sub = session.declare_subscriber(_drive_key(tractor), on_drive)
     done = threading.Event()

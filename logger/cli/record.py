@@ -4,6 +4,7 @@ controller and the recorder, with the operator display or log lines."""
 from __future__ import annotations
 
 import contextlib
+import math
 import re
 import threading
 import time
@@ -82,6 +83,12 @@ def record(
     listen: Annotated[Optional[list[str]], typer.Option(help="Zenoh endpoint to listen on.")] = None,
     connect: Annotated[Optional[list[str]], typer.Option(help="Zenoh endpoint to connect to.")] = None,
     info: Annotated[bool, typer.Option(help="Print `tlog info` of the files at the end.")] = True,
+    in_process: Annotated[
+        bool,
+        typer.Option(
+            "--in-process", help="Simulated tractor: every node in this process (threads) instead of its own."
+        ),
+    ] = False,
     db: RecordDbOption = None,
     write_summary: SummaryOption = True,
     cell_m: CellMOption = 5.0,
@@ -105,14 +112,16 @@ def record(
 ) -> None:
     """Record every sample into MCAP with the operator display. The sources are
     --source, else those the configuration has [inputs.NAME] tables for; with no
-    hardware configured, the simulated tractor (publishers, controller, valve
-    and recorder all started here; --processes: each a process of its own under
-    a supervisor that restarts one that dies). Stops cleanly on Ctrl-C, SIGTERM,
+    hardware configured, the simulated tractor: its sensor node and the
+    controller each in a process of their own, the recorder here (--in-process:
+    all of them threads of this process; --processes: every node a `tlog node`
+    process under a supervisor that restarts one that dies). Stops cleanly on Ctrl-C, SIGTERM,
     q or --duration.
     With --connect to the office's router, --user and --password-file the tractor
     joins the fleet: its stream goes up live, and `tlog sync` runs every --sync-every
     seconds; the recording here goes on whatever the link does."""
     from logger.runtime.clock import FollowClock
+    from logger.runtime.procs import SimProcesses
     from logger.runtime.record import RecordSession
     from logger.runtime.session import LiveSim, tractor_id
     from processing.simrig import UTC_EPOCH_NS
@@ -168,10 +177,17 @@ def record(
     restore = stop_on_signals(stop)
     console = log_console()
     err = log_console(stderr=True)
+    # the fleet's bus (credentials, a client of the appliance's router) keeps every node on this session
+    one_process = in_process or user is not None or bc.mode != "peer" or bool(bc.extra)
+    live_cm: Any = (
+        LiveSim(cfg, spec, speed=speed, bus_config=bc, tractor=tractor_name)
+        if one_process
+        else SimProcesses(cfg, spec, tractor_name, speed=speed, duration_s=duration, bus_config=bc)
+    )
+    sensor_error: Any = None
     try:
-        with LiveSim(cfg, spec, speed=speed, bus_config=bc, tractor=tractor_name) as live:
-            sim = live.source
-            clock = FollowClock(UTC_EPOCH_NS, lambda: sim.sim_t_ns)
+        with live_cm as live:
+            clock = FollowClock(UTC_EPOCH_NS, lambda: live.sim_t_ns)
             try:
                 rs = RecordSession(
                     live.sessions[0],
@@ -192,29 +208,68 @@ def record(
                 raise typer.Exit(EXIT_FAILED) from None
             agent = start_fleet_agent(live.sessions[0], live.tractor, rs, user, sync_every)
             rs.start()
-            if duration is not None:
-                sim.duration_ns = int(duration * 1e9)
+            if duration is not None and one_process:
+                live.source.duration_ns = int(duration * 1e9)
             live.start()
-            assert live.sensors is not None
             display = not no_display and console.is_terminal
-            _watch(live, rs, stop, console, display, log_every, live.sensors.finished.is_set)
-            live.sensors.close()
+            pace = Pace(speed, lambda: live.sim_t_ns, lambda: live.fell_behind)
+            _watch(live, rs, stop, console, display, log_every, live.finished, pace)
+            live.stop_sources()
             time.sleep(0.05)  # the controller's last outputs
             summary = rs.stop()
             stop_fleet_agent(agent, console)
-            sensor_error = live.sensors.error
+            sensor_error = live.error or None
+    except RuntimeError as exc:  # a node that did not start
+        err.print(f"tlog record: {exc}")
+        raise typer.Exit(EXIT_FAILED) from None
     finally:
         restore()
     print_summary(console, summary)
     if info:
         for f in summary.files:
             print_info(console, f)
-    if summary.error or sensor_error is not None:
-        err.print(f"tlog record: {summary.error or repr(sensor_error)}")
+    if summary.error or sensor_error:
+        why = summary.error or (sensor_error if isinstance(sensor_error, str) else repr(sensor_error))
+        err.print(f"tlog record: {why}")
         raise typer.Exit(EXIT_FAILED)
     if summary.stop_reason:
         err.print(f"tlog record: {summary.stop_reason}")
         raise typer.Exit(EXIT_FAILED)
+
+
+class Pace:
+    """The simulated tractor's real speed against the one asked for: the factor
+    over the last few seconds of wall time, and (once) the words when the
+    machine cannot hold it."""
+
+    def __init__(self, asked: float, sim_ns: Callable[[], int], fell_behind: Callable[[], int]) -> None:
+        self.asked = asked
+        self._sim_ns, self._fell = sim_ns, fell_behind
+        self._hist: list[tuple[float, int]] = []
+        self.said = False
+
+    def factor(self) -> float:
+        """Simulated seconds per wall second over the last 5 s (NaN until there are two readings)."""
+        now, sim = time.monotonic(), self._sim_ns()
+        self._hist.append((now, sim))
+        while len(self._hist) > 2 and now - self._hist[0][0] > 5.0:
+            self._hist.pop(0)
+        t0, s0 = self._hist[0]
+        return (sim - s0) / 1e9 / (now - t0) if now - t0 > 0.5 else math.nan
+
+    def warning(self) -> str:
+        """Once, when the simulated tractor fell behind and gave up catching up
+        (and its real speed is known): why the factor is lower."""
+        if self.said or not self.asked or not self._fell():
+            return ""
+        f = self.factor()
+        if not math.isfinite(f) or time.monotonic() - self._hist[0][0] < 2.0:
+            return ""  # a factor over two seconds at least: the start is slower than the run
+        self.said = True
+        return (
+            f"tlog record: this machine cannot hold --speed {self.asked:.10g}: running as fast as it can "
+            f"(about {f:.1f}x); the recording is complete, only slower"
+        )
 
 
 def _source_options(items: list[str]) -> dict[str, dict[str, Any]]:
@@ -285,12 +340,14 @@ def _record_hardware(
         raise typer.Exit(EXIT_FAILED)
 
 
-def _health(rs: Any, meter: Any, t0: float) -> Any:
+def _health(rs: Any, meter: Any, t0: float, pace: Pace | None = None) -> Any:
     from logger.runtime.display import Health
 
     tot = rs.recorder.totals()
     w = rs.sink.writer
     return Health(
+        speed_x=pace.factor() if pace is not None else math.nan,
+        speed_asked=pace.asked if pace is not None else math.nan,
         rates_hz=meter.update(rs.recorder),
         gaps=tot.gaps,
         missing=tot.missing,
@@ -322,6 +379,7 @@ def _watch(
     display: bool,
     log_every: float,
     finished: Callable[[], bool],
+    pace: Pace | None = None,
 ) -> None:
     """Until the source ends, the recorder stops, or ``stop``: the display or log lines."""
     from logger.runtime.display import KeyReader, RateMeter, key_request, render, status_line
@@ -339,8 +397,11 @@ def _watch(
         while not done():
             time.sleep(0.1)
             printed = _print_pass_events(console, rs.recorder, printed)
+            said = pace.warning() if pace is not None else ""
+            if said:
+                log_console(stderr=True).print(said, highlight=False, soft_wrap=True)
             if time.monotonic() >= next_log:
-                console.print(status_line(rs.recorder, _health(rs, meter, t0)), highlight=False)
+                console.print(status_line(rs.recorder, _health(rs, meter, t0, pace)), highlight=False)
                 next_log += log_every
         return
     from rich.live import Live
@@ -357,10 +418,15 @@ def _watch(
     keys = KeyReader(on_key).start() if KeyReader.available() else None
     title = f"tlog record · {live.config.tractor.name} · {live.config.implement.name}"
     try:
-        with Live(render(rs.recorder, _health(rs, meter, t0), title), console=console, refresh_per_second=4) as lv:
+        with Live(
+            render(rs.recorder, _health(rs, meter, t0, pace), title), console=console, refresh_per_second=4
+        ) as lv:
             while not done():
                 time.sleep(0.25)
-                lv.update(render(rs.recorder, _health(rs, meter, t0), title))
+                said = pace.warning() if pace is not None else ""
+                if said:
+                    lv.console.print(said, highlight=False, soft_wrap=True)
+                lv.update(render(rs.recorder, _health(rs, meter, t0, pace), title))
     finally:
         if keys is not None:
             keys.close()

@@ -95,7 +95,8 @@ class ValveGuard:
 
 class ValveNode:
     """Takes tlog's valve commands to the valve through ``apply(volts,
-    active)`` (the simulated tractor's valve, or a node's output), with the
+    active, t_ns)`` (the simulated tractor's valve, or a node's output; ``t_ns``
+    the sample time the command was made at), with the
     watchdog of the module docstring; ``handback()`` gives the linkage to
     the tractor's own hitch control. ``engaged=False`` starts handed back
     (a valve node restarted mid-session waits for the operator)."""
@@ -104,7 +105,7 @@ class ValveNode:
         self,
         session: zenoh.Session,
         tractor: str,
-        apply: Callable[[float, bool], None],
+        apply: Callable[[float, bool, int], None],
         handback: Callable[[], None] | None = None,
         watchdog_ms: float = 200.0,
         engaged: bool = True,
@@ -160,7 +161,7 @@ class ValveNode:
         if self.latency_probe is not None:
             self.latency_probe(cmd, t)
         if go:
-            self.apply(cmd.command_v, cmd.active)
+            self.apply(cmd.command_v, cmd.active, cmd.t_ns)
 
     def _on_request(self, sample: zenoh.Sample) -> None:
         try:

@@ -61,7 +61,7 @@ def test_node_hands_back_raises_the_event_and_waits_for_the_operator() -> None:
     events: list[pb.Event] = []
     sub = s.declare_subscriber(bus.event_key("vt", "valve"), lambda x: events.append(
         schemas.decode(pb.Event, x.payload.to_bytes())))  # fmt: skip
-    node = ValveNode(s, "vt", lambda v, a: applied.append((v, a)), handed.set, watchdog_ms=200.0, clock=clock)
+    node = ValveNode(s, "vt", lambda v, a, _t: applied.append((v, a)), handed.set, watchdog_ms=200.0, clock=clock)
     pub = bus.control_publisher(s, bus.valve_key("vt"))
     try:
         time.sleep(0.2)
