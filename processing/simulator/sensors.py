@@ -5,6 +5,7 @@ and the simulated RTK receiver."""
 from __future__ import annotations
 
 import math
+import zlib
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
@@ -55,9 +56,16 @@ class SensorModel:
     )
 
     def __post_init__(self) -> None:
-        self._rng = np.random.default_rng([self.seed, 7])
+        #: one generator per noise stream, so that a chunk of any size draws the same noise
+        self._rngs: dict[str, np.random.Generator] = {}
         self._pulses = dict.fromkeys(("FOS", "FNS", "ROS", "RNS", "SOG", "FUEL"), 0.0)
         self._stuck: dict[str, float] = {}
+
+    def _gen(self, name: str) -> np.random.Generator:
+        g = self._rngs.get(name)
+        if g is None:
+            g = self._rngs[name] = np.random.default_rng([self.seed, 7, zlib.crc32(name.encode())])
+        return g
 
     def _fault(self, kind: str, t_s: FloatArray) -> np.ndarray:
         m = np.zeros(t_s.shape, dtype=bool)
@@ -90,11 +98,13 @@ class SensorModel:
             if not cfg.has(ch):
                 continue
             cal = cfg.cal(ch)
-            volts = np.asarray(cal.to_raw(val), dtype=np.float64) + self._rng.normal(0, self.noise_v[ch], n)
+            volts = np.asarray(cal.to_raw(val), dtype=np.float64) + self._gen(ch).normal(0, self.noise_v[ch], n)
             out[ch] = volts
         pin = self._fault("pin_open", t_s)
         if pin.any():
-            out["LLP"] = np.where(pin, 0.02 + self._rng.normal(0, 0.002, n), out["LLP"])
+            llp = out["LLP"].copy()
+            llp[pin] = 0.02 + self._gen("pin_open").normal(0, 0.002, int(pin.sum()))  # drawn per open sample
+            out["LLP"] = llp
         stuck = self._fault("pot_stuck", t_s)
         if stuck.any():
             first = int(np.argmax(stuck))

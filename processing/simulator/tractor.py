@@ -18,6 +18,7 @@ lag that grows with depth, and the axle-height swing arms ride on clods.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 from dataclasses import dataclass
@@ -77,6 +78,33 @@ class Truth:
     alt_m: FloatArray
     soil_k: FloatArray
     valve_active: np.ndarray
+
+
+STEP = 250  #: 1 kHz samples per physics step (the step the simulator was fitted at: tlog sim validate)
+
+
+def _take(parts: list[Truth], n: int) -> Truth:
+    """The first ``n`` samples of ``parts`` (consumed from the list)."""
+    names = [f.name for f in dataclasses.fields(Truth)]
+    got: dict[str, list[np.ndarray]] = {k: [] for k in names}
+    left = n
+    while left > 0:
+        tr = parts[0]
+        m = tr.t_ns.size
+        if m <= left:
+            parts.pop(0)
+            for k in names:
+                got[k].append(getattr(tr, k))
+            left -= m
+        else:
+            for k in names:
+                v = getattr(tr, k)
+                got[k].append(v[:left])
+                setattr(tr, k, v[left:])
+            left = 0
+    if not got["t_ns"]:
+        return Truth(**{k: np.zeros(0) for k in names})
+    return Truth(**{k: (v[0] if len(v) == 1 else np.concatenate(v)) for k, v in got.items()})
 
 
 @functools.cache
@@ -143,7 +171,11 @@ class TractorSim:
         self._wb = t.wheelbase_mm
         self._k_f = 2 * ty.front_stiffness_n_mm / 1000.0  # kN/mm per axle
         self._k_r = 2 * ty.rear_stiffness_n_mm / 1000.0
-        self.t_ns = 0
+        self.t_ns = 0  #: the last sample delivered
+        self._t_step = 0  #: the last sample worked out (up to a step ahead)
+        self._ahead: list[Truth] = []  #: worked out, not yet delivered
+        self._ahead_n = 0
+        self._done = False
         self.dist_m = 0.0
         self._defl = (0.0, 0.0)  # front, rear extra tyre deflection (mm), lagged
         self._load = (0.0, 0.0)
@@ -199,11 +231,32 @@ class TractorSim:
         return tuple(np.interp(full, idx, v) for v in (line, zt, zh, k))  # type: ignore[return-value]
 
     def advance(self, n: int) -> Truth:
-        """Advance ``n`` 1 kHz samples and return the true state over them."""
+        """Advance ``n`` 1 kHz samples and return the true state over them.
+
+        The physics runs in steps of ``STEP`` samples, whatever ``n`` is (the
+        coupling of depth, draught and loads, the tractor's own hitch control
+        and the noise are worked out per step): the same seed gives the same
+        field advanced 10 ms or 250 ms at a time. tlog's valve commands act a
+        dead time (at least 388 ms) after they are made, beyond the step
+        worked out ahead, so a command made at a delivered sample is always
+        in time."""
+        while self._ahead_n < n and not self._done:
+            tr = self._step(STEP)
+            self._ahead.append(tr)
+            self._ahead_n += tr.t_ns.size
+        out = _take(self._ahead, min(n, self._ahead_n))
+        self._ahead_n -= out.t_ns.size
+        if out.t_ns.size:
+            self.t_ns = int(out.t_ns[-1])
+        self.finished = self._done and self._ahead_n == 0
+        return out
+
+    def _step(self, n: int) -> Truth:
+        """The physics over the next ``n`` samples after the horizon worked out so far."""
         spec, cfg = self.spec, self.config
         f, soil, surf, ty = spec.field, spec.soil, spec.surface, spec.tyres
         t, imp = cfg.tractor, cfg.implement
-        t_ns = self.t_ns + np.arange(1, n + 1, dtype=np.int64) * DT_NS
+        t_ns = self._t_step + np.arange(1, n + 1, dtype=np.int64) * DT_NS
 
         # --- the route (speed from the previous chunk's slip)
         _x, _y, _hd, pidx0, _al = self.route.at(np.array([self.dist_m]))
@@ -211,9 +264,9 @@ class TractorSim:
         # the driver holds the ground speed (the study's 5 km/h nominal), the wheels turning faster with slip
         v_target = f.work_speed_m_s if in_pass else f.turn_speed_m_s
         if self._stop_until_ns is None and self._stops and self.dist_m >= self._stops[0][0]:
-            self._stop_until_ns = self.t_ns + int(self._stops.pop(0)[1] * 1e9)
+            self._stop_until_ns = self._t_step + int(self._stops.pop(0)[1] * 1e9)
         if self._stop_until_ns is not None:
-            if self.t_ns < self._stop_until_ns:
+            if self._t_step < self._stop_until_ns:
                 v_target = 0.0  # standing at the headland
             else:
                 self._stop_until_ns = None
@@ -226,7 +279,7 @@ class TractorSim:
         for pi_, at_m, length in f.obstacles:
             lowered &= ~((pidx == pi_) & (along >= at_m) & (along < at_m + length))
         if dist[-1] >= self.route.length_m:
-            self.finished = True
+            self._done = True
 
         # --- the hitch moves the lower links
         alpha, active = self.hitch.move(t_ns, lowered)
@@ -307,7 +360,7 @@ class TractorSim:
 
         # --- the tractor's own hitch control sets its next targets
         self.hitch.control(t_ns, lowered, fx2)
-        self.t_ns = int(t_ns[-1])
+        self._t_step = int(t_ns[-1])
 
         alt = f.origin_alt_m + f.antenna_height_m + z_here / 1000.0
         return Truth(

@@ -10,7 +10,7 @@ from processing import validity as v
 from processing.blocks import ChainCalibrator
 from processing.closedloop import calibrators, to_block
 from processing.simrig import SimRig
-from processing.simulator import Fault, FieldSpec, HitchSpec, Route, SimSpec
+from processing.simulator import Fault, FieldSpec, HitchSpec, Route, SimSpec, TractorSim
 
 
 def test_route_layout() -> None:
@@ -26,8 +26,8 @@ def test_route_layout() -> None:
     assert along[1] == pytest.approx(10.0)
 
 
-def _raw_run(spec: SimSpec, preset, seconds: float) -> list:  # type: ignore[no-untyped-def]
-    rig = SimRig(preset, spec)
+def _raw_run(spec: SimSpec, preset, seconds: float, chunk: int | None = None) -> list:  # type: ignore[no-untyped-def]
+    rig = SimRig(preset, spec, chunk=chunk)
     out = []
     while rig.t_ns < seconds * 1e9:
         _t, raws = rig.advance()
@@ -49,6 +49,26 @@ def test_same_seed_same_signals(preset) -> None:  # type: ignore[no-untyped-def]
         for x, z in zip(a, c, strict=False)
         if x.chain == "pins" and z.chain == "pins"
     )
+
+
+def test_the_field_does_not_depend_on_the_chunk_it_is_advanced_by(preset) -> None:  # type: ignore[no-untyped-def]
+    """10 ms at a time (the offline closed loop), 250 ms (the live source) or an odd
+    size: the same truth and the same raw blocks, sample for sample."""
+    spec = SimSpec(seed=5, field=FieldSpec(passes=1, length_m=30), faults=(Fault("pin_open", 3.0, 1.0),))
+    truths = []
+    for n in (10, 250, 37):
+        sim = TractorSim(preset, spec)
+        parts = [sim.advance(n) for _ in range(6000 // n)]
+        keys = ("t_ns", "depth_mm", "fx_kn", "aid_mm", "fah_mm")
+        truths.append({k: np.concatenate([getattr(p, k) for p in parts])[:5900] for k in keys})
+    for other in truths[1:]:
+        for k, got in truths[0].items():
+            assert np.array_equal(got, other[k]), k
+    a, b = _raw_run(spec, preset, 5.0, chunk=10), _raw_run(spec, preset, 5.0, chunk=250)
+    assert [(x.chain, x.t0_ns) for x in a] == [(y.chain, y.t0_ns) for y in b]
+    for x, y in zip(a, b, strict=True):
+        for k in x.counts:
+            assert np.array_equal(x.counts[k], y.counts[k]), (x.chain, k)
 
 
 def _flags_during(preset, kind: str, channel: str, start: float = 12.0, dur: float = 2.0) -> tuple[int, int]:  # type: ignore[no-untyped-def]
