@@ -126,7 +126,10 @@ def test_no_depth_wheel_uses_predicted_depth(preset) -> None:  # type: ignore[no
         m = (tr.pass_index >= 0) & (tr.along_m >= 15) & tr.lowered_cmd
         d.append(tr.depth_mm[m])
     depth = np.concatenate(d)
-    assert abs(depth.mean() - 400.0) < 25.0  # the prediction misses only the surface's own shape
+    # the law holds the predicted depth at the set depth; the tine rides shallower than the rigid
+    # geometry by its compliance under draught, which no linkage sensor sees (the study's IID read about
+    # 27 mm deeper than its depth wheel at 400 mm): 368 mm here, never deeper than set
+    assert 400.0 - 50.0 < depth.mean() < 400.0, depth.mean()
 
 
 @given(

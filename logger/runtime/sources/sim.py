@@ -71,6 +71,7 @@ class SimSource(Source):
         self._fresh: list[RawBlock] = []  #: the blocks of the chunk run last, until looked ahead at
         self._t_ns = 0  #: the last delivered tick's end
         self._last_cmd_ns: int | None = None
+        self._handed_back = False  #: the valve side gave the linkage back to the tractor's own control
         self._step_ns = config.chains["pots"].period_ns * config.chains["pots"].block_samples
         self._dead_ns = int(1e9 * min(self.spec.hydraulics.lower_delay_s, self.spec.hydraulics.lift_delay_s))
         #: times the source fell BEHIND_S behind its schedule and gave up catching up
@@ -123,8 +124,8 @@ class SimSource(Source):
         """Before a simulator run: the commands that act within it, those of
         the blocks up to a dead time before its end, have come (when tlog
         drives the hitch and a controller answers at all)."""
-        if self.spec.hitch.mode != "tlog":
-            return
+        if self.spec.hitch.mode != "tlog" or self._handed_back:
+            return  # the valve side handed the linkage back: no command is coming until the operator re-enables
         need = self.rig.t_ns + self.rig.chunk * 1_000_000 - self._dead_ns - self._step_ns
         deadline = time.monotonic() + COMMAND_WAIT_S
         with self._commands:
@@ -140,6 +141,10 @@ class SimSource(Source):
         with self._commands:
             t = self.rig.t_ns if t_ns is None else int(t_ns) - self.t0_ns
             self.rig.sim.valve_command(t, volts, active)
+            if t_ns is None and not active:
+                self._handed_back = True  # the valve side's hand-back (a controller's command has its sample time)
+            elif active:
+                self._handed_back = False
             self._last_cmd_ns = t if self._last_cmd_ns is None else max(self._last_cmd_ns, t)
             self._commands.notify_all()
 

@@ -5,6 +5,7 @@ and ``--no-display`` log lines are one line each in a pipe or a file."""
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 from typing import Any
 
@@ -84,4 +85,4 @@ def test_no_display_log_lines_are_one_line_each_in_a_pipe(tmp_path: Path) -> Non
     status = [x for x in r.stdout.splitlines() if x.startswith("t=")]
     assert status, r.stdout
     for line in status:  # one line from its time to its free disk, however long
-        assert len(line) > 80 and "| msgs " in line and line.rstrip().endswith("GiB"), line
+        assert len(line) > 80 and "| msgs " in line and re.search(r"\| file [\d.]+ MiB free [\d.]+ GiB", line), line
