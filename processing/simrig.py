@@ -99,8 +99,9 @@ class SimRig:
         tr = self.sim.advance(n)
         raw = self.sensors.raw(tr)
         due: list[tuple[int, int, RawBlock]] = []  # (tick, chain order, block)
-        base_idx = base0 + np.arange(n)
-        self._n_base += n
+        m = tr.t_ns.size  # fewer than n at the field's end
+        base_idx = base0 + np.arange(m)
+        self._n_base += m
         for order, (chain, buf) in enumerate(self._bufs.items()):
             take = np.flatnonzero(base_idx % buf.ratio == buf.ratio - 1)
             if not take.size:

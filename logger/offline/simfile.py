@@ -110,7 +110,7 @@ def simulated_messages(config: Config, spec: SimSpec, duration_s: float, tractor
             for e in out.events:
                 yield SimMessage(ek, schemas.encode(event_to_msg(e, tractor, seq["event"])), log_ns, 0)
                 seq["event"] += 1
-        # the simulated valve: each command as it arrives, at its own sample time (logger.runtime.nodes.ValveNode)
+        # the simulated valve: each command as it arrives, at its own sample time (logger.runtime.valve.ValveNode)
         for cmd in commands:
             rig.sim.valve_command(cmd.t_ns, cmd.command_v, cmd.active)
 

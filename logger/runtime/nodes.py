@@ -1,5 +1,6 @@
-"""The live loop's nodes on Zenoh: a publisher per sensor chain, the
-controller, and the simulated linkage valve. Each takes a session, so they can
+"""The live loop's nodes on Zenoh: a publisher per sensor chain and the
+controller (the valve side, with its watchdog, is ``logger.runtime.valve``;
+re-exported here). Each takes a session, so they can
 share one process or run as their own processes on their own sessions."""
 
 from __future__ import annotations

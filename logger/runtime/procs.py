@@ -104,6 +104,7 @@ def sensors_main(
     ends, or its stop flag."""
     _quiet_signals()
     try:
+        from logger.runtime.clock import FollowClock
         from logger.runtime.nodes import SensorNode, ValveNode
         from logger.runtime.sources.sim import SimSource
 
@@ -117,7 +118,18 @@ def sensors_main(
             shared[LATE_COMMANDS] = src.late_commands
 
         src.on_tick = on_tick
-        valve = ValveNode(s, tractor, src.valve_command)
+        # the valve's watchdog on the simulated clock (a stalled machine is not a dead controller), and
+        # longer than the controller may lag in simulated time: the source runs a chunk ahead of the
+        # commands it has, a dead time before they act
+        lag_ms = 1000.0 * (src.rig.chunk / 1000.0) + src._dead_ns / 1e6 + 100.0
+        valve = ValveNode(
+            s,
+            tractor,
+            src.valve_command,
+            src.hand_back,
+            max(config.valve.watchdog_ms, lag_ms),
+            clock=FollowClock(0, lambda: src.sim_t_ns),
+        )
         node = SensorNode(s, src, config, tractor)
         shared[SEN_READY] = 1
         _wait_flag(shared, GO, also=SEN_STOP, poll_s=0.01)

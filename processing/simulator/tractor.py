@@ -251,6 +251,14 @@ class TractorSim:
         self.finished = self._done and self._ahead_n == 0
         return out
 
+    def horizon_ns(self, n: int) -> int:
+        """The last sample time worked out once ``advance(n)`` has returned
+        (up to a step beyond the samples it delivers)."""
+        short = n - self._ahead_n
+        if short <= 0 or self._done:
+            return self._t_step
+        return self._t_step + -(-short // STEP) * STEP * DT_NS
+
     def _step(self, n: int) -> Truth:
         """The physics over the next ``n`` samples after the horizon worked out so far."""
         spec, cfg = self.spec, self.config

@@ -151,3 +151,17 @@ def test_a_stop_at_the_headland_stands_the_tractor_still_with_the_implement_rais
     assert not any(lowered[i] for i in still) and dist[still[0]] == dist[still[-1]]
     assert 30.0 < dist[still[0]] < 30.0 + 8.0 + 6.0
     assert sim.finished or dist[-1] > dist[still[-1]] + 30.0
+
+
+def test_a_rig_whose_chunk_does_not_divide_the_physics_step_runs_to_the_fields_end(preset) -> None:  # type: ignore[no-untyped-def]
+    from dataclasses import replace
+
+    chains = dict(preset.chains)
+    chains["pots"] = replace(chains["pots"], block_samples=20)  # a 20 ms tick: chunks of 240 samples
+    cfg = replace(preset, chains=chains)
+    rig = SimRig(cfg, SimSpec(seed=1, field=FieldSpec(passes=1, length_m=5.0)), chunk=240)
+    n = 0
+    while not rig.finished:
+        tr, _blocks = rig.advance()
+        n += tr.t_ns.size
+    assert n == rig.t_ns // 1_000_000  # every 1 kHz sample once, the last chunk short

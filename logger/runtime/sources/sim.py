@@ -126,7 +126,8 @@ class SimSource(Source):
         drives the hitch and a controller answers at all)."""
         if self.spec.hitch.mode != "tlog" or self._handed_back:
             return  # the valve side handed the linkage back: no command is coming until the operator re-enables
-        need = self.rig.t_ns + self.rig.chunk * 1_000_000 - self._dead_ns - self._step_ns
+        # the physics is worked out in whole steps: up to the horizon this run reaches
+        need = self.rig.sim.horizon_ns(self.rig.chunk) - self._dead_ns - self._step_ns
         deadline = time.monotonic() + COMMAND_WAIT_S
         with self._commands:
             while self._last_cmd_ns is not None and self._last_cmd_ns <= need and not self.stop.is_set():
@@ -139,7 +140,7 @@ class SimSource(Source):
     def valve_command(self, volts: float, active: bool, t_ns: int | None = None) -> None:
         """tlog's command made at sample time ``t_ns`` (now in simulated time when not given)."""
         with self._commands:
-            t = self.rig.t_ns if t_ns is None else int(t_ns) - self.t0_ns
+            t = self._t_ns if t_ns is None else int(t_ns) - self.t0_ns  # a hand-back: now, as delivered
             self.rig.sim.valve_command(t, volts, active)
             if t_ns is None and not active:
                 self._handed_back = True  # the valve side's hand-back (a controller's command has its sample time)
