@@ -55,7 +55,8 @@ from processing.simulator.specs import (
     TyreSpec,
     with_hitch,
 )
-from processing.simulator.tractor import TractorSim, Truth
+from processing.simulator.tractor import TractorSim
+from processing.simulator.truth import Truth
 
 __all__ = [
     "BASE_RATE_HZ",

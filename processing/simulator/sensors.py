@@ -14,7 +14,7 @@ import numpy as np
 
 from processing._num import FloatArray
 from processing.simulator.specs import DT_S, EARTH_RADIUS_M, Fault, FieldSpec
-from processing.simulator.tractor import Truth
+from processing.simulator.truth import Truth
 
 if TYPE_CHECKING:
     from processing.config import Config

@@ -18,10 +18,8 @@ lag that grows with depth, and the axle-height swing arms ride on clods.
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 import math
-from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -32,6 +30,7 @@ from processing.simulator.field import FieldModel
 from processing.simulator.hydraulics import Hitch, ar1, lowpass
 from processing.simulator.route import Route
 from processing.simulator.specs import DT_NS, DT_S, SimSpec
+from processing.simulator.truth import Truth, take_samples
 
 if TYPE_CHECKING:
     from processing.config import Config
@@ -40,71 +39,7 @@ if TYPE_CHECKING:
 SURFACE_STEP = 10
 
 
-@dataclass
-class Truth:
-    """The true state over a chunk of 1 kHz samples (arrays of equal length).
-    ``alpha_deg``, ``aid_mm``, ``fah_mm``, ``rah_mm`` are what the linkage
-    potentiometer, the depth wheel and the swing arms are exposed to."""
-
-    t_ns: np.ndarray
-    x_m: FloatArray
-    y_m: FloatArray
-    heading_deg: FloatArray
-    pass_index: np.ndarray
-    along_m: FloatArray
-    lowered_cmd: np.ndarray
-    speed_m_s: FloatArray
-    alpha_deg: FloatArray
-    depth_mm: FloatArray
-    aid_mm: FloatArray
-    fx_kn: FloatArray
-    fy_kn: FloatArray
-    ftl_kn: FloatArray
-    llp_kn: FloatArray
-    rlp_kn: FloatArray
-    llr_kn: FloatArray
-    rlr_kn: FloatArray
-    dzf_kn: FloatArray
-    dzr_kn: FloatArray
-    fah_mm: FloatArray
-    rah_mm: FloatArray
-    pitch_deg: FloatArray
-    omega_f_rad_s: FloatArray
-    omega_r_rad_s: FloatArray
-    slip_front: FloatArray
-    slip_rear: FloatArray
-    engine_kw: FloatArray
-    fuel_l_h: FloatArray
-    alt_m: FloatArray
-    soil_k: FloatArray
-    valve_active: np.ndarray
-
-
 STEP = 250  #: 1 kHz samples per physics step (the step the simulator was fitted at: tlog sim validate)
-
-
-def _take(parts: list[Truth], n: int) -> Truth:
-    """The first ``n`` samples of ``parts`` (consumed from the list)."""
-    names = [f.name for f in dataclasses.fields(Truth)]
-    got: dict[str, list[np.ndarray]] = {k: [] for k in names}
-    left = n
-    while left > 0:
-        tr = parts[0]
-        m = tr.t_ns.size
-        if m <= left:
-            parts.pop(0)
-            for k in names:
-                got[k].append(getattr(tr, k))
-            left -= m
-        else:
-            for k in names:
-                v = getattr(tr, k)
-                got[k].append(v[:left])
-                setattr(tr, k, v[left:])
-            left = 0
-    if not got["t_ns"]:
-        return Truth(**{k: np.zeros(0) for k in names})
-    return Truth(**{k: (v[0] if len(v) == 1 else np.concatenate(v)) for k, v in got.items()})
 
 
 @functools.cache
@@ -244,7 +179,7 @@ class TractorSim:
             tr = self._step(STEP)
             self._ahead.append(tr)
             self._ahead_n += tr.t_ns.size
-        out = _take(self._ahead, min(n, self._ahead_n))
+        out = take_samples(self._ahead, min(n, self._ahead_n))
         self._ahead_n -= out.t_ns.size
         if out.t_ns.size:
             self.t_ns = int(out.t_ns[-1])
