@@ -49,7 +49,7 @@ import numpy as np
 from _common import parse, report
 
 from processing.geo import to_wgs84
-from processing.passes import CELL_FIELDS, PassSummary
+from processing.passes import CELL_FIELDS, Cell, PassSummary
 from storage import summary_db as db
 
 FIELDS, PASSES_PER_FIELD, CELLS_PER_PASS, SESSIONS = 20, 50, 100, 25
@@ -113,6 +113,8 @@ def build_season(url: str) -> dict[str, Any]:
         t0 = rows[i]["t_start_ns"]
         for j in range(CELLS_PER_PASS):
             cell = dict(zip(CELL_FIELDS, v[j], strict=True))
+            for k, kind in CELL_TYPES.items():  # the columns that are not floats
+                cell[k] = int(cell[k]) if kind == "int" else ("wheel" if k == "depth_source" else "high")
             cell.update(t_start_ns=t0 + j * 3 * 10**9, t_end_ns=t0 + (j + 1) * 3 * 10**9, samples=150,
                         lat0_deg=float(la[j]), lon0_deg=float(lo[j]), lat1_deg=float(la[j + 1]),
                         lon1_deg=float(lo[j + 1]))  # fmt: skip
@@ -121,6 +123,10 @@ def build_season(url: str) -> dict[str, Any]:
     _bulk(engine, "cell", cols, cells)
     engine.dispose()
     return {"passes": pids, "fields": fids}
+
+
+#: the cell columns that are not floats: their type's name
+CELL_TYPES = {f.name: str(f.type) for f in dataclasses.fields(Cell) if str(f.type) in ("int", "str")}
 
 
 def _bulk(engine: Any, table: str, cols: list[str], rows: list[tuple[Any, ...]]) -> None:
