@@ -13,6 +13,7 @@ import json
 import signal
 import threading
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import Annotated, Any, Optional
 
@@ -364,7 +365,11 @@ def node_sources(
     if speed <= 0:
         raise typer.BadParameter("the simulated tractor on its own needs --speed above 0", param_hint="--speed")
     t0 = 0 if session_mono0 is None else max(0, int((time.monotonic_ns() - session_mono0) * speed))
-    sim = SimSource(cfg, sim_spec(cfg, seed, passes, length, hitch, fault, stop_at, lift), speed, WallClock(), t0)
+    spec = sim_spec(cfg, seed, passes, length, hitch, fault, stop_at, lift)
+    if t0:
+        # restarted mid-session: --fault times are the session's, so the faults already past do not come again
+        spec = replace(spec, faults=_faults_after(spec.faults, t0 / 1e9))
+    sim = SimSource(cfg, spec, speed, WallClock(), t0)
     if duration is not None:
         sim.duration_ns = max(0, int(duration * 1e9) - t0)
     session = open_session(bc)
@@ -487,3 +492,16 @@ def node_office(
     )
     if s.last_error:
         typer.echo(f"office node: last error: {s.last_error}", err=True)
+
+
+def _faults_after(faults: tuple[Any, ...], t0_s: float) -> tuple[Any, ...]:
+    """Injected faults in the time of a simulator started ``t0_s`` into the
+    session: shifted back by it, the part already past cut off."""
+    from processing.simulator import Fault
+
+    out = []
+    for f in faults:
+        start, end = f.start_s - t0_s, f.start_s + f.duration_s - t0_s
+        if end > 0:
+            out.append(Fault(f.kind, max(start, 0.0), end - max(start, 0.0)))
+    return tuple(out)
