@@ -120,6 +120,25 @@ class PassFeed:
             chain = self._chain(key) or ""
             self.tracker.missing(log_ns, (seq - prev - 1) * self._block.get(chain, 1))
 
+    def raw(
+        self, route: tuple[str, Any, bool], seq: int, log_ns: int, data: bytes, warnings: list[str], where: str
+    ) -> tuple[Any, list[PassResult]] | None:
+        """One raw MCAP message on a ``route`` (topic, message class or None, whether its
+        sequence counts): its sequence noted, decoded and taken; (message, passes ended),
+        or None when it is not decoded. A message that does not parse is a line in
+        ``warnings``, after ``where`` (the file)."""
+        topic, cls, counts = route
+        if counts:
+            self.sequence(topic, seq, log_ns)
+        if cls is None:
+            return None
+        try:
+            msg = cls.FromString(data)
+        except Exception as exc:
+            warnings.append(f"{where}: a {cls.__name__} on {topic} does not parse ({exc}); skipped")
+            return None
+        return msg, self.message(topic, msg, log_ns)
+
     def message(self, key: str, msg: Any, log_ns: int) -> list[PassResult]:
         """One decoded message (of the type :meth:`decode_needed` names)."""
         tr = self.tracker

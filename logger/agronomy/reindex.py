@@ -126,20 +126,9 @@ def _reindex_session(
                 rt = route.get(cid)
                 if rt is None:
                     continue
-                f = routes.feed
-                topic, cls, counts_seq = rt
-                if counts_seq:
-                    f.sequence(topic, seq, lt)
-                if cls is None:
-                    continue
-                try:
-                    msg = cls.FromString(data)
-                except Exception as exc:
-                    fr.warnings.append(f"{path}: a {cls.__name__} on {topic} does not parse ({exc}); skipped")
-                    continue
-                res = f.message(topic, msg, lt)
-                if res:
-                    take(res)
+                got = routes.feed.raw(rt, seq, lt, data, fr.warnings, str(path))
+                if got is not None and got[1]:
+                    take(got[1])
                 if progress is not None and i % 20000 == 0:
                     progress(path, min(size, rep.offset), size)
             feed = routes.feed if routes.has_feed else feed

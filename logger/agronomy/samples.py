@@ -133,20 +133,13 @@ class _Reader:
                 feed = self.feed
                 if rt is None or feed is None:
                     continue
-                topic, cls, counts = rt
-                if counts:
-                    feed.sequence(topic, seq, lt)
-                if cls is None:
+                r = feed.raw(rt, seq, lt, data, self.warnings, str(path))
+                if r is None:
                     continue
-                try:
-                    msg = cls.FromString(data)
-                except Exception as exc:
-                    self.warnings.append(f"{path}: a {cls.__name__} on {topic} does not parse ({exc}); skipped")
-                    continue
-                got = feed.message(topic, msg, lt)
+                msg, got = r
                 if got:
                     self._took(got)
-                _take(self.col, feed, topic, msg, lt)
+                _take(self.col, feed, rt[0], msg, lt)
         except NotMcapError as exc:
             self.warnings.append(f"{path}: {exc}; skipped")
         if rep.stopped:

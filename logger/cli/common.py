@@ -29,6 +29,10 @@ EXIT_USAGE = 2
 EXIT_CONFIG = EXIT_USAGE
 
 ConfigOption = Annotated[Optional[Path], typer.Option(help="Tractor configuration (default: preset mf8480).")]
+SourceOptionOption = Annotated[
+    Optional[list[str]],
+    typer.Option("--source-option", help="SOURCE.KEY=VALUE for a source (over its [inputs.SOURCE] table)."),
+]
 
 
 def load_config(config: Path | None) -> Config:

@@ -25,6 +25,7 @@ from logger.cli.common import (
     PassBreakOption,
     PasswordFileOption,
     RecordDbOption,
+    SourceOptionOption,
     StopOption,
     SummaryOption,
     SyncEveryOption,
@@ -52,10 +53,7 @@ def record(
         Optional[list[str]],
         typer.Option(help="Where the samples come from, repeatable (sim, board, nmea, can; `tlog sources`)."),
     ] = None,
-    source_option: Annotated[
-        Optional[list[str]],
-        typer.Option("--source-option", help="SOURCE.KEY=VALUE for a source (over its [inputs.SOURCE] table)."),
-    ] = None,
+    source_option: SourceOptionOption = None,
     config: ConfigOption = None,
     duration: Annotated[
         Optional[float], typer.Option(help="Seconds to record (recording time; default: until stopped).")
