@@ -278,8 +278,8 @@ class Supervisor:
                 return
         if ev is not None:
             log.warning("%s", ev.text())
+            self._write_status()  # before the event: whoever hears of it finds the status file already saying so
             self._emit(ev)
-            self._write_status()
             return
         ready = self._wait_ready(n)  # outside the lock: status() stays answerable meanwhile
         with self._lock:
@@ -293,8 +293,8 @@ class Supervisor:
         if not ready:
             log.error("node %s restarted but not ready", n.spec.name)
         log.warning("%s", ev.text())
-        self._emit(ev)
         self._write_status()
+        self._emit(ev)
 
     def _emit(self, ev: SupervisorEvent) -> None:
         if self.on_event is not None:
