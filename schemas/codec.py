@@ -35,6 +35,7 @@ EVENT_KINDS = {
 }
 EVENT_NAMES = {v: k for k, v in EVENT_KINDS.items()}
 _NO_COUNTS = np.zeros(0, dtype=np.int64)
+_NAN = float("nan")
 
 
 def block_to_msg(b: ChainBlock) -> Message:
@@ -103,16 +104,21 @@ def msg_to_block(chain: str, m: Message, with_raw: bool = True) -> ChainBlock:
         )
         return b
     if chain == "pins":
-        b.supply_v = m.supply_v if m.supply_v else float("nan")  # type: ignore[attr-defined]
+        b.supply_v = m.supply_v if m.supply_v else _NAN  # type: ignore[attr-defined]
     elif chain == "links":
-        b.excitation_v = m.excitation_v if m.excitation_v else float("nan")  # type: ignore[attr-defined]
-    present = [(ch, getattr(m, fname), fname) for ch, fname in _FIELDS_BY_CHAIN[chain] if m.HasField(fname)]
+        b.excitation_v = m.excitation_v if m.excitation_v else _NAN  # type: ignore[attr-defined]
     # every channel's values in one array (and its flag words in another), each channel a slice of its own
+    present = []
     values: list[float] = []
-    for _ch, c, fname in present:
-        if len(c.value) != n:
-            raise schemas.DecodeError(f"{chain}.{fname}: {len(c.value)} values for {n} samples")
-        values.extend(c.value)
+    has = m.HasField
+    for ch, fname in _FIELDS_BY_CHAIN[chain]:
+        if has(fname):
+            c = getattr(m, fname)
+            v = c.value[:]  # a list in one call: the quickest way out of the repeated field
+            if len(v) != n:
+                raise schemas.DecodeError(f"{chain}.{fname}: {len(v)} values for {n} samples")
+            values += v
+            present.append((ch, c, fname))
     every = np.array(values, dtype=np.float64)
     every_flags = np.zeros(every.size, dtype=np.uint32)
     flagged = False
@@ -121,7 +127,7 @@ def msg_to_block(chain: str, m: Message, with_raw: bool = True) -> ChainBlock:
     for ch, c, fname in present:
         hi = lo + n
         flags = every_flags[lo:hi]
-        if len(c.flag_index):
+        if c.flag_index:
             flagged = True
             idx = np.array(c.flag_index, dtype=np.int64)
             ok = idx < n

@@ -18,12 +18,14 @@ exactly.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import functools
+import gc
 import json
 import math
 import os
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Union
@@ -201,9 +203,27 @@ def _kind(topic: str) -> tuple[int, str, str]:
     return 0, "", parts[1]
 
 
+@contextlib.contextmanager
+def _fewer_collections() -> Iterator[None]:
+    """The cyclic garbage collector less often while a file is recomputed:
+    the work makes and drops many small objects (blocks, channels) that hold
+    no cycles, and a collection every 700 of them cost a sixth of the time."""
+    old = gc.get_threshold()
+    gc.set_threshold(max(old[0], 50_000), old[1], old[2])
+    try:
+        yield
+    finally:
+        gc.set_threshold(*old)
+
+
 def recompute(paths: Paths, config: Config) -> Run:
     """Feed the recorded chains and control requests of one file, or of a
     session's files in order, into one fresh controller."""
+    with _fewer_collections():
+        return _recompute(paths, config)
+
+
+def _recompute(paths: Paths, config: Config) -> Run:
     run = Run()
     state: dict[str, Any] = {"core": None, "tractor": "", "first": None, "last": None}
     pending: list[ChainBlock] = []

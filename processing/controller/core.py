@@ -74,6 +74,10 @@ from processing.validity import MISSING, flag_names
 ENGINE_FRESH_NS = 1_000_000_000
 #: a lift is judged by how fast the smoothed predicted depth falls over this long
 LIFT_BASE_NS = 250_000_000
+#: the advice is worked out again at most this often (sample time): it is drawn from the pass's
+#: running means, which a second moves by little, and its bisection would otherwise cost a third of
+#: the controller's time at the derived rate
+ADVICE_EVERY_NS = 1_000_000_000
 
 _DISPLAY_FIELDS = (
     "fx_kn", "fy_kn", "dzf_kn", "dzr_kn", "pitch_deg", "sinkage_mm", "aid_corr_mm", "iid_pred_mm",
@@ -122,6 +126,8 @@ class ControllerCore:
         self._lowered_since: int | None = None
         self.pass_id = 0
         self._pass_stats: dict[str, RunningStats] = {}
+        #: (pass, sample time ns, lines) of the advice last worked out
+        self._advice_at: tuple[int, int, list[str]] | None = None
         self.last_command: CommandOut | None = None
         self.counts = {"blocks": 0, "commands": 0, "rejected_requests": 0}
         self.last_depth_mm = math.nan
@@ -331,13 +337,18 @@ class ControllerCore:
             )
         # smoothing: the mean of the last `window` samples at every `step`-th sample
         self._n_seen += n
-        lo, hi = batch.pieces[j]
-        ends = batch.piece_ends[lo:hi]
-        d_s = self._win_d.push_pieces(batch.sum_d[lo:hi], batch.cnt_d[lo:hi], ends)
-        p_s = self._win_p.push_pieces(batch.sum_p[lo:hi], batch.cnt_p[lo:hi], ends)
-        q_s = self._win_q.push_pieces(batch.sum_q[lo:hi], batch.cnt_q[lo:hi], ends)
-        f_s = self._win_f.push_pieces(batch.sum_f[lo:hi], batch.cnt_f[lo:hi], ends)
-        for i, e in enumerate(batch.emits[j]):
+        if batch.smoothed is None:
+            # the windows hold data alone (no control state): the whole run's means at once
+            ends = batch.piece_ends
+            batch.smoothed = (
+                self._win_d.push_pieces(batch.sum_d, batch.cnt_d, ends),
+                self._win_p.push_pieces(batch.sum_p, batch.cnt_p, ends),
+                self._win_q.push_pieces(batch.sum_q, batch.cnt_q, ends),
+                self._win_f.push_pieces(batch.sum_f, batch.cnt_f, ends),
+            )
+        d_s, p_s, q_s, f_s = batch.smoothed
+        k = batch.step_off[j]
+        for i, e in enumerate(batch.emits[j], k):
             self._step(t0 + e * period, d_s[i], f_s[i], p_s[i], q_s[i], batch, j, e, out)
 
     def _step(
@@ -419,17 +430,29 @@ class ControllerCore:
             t_ns,
             means,
             self.active_fault_names(),
-            self._advice(),
+            self._advice(t_ns),
             self.work_mode,
             self.set_depth_mm,
             self.enabled,
             self.lowered,
         )
 
-    def _advice(self) -> list[str]:
+    def _advice(self, t_ns: int) -> list[str]:
+        """The advice lines: the last ones again while they are younger than
+        ``ADVICE_EVERY_NS`` in the same pass, else worked out anew."""
         s = self._pass_stats
         if not self.lowered or "dbp_kw" not in s or s["dbp_kw"].count < 50:
+            self._advice_at = None
             return []
+        at = self._advice_at
+        if at is not None and at[0] == self.pass_id and 0 <= t_ns - at[1] < ADVICE_EVERY_NS:
+            return list(at[2])
+        lines = self._work_out_advice()
+        self._advice_at = (self.pass_id, t_ns, lines)
+        return list(lines)
+
+    def _work_out_advice(self) -> list[str]:
+        s = self._pass_stats
         imp, tr = self.config.implement, self.config.tractor
 
         def mean(k: str) -> float:
@@ -543,6 +566,10 @@ def _means(a: np.ndarray, starts: list[int], stops: list[int]) -> list[float]:
     return out
 
 
+#: from this many pieces at once a window works in numpy (a long run of blocks: verification)
+_VECTOR_PIECES = 16
+
+
 class _Window:
     """Moving mean of the finite values over the last ``steps`` control steps,
     taken at the end of each step. Keeps one (sum, count) per step, so a block
@@ -574,6 +601,8 @@ class _Window:
     def push_pieces(self, sums: list[float], counts: list[int], ends: list[bool]) -> list[float]:
         """Add a block as its pieces in order: each piece's (sum, count) of its
         finite samples, and whether a step ends with it."""
+        if len(sums) >= _VECTOR_PIECES and self._carry == (0.0, 0) and all(ends):
+            return self._push_steps(sums, counts)
         out: list[float] = []
         cs, cc = self._carry
         for tot, k, end in zip(sums, counts, ends, strict=True):
@@ -591,6 +620,40 @@ class _Window:
             cs, cc = 0.0, 0
         self._carry = (cs, cc)
         return out
+
+    def _push_steps(self, sums: list[float], counts: list[int]) -> list[float]:
+        """``push_pieces`` for pieces that are each a whole step (a run of
+        blocks, each one step), in numpy with the same floating-point
+        operations in the same order: the running sum gains each step's sum
+        (0.0 + its piece's, as the loop adds it to the empty carry) and, once
+        the window is full, loses the oldest's; ``np.add.accumulate`` adds in
+        sequence, and s - x is s + (-x) exactly."""
+        k = len(sums)
+        new = np.add(0.0, np.asarray(sums, dtype=np.float64))
+        cnt = np.asarray(counts, dtype=np.int64)
+        old_s = np.array([p[0] for p in self._parts] + new.tolist())
+        old_c = np.array([p[1] for p in self._parts] + counts, dtype=np.int64)
+        held = len(self._parts)
+        # the i-th new step is the (held + i)-th kept: the oldest leaves when more than `steps` are kept
+        g = held + np.arange(k)
+        leaves = g + 1 > self.steps
+        gone = np.where(leaves, g - self.steps, 0)
+        ops = np.empty(2 * k + 1)
+        ops[0] = self._sum
+        ops[1::2] = new
+        ops[2::2] = np.where(leaves, -old_s[gone], 0.0)  # + 0.0 leaves the sum as it is (never -0.0)
+        run = np.add.accumulate(ops)[2::2]
+        cops = np.empty(2 * k + 1, dtype=np.int64)
+        cops[0] = self._count
+        cops[1::2] = cnt
+        cops[2::2] = np.where(leaves, -old_c[gone], 0)
+        runc = np.cumsum(cops)[2::2]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            means = np.where(runc > 0, run / np.maximum(runc, 1), np.nan)
+        self._sum, self._count = float(run[-1]), int(runc[-1])
+        keep = min(self.steps, held + k)
+        self._parts = deque(zip(old_s[-keep:].tolist(), old_c[-keep:].tolist(), strict=True))
+        return means.tolist()
 
 
 _CHAINS_HELD = (
@@ -642,13 +705,16 @@ class _Batch:
         starts: list[int] = []
         stops: list[int] = []
         ends: list[bool] = []
-        self.pieces: list[tuple[int, int]] = []
+        #: per pots block: how many control steps end before it in the run
+        self.step_off: list[int] = []
+        n_steps = 0
         for j, b in enumerate(self.pots):
             o = self.off[j]
             first = (-(seen + o) - 1) % step
             em = list(range(first, b.n, step))
             self.emits.append(em)
-            lo = len(starts)
+            self.step_off.append(n_steps)
+            n_steps += len(em)
             start = 0
             for e in em:
                 starts.append(o + start)
@@ -662,12 +728,13 @@ class _Batch:
                 starts.append(o + start)
                 stops.append(o + b.n)
                 ends.append(False)
-            self.pieces.append((lo, len(starts)))
         self.piece_ends = ends
         self.sum_d, self.cnt_d = _piece_sums(depth, starts, stops)
         self.sum_p, self.cnt_p = _piece_sums(iid_pred, starts, stops)
         self.sum_q, self.cnt_q = _piece_sums(iid, starts, stops)
         self.sum_f, self.cnt_f = _piece_sums(ff, starts, stops)
+        #: the four windows' means at every step of the run (depth, predicted, IID(alpha), feed-forward)
+        self.smoothed: tuple[list[float], list[float], list[float], list[float]] | None = None
         self._means: list[dict[str, float]] | None = None
         self._at: dict[str, list[int]] | None = None  #: each chain's block positions in the run
 
