@@ -96,6 +96,7 @@ def node_controller(
     """The linkage controller alone: subscribes to the chains, publishes valve
     commands, derived state and events, until SIGTERM or Ctrl-C."""
     from logger.runtime.bus import open_session
+    from logger.runtime.heap import freeze_startup_heap
     from logger.runtime.nodes import ControllerNode
     from logger.runtime.session import tractor_id
 
@@ -106,6 +107,7 @@ def node_controller(
     _serve(stop)
     session = open_session(bc)
     node = ControllerNode(session, cfg, name)
+    freeze_startup_heap()
     _ready(ready_file)
     try:
         while not stop.wait(0.2):

@@ -36,6 +36,7 @@ from types import TracebackType
 from typing import Any
 
 from logger.runtime import bus
+from logger.runtime.heap import freeze_startup_heap
 from processing.config import Config
 from processing.simulator import SimSpec
 
@@ -80,6 +81,7 @@ def controller_main(config: Config, tractor: str, bc: bus.BusConfig, shared: Any
 
         s = bus.open_session(bc)
         node = ControllerNode(s, config, tractor, runs=True)  # faster than real time: it catches up in runs
+        freeze_startup_heap()
         shared[CTL_READY] = 1
         _wait_flag(shared, CTL_STOP, poll_s=0.1)
         node.close()
@@ -131,6 +133,7 @@ def sensors_main(
             clock=FollowClock(0, lambda: src.sim_t_ns),
         )
         node = SensorNode(s, src, config, tractor)
+        freeze_startup_heap()
         shared[SEN_READY] = 1
         _wait_flag(shared, GO, also=SEN_STOP, poll_s=0.01)
         if not shared[SEN_STOP]:
