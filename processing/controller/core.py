@@ -653,7 +653,8 @@ class _Window:
         self._sum, self._count = float(run[-1]), int(runc[-1])
         keep = min(self.steps, held + k)
         self._parts = deque(zip(old_s[-keep:].tolist(), old_c[-keep:].tolist(), strict=True))
-        return means.tolist()
+        out: list[float] = means.tolist()
+        return out
 
 
 _CHAINS_HELD = (
