@@ -3,6 +3,7 @@ blocks, controller outputs, CAN frames and decoded J1939 groups."""
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -245,6 +246,13 @@ def decoded_msg(d: Any) -> pb.J1939Message:
     for s in d.signals.values():
         m.signals.add(name=s.name, value=s.value, raw=s.raw, unit=s.unit, flag_bits=s.flags)
     return m
+
+
+def engine_signals(m: pb.J1939Message) -> tuple[float, float]:
+    """(engine speed rpm, actual percent torque) of a decoded EEC1 group, NaN
+    where a signal is absent or flagged (not used)."""
+    sig = {s.name: s.value if not s.flag_bits else math.nan for s in m.signals}
+    return sig.get("EngSpeed", math.nan), sig.get("ActualEngPercentTorque", math.nan)
 
 
 def can_keys(tractor: str) -> tuple[str, str]:

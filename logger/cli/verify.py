@@ -64,8 +64,9 @@ def verify_cmd(
             span = run.span_ns / 1e9
             name = group[0] if len(group) == 1 else f"{group[0]} + {len(group) - 1} file(s) of its session"
             typer.echo(
-                f"{name}: {run.sensor_messages} sensor messages, {run.requests} control requests "
-                f"({span:.1f} s) through the controller in {wall:.1f} s ({span / max(wall, 1e-9):.0f}x real time)"
+                f"{name}: {run.sensor_messages} sensor messages, {run.requests} control requests"
+                + (f", {run.engine_messages} engine (EEC1) messages" if run.engine_messages else "")
+                + f" ({span:.1f} s) through the controller in {wall:.1f} s ({span / max(wall, 1e-9):.0f}x real time)"
             )
             if index > 0:
                 typer.echo(

@@ -37,7 +37,7 @@ from processing.control import band_mm, band_target_mm
 from processing.controller import ControllerCore, Outputs
 from processing.errors import TlogError
 from schemas import pb
-from schemas.codec import command_to_msg, derived_to_msg, msg_to_block
+from schemas.codec import command_to_msg, derived_to_msg, engine_signals, msg_to_block
 from storage.mcap_io import CONFIG_JSON_ATTACHMENT, META_RECORDING
 from storage.mcap_scan import NotMcapError, ScanReport, scan, scan_raw
 
@@ -79,6 +79,8 @@ class Run:
     derived: list[pb.DerivedState] = field(default_factory=list)
     sensor_messages: int = 0
     requests: int = 0
+    #: J1939 EEC1 messages fed (the engine's power for PDE)
+    engine_messages: int = 0
     rejected: int = 0
     span_ns: int = 0
     problem: str = ""
@@ -177,7 +179,7 @@ def recording_config(path: str | os.PathLike[str]) -> Config:
 #: chain blocks fed to the controller at a time (bounded memory over a long file)
 FEED_BLOCKS = 2048
 
-_CHAIN, _REQUEST, _VALVE, _DERIVED = 1, 2, 3, 4
+_CHAIN, _REQUEST, _VALVE, _DERIVED, _ENGINE = 1, 2, 3, 4, 5
 
 
 def feed(core: ControllerCore, blocks: list[ChainBlock]) -> list[Outputs]:
@@ -200,6 +202,8 @@ def _kind(topic: str) -> tuple[int, str, str]:
         return _VALVE, "", parts[1]
     if rest == ["derived", "state"]:
         return _DERIVED, "", parts[1]
+    if rest == ["can", "EEC1"]:  # the engine's own power for PDE, as the live controller takes it
+        return _ENGINE, "", parts[1]
     return 0, "", parts[1]
 
 
@@ -278,6 +282,11 @@ def _recompute(paths: Paths, config: Config) -> Run:
                         r.origin,
                     )
                     run.requests += 1
+                elif kind == _ENGINE:
+                    m = schemas.decode(pb.J1939Message, data)
+                    flush()  # a message that is not a block ends the run, as in the node
+                    core.engine(*engine_signals(m))
+                    run.engine_messages += 1
                 elif kind == _VALVE:
                     run.recorded_command_data.append(data)
                 elif kind == _DERIVED:

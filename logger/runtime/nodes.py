@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import contextlib
 import logging
-import math
 import threading
 from collections import Counter, deque
 from collections.abc import Callable
@@ -23,7 +22,14 @@ from processing.blocks import ChainBlock, ChainCalibrator, RawBlock
 from processing.config import Config
 from processing.controller import CommandOut, ControllerCore, EventOut, Outputs
 from schemas import pb
-from schemas.codec import block_to_msg, command_to_msg, derived_to_msg, event_to_msg, msg_to_block
+from schemas.codec import (
+    block_to_msg,
+    command_to_msg,
+    derived_to_msg,
+    engine_signals,
+    event_to_msg,
+    msg_to_block,
+)
 
 __all__ = ["ChainPublisher", "ControlRequests", "ControllerNode", "SensorNode", "ValveNode", "put_request"]
 
@@ -290,9 +296,8 @@ class ControllerNode:
             m = schemas.decode(pb.J1939Message, payload)
         except schemas.DecodeError as exc:
             return self._reject(key or self._engine_key, str(exc))
-        sig = {s.name: s.value if not s.flag_bits else math.nan for s in m.signals}
         with self._lock:
-            self.core.engine(sig.get("EngSpeed", math.nan), sig.get("ActualEngPercentTorque", math.nan))
+            self.core.engine(*engine_signals(m))
         return Outputs()
 
     def handle(self, chain: str, payload: bytes, key: str = "") -> Outputs:

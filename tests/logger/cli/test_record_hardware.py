@@ -211,3 +211,61 @@ def test_can_mapped_chains_fuel_and_slip(preset) -> None:  # type: ignore[no-unt
         open_source("can", preset, interface="virtual", channel=channel, map={"SOG": m["SOG"]})
     with pytest.raises(SourceError, match="in 'rpm'"):
         open_source("can", preset, interface="virtual", channel=channel, map={"FUEL": "EEC1.EngSpeed"})
+
+
+def test_a_hardware_recording_with_the_engines_eec1_verifies_clean(preset, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    """The board's chains through a pty and J1939 EEC1 on a virtual CAN bus:
+    the live controller takes the engine's own power for PDE, and `tlog
+    verify` feeds the recorded EEC1 messages in their places, so the
+    recording verifies clean (without them its PDE would not agree)."""
+    from logger.offline.verify import verify
+    from processing.j1939 import make_id
+    from storage.mcap_io import read_decoded
+
+    bm, board_port = _pty()
+    spec = SimSpec(seed=6, field=FieldSpec(passes=1, length_m=40))
+    data = [f for f, _b in frames(preset, spec, 3.0)]
+    channel = f"tlog-{uuid.uuid4().hex[:8]}"
+    done = threading.Event()
+    os.set_blocking(bm, False)
+    # EEC1: actual engine percent torque 60 % (offset -125), engine speed 1500 rpm (0.125 rpm/bit)
+    eec1 = can.Message(arbitration_id=make_id(3, 0xF004, 0x00), data=bytes([0, 0, 185, 0xE0, 0x2E, 0, 0, 0]))
+
+    def feed() -> None:
+        time.sleep(2.0)
+        with can.Bus(interface="virtual", channel=channel) as bus:
+            for i, f in enumerate(data):
+                b = f
+                while b and not done.is_set():
+                    try:
+                        b = b[os.write(bm, b) :]
+                    except BlockingIOError:
+                        time.sleep(0.001)
+                if i % 10 == 0:
+                    bus.send(eec1)
+                    time.sleep(0.01)
+
+    t = threading.Thread(target=feed, daemon=True)
+    t.start()
+    cfg = tmp_path / "tractor.toml"
+    text = runner.invoke(app, ["config", "show"]).stdout
+    inputs = f'[inputs.board]\nport = "{board_port}"\n\n[inputs.can]\ninterface = "virtual"\nchannel = "{channel}"\n'
+    cfg.write_text(text + "\n" + inputs)
+    out = tmp_path / "rec"
+    r = runner.invoke(
+        app,
+        ["record", "--config", str(cfg), "--duration", "6", "--no-display", "--no-fsync", "--out", str(out),
+         "--min-free", "0"],
+    )  # fmt: skip
+    done.set()
+    t.join()
+    os.close(bm)
+    assert r.exit_code == 0, r.output
+    rec = sorted(out.glob("*.mcap"))[0]
+    derived = [m for topic, _lt, m in read_decoded(rec) if topic.endswith("/derived/state")]
+    assert derived and any(d.pde_engine for d in derived)  # the engine's own power was used live
+    rep = verify(rec)
+    assert rep.ok, rep.first
+    assert rep.run.engine_messages > 10
+    v = runner.invoke(app, ["verify", str(rec)])
+    assert v.exit_code == 0 and "engine (EEC1) messages" in v.stdout, v.output
