@@ -3,6 +3,7 @@ blocks, controller outputs, CAN frames and decoded J1939 groups."""
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import Any
 
@@ -83,8 +84,10 @@ def block_to_msg(b: ChainBlock) -> Message:
 
 
 def msg_to_block(chain: str, m: Message, with_raw: bool = True) -> ChainBlock:
-    """A chain's message back into a block (values as float64); without
-    ``with_raw`` the raw codes are left out (the controller needs values only)."""
+    """A chain's message back into a block (values as float64). Without
+    ``with_raw``, what the controller takes: each channel's values and flags
+    alone (no raw codes, no units or raw calibration: the controller reads
+    neither, and on a freshly parsed message each field read costs)."""
     h = m.header  # type: ignore[attr-defined]
     n = h.n_samples
     b = ChainBlock(chain, h.seq, h.t0_ns, h.period_ns, n, h.source, h.tractor)
@@ -108,6 +111,8 @@ def msg_to_block(chain: str, m: Message, with_raw: bool = True) -> ChainBlock:
         b.supply_v = m.supply_v if m.supply_v else _NAN  # type: ignore[attr-defined]
     elif chain == "links":
         b.excitation_v = m.excitation_v if m.excitation_v else _NAN  # type: ignore[attr-defined]
+    if not with_raw:
+        return _values_block(b, chain, m, n)
     # every channel's values in one array (and its flag words in another), each channel a slice of its own
     present = []
     values: list[float] = []
@@ -143,6 +148,48 @@ def msg_to_block(chain: str, m: Message, with_raw: bool = True) -> ChainBlock:
         lo = hi
     b.flagged = flagged
     return b
+
+
+def _values_block(b: ChainBlock, chain: str, m: Message, n: int) -> ChainBlock:
+    """``msg_to_block`` without ``with_raw``: values (one array, a slice per
+    channel) and flags (an unflagged channel shares one read-only zero array)."""
+    present = []
+    values: list[float] = []
+    has = m.HasField
+    for ch, fname in _FIELDS_BY_CHAIN[chain]:
+        if has(fname):
+            c = getattr(m, fname)
+            v = c.value[:]
+            if len(v) != n:
+                raise schemas.DecodeError(f"{chain}.{fname}: {len(v)} values for {n} samples")
+            values += v
+            present.append((ch, c))
+    every = np.array(values, dtype=np.float64)
+    zeros = _zero_flags(n)
+    flagged = False
+    channels = b.channels
+    lo = 0
+    for ch, c in present:
+        hi = lo + n
+        if c.flag_index:
+            flagged = True
+            flags = np.zeros(n, dtype=np.uint32)
+            idx = np.array(c.flag_index, dtype=np.int64)
+            ok = idx < n
+            flags[idx[ok]] = np.array(c.flag_bits, dtype=np.uint32)[: idx.size][ok]
+        else:
+            flags = zeros
+        channels[ch] = ChannelData(ch, "", "", _NAN, _NAN, _NO_COUNTS, every[lo:hi], flags)
+        lo = hi
+    b.flagged = flagged
+    return b
+
+
+@functools.lru_cache(maxsize=64)
+def _zero_flags(n: int) -> np.ndarray:
+    z = np.zeros(n, dtype=np.uint32)
+    z.flags.writeable = False  # shared by every unflagged channel of n samples
+    return z
 
 
 def command_to_msg(c: CommandOut, tractor: str, seq: int) -> pb.ValveCommand:

@@ -136,3 +136,39 @@ def test_mcap_decodes_from_the_embedded_schema_without_tlog(tmp_path: Path) -> N
     out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True).stdout.split()
     assert out[:3] == ["tlog.v1.DraughtPins", "tlog/mf8480/pins", "7"]
     assert "36.5," in out[3] or out[3].startswith("[36.5")
+
+
+@given(
+    n=st.integers(1, 20),
+    flagged=st.lists(st.tuples(st.integers(0, 19), st.integers(1, 255)), max_size=6),
+    channels=st.sets(st.sampled_from(["FOS", "FNS", "ROS", "RNS", "SOG"]), min_size=1),
+)
+def test_the_controllers_decode_keeps_every_value_and_flag(
+    n: int, flagged: list[tuple[int, int]], channels: set[str]
+) -> None:
+    """``msg_to_block(with_raw=False)`` (what the controller takes) has the
+    full decode's values and flags, channel for channel; an unflagged
+    channel's shared zero flags cannot be written to."""
+    from processing.blocks import ChainBlock, ChannelData
+    from schemas.codec import block_to_msg, msg_to_block
+
+    rng = np.random.default_rng(n)
+    b = ChainBlock("encoders", 3, 10**9, 10**6, n, "t", "x", flagged=bool(flagged))
+    for i, ch in enumerate(sorted(channels)):
+        fl = np.zeros(n, dtype=np.uint32)
+        for k, bits in flagged:
+            if k < n and i == k % len(channels):
+                fl[k] = bits
+        vals = rng.normal(10, 3, n).astype(np.float32).astype(np.float64)
+        b.channels[ch] = ChannelData(ch, "rad/s", "pulses", 1.0, 0.0, np.arange(n, dtype=np.int64), vals, fl)
+    b.flagged = any(c.flags.any() for c in b.channels.values())
+    m = schemas.decode(pb.Encoders, schemas.encode(block_to_msg(b)))
+    full, ctl = msg_to_block("encoders", m), msg_to_block("encoders", m, with_raw=False)
+    assert list(ctl.channels) == list(full.channels) and ctl.flagged == full.flagged == b.flagged
+    assert (ctl.seq, ctl.t0_ns, ctl.period_ns, ctl.n) == (full.seq, full.t0_ns, full.period_ns, full.n)
+    for ch, c in ctl.channels.items():
+        assert np.array_equal(c.value, full.channels[ch].value) and np.array_equal(c.flags, full.channels[ch].flags)
+        assert np.array_equal(c.value, b.channels[ch].value) and np.array_equal(c.flags, b.channels[ch].flags)
+        if not c.flags.any():
+            with pytest.raises(ValueError):
+                c.flags[0] = 1
