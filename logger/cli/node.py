@@ -96,7 +96,7 @@ def node_controller(
     """The linkage controller alone: subscribes to the chains, publishes valve
     commands, derived state and events, until SIGTERM or Ctrl-C."""
     from logger.runtime.bus import open_session
-    from logger.runtime.heap import freeze_startup_heap
+    from logger.runtime.heap import IdleCollector, freeze_startup_heap
     from logger.runtime.nodes import ControllerNode
     from logger.runtime.session import tractor_id
 
@@ -108,6 +108,7 @@ def node_controller(
     session = open_session(bc)
     node = ControllerNode(session, cfg, name)
     freeze_startup_heap()
+    node.after_sample = IdleCollector()  # a process of its own: the collector between samples
     _ready(ready_file)
     try:
         while not stop.wait(0.2):

@@ -214,6 +214,8 @@ class ControllerNode:
         self._request_key = bus.request_key(tractor)
         self._engine_key = f"tlog/{tractor}/can/EEC1"  # the CAN source's decoded J1939 group
         self._thread: threading.Thread | None = None
+        #: called once a sample (or a run) is through and its outputs are out (the node process's collector)
+        self.after_sample: Callable[[], None] | None = None
         self._sub: Any
         if runs:
             self._sub = session.declare_subscriber(bus.all_keys(tractor), zenoh.handlers.FifoChannel(capacity))
@@ -277,6 +279,8 @@ class ControllerNode:
                 blocks = []
                 self.engine(sample.payload.to_bytes(), key)
         self._feed(blocks)
+        if self.after_sample is not None:
+            self.after_sample()
 
     @staticmethod
     def _decode(chain: str, payload: bytes) -> ChainBlock:

@@ -36,7 +36,7 @@ from types import TracebackType
 from typing import Any
 
 from logger.runtime import bus
-from logger.runtime.heap import freeze_startup_heap
+from logger.runtime.heap import IdleCollector, freeze_startup_heap
 from processing.config import Config
 from processing.simulator import SimSpec
 
@@ -82,6 +82,7 @@ def controller_main(config: Config, tractor: str, bc: bus.BusConfig, shared: Any
         s = bus.open_session(bc)
         node = ControllerNode(s, config, tractor, runs=True)  # faster than real time: it catches up in runs
         freeze_startup_heap()
+        node.after_sample = IdleCollector()
         shared[CTL_READY] = 1
         _wait_flag(shared, CTL_STOP, poll_s=0.1)
         node.close()
