@@ -209,54 +209,91 @@ class ChainCalibrator:
         chunk's blocks this way ahead of delivering them.)"""
         out: list[ChainBlock] = []
         period = self._period_ns
-        i = 0
-        while i < len(raws):
+        ns = [r.n for r in raws]
+        i, total = 0, len(raws)
+        while i < total:
             r0 = raws[i]
-            j, t_next = i + 1, r0.t0_ns + r0.n * period
-            while (
-                j < len(raws)
-                and raws[j].t0_ns == t_next
-                and raws[j].n > 0
-                and raws[j].counts.keys() == r0.counts.keys()
-                and _same(raws[j].supply_v, r0.supply_v)
-                and _same(raws[j].excitation_v, r0.excitation_v)
-            ):
-                t_next += raws[j].n * period
+            keys, supply_v, excitation_v = r0.counts.keys(), r0.supply_v, r0.excitation_v
+            j, t_next = i + 1, r0.t0_ns + ns[i] * period
+            while j < total:
+                r = raws[j]
+                if not (
+                    r.t0_ns == t_next
+                    and ns[j] > 0
+                    and r.counts.keys() == keys
+                    and _same(r.supply_v, supply_v)
+                    and _same(r.excitation_v, excitation_v)
+                ):
+                    break
+                t_next += ns[j] * period
                 j += 1
-            if j - i == 1 or not r0.n:
-                out.append(self.calibrate(r0.t0_ns, r0.counts, r0.supply_v, r0.excitation_v))
+            if j - i == 1 or not ns[i]:
+                out.append(self.calibrate(r0.t0_ns, r0.counts, supply_v, excitation_v))
                 i += 1
                 continue
-            run = raws[i:j]
-            counts = {ch: np.concatenate([np.asarray(r.counts[ch], dtype=np.int64) for r in run]) for ch in r0.counts}
+            run, run_n = raws[i:j], ns[i:j]
+            # each block's codes as int64, as calibrate takes them (the cast in the join, block by block)
+            counts = {ch: np.concatenate([r.counts[ch] for r in run], dtype=np.int64, casting="unsafe") for ch in keys}
             seq0 = self.seq
-            whole = self.calibrate(r0.t0_ns, counts, r0.supply_v, r0.excitation_v)
+            whole = self.calibrate(r0.t0_ns, counts, supply_v, excitation_v)
             self.seq = seq0 + len(run)
-            lo = 0
-            for k, r in enumerate(run):
-                hi = lo + r.n
-                b = ChainBlock(
-                    self.chain,
-                    seq0 + k,
-                    int(r.t0_ns),
-                    period,
-                    r.n,
-                    self.source,
-                    self.tractor,
-                    supply_v=r.supply_v,
-                    excitation_v=r.excitation_v,
-                )
-                flagged = False
-                for ch, c in whole.channels.items():
-                    f = c.flags[lo:hi]
-                    flagged = flagged or (whole.flagged is not False and bool(f.any()))
-                    b.channels[ch] = ChannelData(
-                        ch, c.unit, c.raw_unit, c.raw_scale, c.raw_offset, c.counts[lo:hi], c.value[lo:hi], f
-                    )
-                b.flagged = flagged
-                out.append(b)
-                lo = hi
+            out.extend(self._cut(whole, run, run_n, seq0))
             i = j
+        return out
+
+    def _cut(self, whole: ChainBlock, run: list[RawBlock], run_n: list[int], seq0: int) -> list[ChainBlock]:
+        """A run's block calibrated as one, cut into its raw blocks' blocks
+        (views of its arrays: rows of them when the blocks are of one length)."""
+        period, k_blocks = self._period_ns, len(run)
+        chans = list(whole.channels.values())
+        if run_n.count(run_n[0]) == k_blocks:
+            shape = (k_blocks, run_n[0])
+            rows = [
+                (c.name, c.unit, c.raw_unit, c.raw_scale, c.raw_offset,
+                 list(c.counts.reshape(shape)), list(c.value.reshape(shape)), list(c.flags.reshape(shape)))
+                for c in chans
+            ]
+            if whole.flagged is False:
+                flagged = [False] * k_blocks
+            else:
+                any_flag = np.zeros(k_blocks, dtype=bool)
+                for c in chans:
+                    any_flag |= c.flags.reshape(shape).any(axis=1)
+                flagged = any_flag.tolist()
+            out = []
+            for k, r in enumerate(run):
+                b = ChainBlock(
+                    self.chain, seq0 + k, int(r.t0_ns), period, run_n[k], self.source, self.tractor,
+                    {ch: ChannelData(ch, u, ru, rs, ro, cr[k], vr[k], fr[k]) for ch, u, ru, rs, ro, cr, vr, fr in rows},
+                    r.supply_v, r.excitation_v, None, flagged[k],
+                )
+                out.append(b)
+            return out
+        out = []
+        lo = 0
+        for k, r in enumerate(run):
+            hi = lo + run_n[k]
+            b = ChainBlock(
+                self.chain,
+                seq0 + k,
+                int(r.t0_ns),
+                period,
+                run_n[k],
+                self.source,
+                self.tractor,
+                supply_v=r.supply_v,
+                excitation_v=r.excitation_v,
+            )
+            flagged = False
+            for c in chans:
+                f = c.flags[lo:hi]
+                flagged = flagged or (whole.flagged is not False and bool(f.any()))
+                b.channels[c.name] = ChannelData(
+                    c.name, c.unit, c.raw_unit, c.raw_scale, c.raw_offset, c.counts[lo:hi], c.value[lo:hi], f
+                )
+            b.flagged = flagged
+            out.append(b)
+            lo = hi
         return out
 
     @staticmethod

@@ -130,17 +130,22 @@ class SimRig:
             cat = {ch: np.concatenate(v) for ch, v in buf.counts.items()}
             base = np.concatenate(buf.base)
             drop = np.concatenate(buf.dropout)
-            lo = 0
-            while buf.size >= buf.block:
-                hi = lo + buf.block
-                # a chain not delivering (the encoders' dropout) loses the blocks it was silent in
-                if chain != "encoders" or not drop[lo:hi].any():
-                    blk = {ch: v[lo:hi] for ch, v in cat.items()}
-                    rb = RawBlock(chain, buf.t0_ns, cc.period_ns, blk, raw.supply_v, raw.excitation_v)
-                    due.append((int(base[hi - 1]) // self.tick, order, rb))
-                buf.t0_ns += buf.block * cc.period_ns
-                buf.size -= buf.block
-                lo = hi
+            # the whole blocks that came due, as rows of each channel's codes
+            k, size = buf.size // buf.block, buf.block
+            lo = k * size
+            rows = [(ch, list(v[:lo].reshape(k, size))) for ch, v in cat.items()]
+            ends = (base[size - 1 : lo : size] // self.tick).tolist()
+            # a chain not delivering (the encoders' dropout) loses the blocks it was silent in
+            silent = drop[:lo].reshape(k, size).any(axis=1).tolist() if chain == "encoders" else [False] * k
+            period = cc.period_ns
+            t0 = buf.t0_ns
+            for i in range(k):
+                if not silent[i]:
+                    rb = RawBlock(chain, t0, period, {ch: r[i] for ch, r in rows}, raw.supply_v, raw.excitation_v)
+                    due.append((ends[i], order, rb))
+                t0 += size * period
+            buf.t0_ns = t0
+            buf.size -= lo
             buf.counts = {ch: [v[lo:]] for ch, v in cat.items()}
             buf.base, buf.dropout = [base[lo:]], [drop[lo:]]
         due.sort(key=lambda d: (d[0], d[1]))
