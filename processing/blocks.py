@@ -249,23 +249,39 @@ class ChainCalibrator:
         if run_n.count(run_n[0]) == k_blocks:
             shape = (k_blocks, run_n[0])
             rows = [
-                (c.name, c.unit, c.raw_unit, c.raw_scale, c.raw_offset,
-                 list(c.counts.reshape(shape)), list(c.value.reshape(shape)), list(c.flags.reshape(shape)))
+                (
+                    c.name,
+                    c.unit,
+                    c.raw_unit,
+                    c.raw_scale,
+                    c.raw_offset,
+                    list(c.counts.reshape(shape)),
+                    list(c.value.reshape(shape)),
+                    list(c.flags.reshape(shape)),
+                )
                 for c in chans
             ]
-            if whole.flagged is False:
-                flagged = [False] * k_blocks
-            else:
+            each_flagged: list[bool] = [False] * k_blocks
+            if whole.flagged is not False:
                 any_flag = np.zeros(k_blocks, dtype=bool)
                 for c in chans:
                     any_flag |= c.flags.reshape(shape).any(axis=1)
-                flagged = any_flag.tolist()
+                each_flagged = [bool(x) for x in any_flag]
             out = []
             for k, r in enumerate(run):
                 b = ChainBlock(
-                    self.chain, seq0 + k, int(r.t0_ns), period, run_n[k], self.source, self.tractor,
+                    self.chain,
+                    seq0 + k,
+                    int(r.t0_ns),
+                    period,
+                    run_n[k],
+                    self.source,
+                    self.tractor,
                     {ch: ChannelData(ch, u, ru, rs, ro, cr[k], vr[k], fr[k]) for ch, u, ru, rs, ro, cr, vr, fr in rows},
-                    r.supply_v, r.excitation_v, None, flagged[k],
+                    r.supply_v,
+                    r.excitation_v,
+                    None,
+                    each_flagged[k],
                 )
                 out.append(b)
             return out

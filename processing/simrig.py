@@ -8,6 +8,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+import numpy.typing as npt
 
 from processing.blocks import GnssData, RawBlock, chain_channels, volts_to_codes
 from processing.config import Config
@@ -136,7 +137,10 @@ class SimRig:
             rows = [(ch, list(v[:lo].reshape(k, size))) for ch, v in cat.items()]
             ends = (base[size - 1 : lo : size] // self.tick).tolist()
             # a chain not delivering (the encoders' dropout) loses the blocks it was silent in
-            silent = drop[:lo].reshape(k, size).any(axis=1).tolist() if chain == "encoders" else [False] * k
+            silent: list[bool] = [False] * k
+            if chain == "encoders":
+                quiet: npt.NDArray[np.bool_] = np.asarray(drop[:lo].reshape(k, size).any(axis=1), dtype=bool)
+                silent = [bool(x) for x in quiet]
             period = cc.period_ns
             t0 = buf.t0_ns
             for i in range(k):

@@ -29,6 +29,9 @@ from processing.simulator import SimSpec
 CHUNK_MS = 250  #: simulated time per simulator run (below the 388 ms lowering dead time)
 COMMAND_WAIT_S = 1.0  #: wall time the source waits for the controller's commands before going on without
 BEHIND_S = 0.5  #: this far behind its schedule (wall) the source stops trying to catch up
+#: ticks due this soon after a wake-up (wall) are delivered with it: a fast simulated tractor wakes
+#: once for a few ticks, not once a tick (each wake-up and each lone put costs the node CPU)
+WAKE_S = 0.002
 
 
 def sim_chunk(config: Config, spec: SimSpec) -> int:
@@ -62,6 +65,7 @@ class SimSource(Source):
         self.speed = speed
         self.clock = clock or WallClock()
         self._t0_clock = self.clock.now_ns()
+        self._wake_until = -1  #: ticks due up to this clock time are delivered without a wait of their own
         self._lock = threading.Lock()
         self._commands = threading.Condition(self._lock)
         self.stats = RunStats("sim", config.control.set_depth_mm, width_m=config.implement.width_m)
@@ -71,6 +75,7 @@ class SimSource(Source):
         self._fresh: list[RawBlock] = []  #: the blocks of the chunk run last, until looked ahead at
         self._t_ns = 0  #: the last delivered tick's end
         self._last_cmd_ns: int | None = None
+        self._need_ns: int | None = None  #: the command time a simulator run is waiting to pass, while it waits
         self._handed_back = False  #: the valve side gave the linkage back to the tractor's own control
         self._step_ns = config.chains["pots"].period_ns * config.chains["pots"].block_samples
         self._dead_ns = int(1e9 * min(self.spec.hydraulics.lower_delay_s, self.spec.hydraulics.lift_delay_s))
@@ -84,6 +89,7 @@ class SimSource(Source):
     def start_clock(self) -> None:
         """Simulated time 0 is now on the clock (pacing starts here)."""
         self._t0_clock = self.clock.now_ns()
+        self._wake_until = -1
 
     def read(self, timeout_s: float | None = None) -> list[RawBlock]:
         if self.duration_ns is not None and self._t_ns >= self.duration_ns:
@@ -106,8 +112,10 @@ class SimSource(Source):
                 # the machine cannot hold the speed: run as fast as it can from here, without a burst to catch up
                 self._t0_clock += late
                 self.fell_behind += 1
-            elif not self.clock.sleep_until_ns(due, self.stop):
-                return []
+            elif due > self._wake_until:
+                if not self.clock.sleep_until_ns(due, self.stop):
+                    return []
+                self._wake_until = due + int(WAKE_S * 1e9)
         self._ticks.popleft()
         self._t_ns = tick.t_end_ns
         if self.on_tick is not None:
@@ -130,12 +138,16 @@ class SimSource(Source):
         need = self.rig.sim.horizon_ns(self.rig.chunk) - self._dead_ns - self._step_ns
         deadline = time.monotonic() + COMMAND_WAIT_S
         with self._commands:
-            while self._last_cmd_ns is not None and self._last_cmd_ns <= need and not self.stop.is_set():
-                left = deadline - time.monotonic()
-                if left <= 0:
-                    self.late_commands += 1
-                    return
-                self._commands.wait(min(left, 0.05))
+            self._need_ns = need
+            try:
+                while self._last_cmd_ns is not None and self._last_cmd_ns <= need and not self.stop.is_set():
+                    left = deadline - time.monotonic()
+                    if left <= 0:
+                        self.late_commands += 1
+                        return
+                    self._commands.wait(min(left, 0.05))
+            finally:
+                self._need_ns = None
 
     def valve_command(self, volts: float, active: bool, t_ns: int | None = None) -> None:
         """tlog's command made at sample time ``t_ns`` (now in simulated time when not given)."""
@@ -147,7 +159,8 @@ class SimSource(Source):
             elif active:
                 self._handed_back = False
             self._last_cmd_ns = t if self._last_cmd_ns is None else max(self._last_cmd_ns, t)
-            self._commands.notify_all()
+            if self._need_ns is not None and self._last_cmd_ns > self._need_ns:
+                self._commands.notify_all()  # the run waiting for it can go (not woken for each command before)
 
     def hand_back(self) -> None:
         """The valve side gives the linkage back to the tractor's own hitch control (its watchdog)."""
