@@ -83,6 +83,11 @@ def all_keys(tractor: str) -> str:
     return f"tlog/{tractor}/**"
 
 
+def chain_data_keys(tractor: str) -> str:
+    """Every chain's blocks of a tractor (``tlog/<t>/<chain>/data``)."""
+    return f"tlog/{tractor}/*/data"
+
+
 def _publisher(session: zenoh.Session, key: str, priority: zenoh.Priority, express: bool = False) -> zenoh.Publisher:
     # reliable and blocking on every key: a congested link slows the publisher, it never drops silently
     return session.declare_publisher(

@@ -216,16 +216,22 @@ class ControllerNode:
         self._thread: threading.Thread | None = None
         #: called once a sample (or a run) is through and its outputs are out (the node process's collector)
         self.after_sample: Callable[[], None] | None = None
-        self._sub: Any
+        self._subs: list[Any]
         if runs:
-            self._sub = session.declare_subscriber(bus.all_keys(tractor), zenoh.handlers.FifoChannel(capacity))
-            self._fifo = self._sub.handler
+            # one FIFO for every key (the order across keys is the FIFO's); its own outputs in it are skipped
+            sub = session.declare_subscriber(bus.all_keys(tractor), zenoh.handlers.FifoChannel(capacity))
+            self._subs = [sub]
+            self._fifo = sub.handler
             self._thread = threading.Thread(target=self._drain, name="tlog-controller", daemon=True)
             self._thread.start()
         else:
-            self._sub = session.declare_subscriber(
-                bus.all_keys(tractor), zenoh.handlers.Callback(self._on_sample, indirect=False)
-            )
+            # the inputs alone: a subscriber on all of the tractor's keys would have every valve command, derived
+            # state and event this node puts delivered back to it inside the put, on the way to the valve. Each
+            # sample still comes in the delivering thread, one after the other whatever its subscriber, in order.
+            keys = (bus.chain_data_keys(tractor), self._request_key, self._engine_key)
+            self._subs = [
+                session.declare_subscriber(k, zenoh.handlers.Callback(self._on_sample, indirect=False)) for k in keys
+            ]
 
     def _on_sample(self, sample: zenoh.Sample) -> None:
         try:
@@ -372,8 +378,9 @@ class ControllerNode:
     def close(self) -> None:
         if self._closed:
             return
-        with contextlib.suppress(Exception):  # the session may be closed already
-            self._sub.undeclare()
+        for sub in self._subs:
+            with contextlib.suppress(Exception):  # the session may be closed already
+                sub.undeclare()
         if self._thread is not None:
             self._thread.join(5)  # what was queued is taken first
         with self._lock:
