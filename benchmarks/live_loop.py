@@ -64,9 +64,8 @@ c.insert_json5("mode", '"peer"'); c.insert_json5("scouting/multicast/enabled", "
 c.insert_json5("connect/endpoints", json.dumps([sys.argv[1]]))
 s = zenoh.open(c)
 n = int(sys.argv[2])
-# the valve command's quality of service (logger.runtime.bus.control_publisher)
-pub = s.declare_publisher("bench/pong", congestion_control=zenoh.CongestionControl.BLOCK,
-                          reliability=zenoh.Reliability.RELIABLE, priority=zenoh.Priority.REAL_TIME, express=True)
+from logger.runtime.bus import control_publisher
+pub = control_publisher(s, "bench/pong")  # the valve command's quality of service, whatever it is
 sub = s.declare_subscriber("bench/ping", lambda x: pub.put(x.payload.to_bytes()[:n]))
 print("ready", flush=True)
 sys.stdin.read()

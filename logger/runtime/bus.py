@@ -9,7 +9,7 @@ Quality of service:
 | keys | reliability | congestion control | priority |
 | --- | --- | --- | --- |
 | sensor chains ``tlog/<t>/<chain>/data`` | reliable | block | data high |
-| valve command ``tlog/<t>/control/valve`` | reliable | block, express | real time |
+| valve command ``tlog/<t>/control/valve`` | reliable | block | real time |
 | control requests ``tlog/<t>/control/request`` | reliable | block | interactive high |
 | derived state, events | reliable | block | data |
 
@@ -20,6 +20,14 @@ blocked put holds that source's reads (and its hardware buffers: a serial
 port's, a CAN socket's). The one bounded queue is the recorder's
 (``RecorderNode``: a FIFO of ``capacity`` samples that makes Zenoh wait when
 full). Control requests go out through :func:`request_publisher`.
+
+The valve command is not ``express``: an express put is written to the
+socket on its own, at once, which cost every process on the bus more CPU per
+command (``tlog record --speed 20``: 0.105-0.108 CPU s per simulated s
+against 0.085-0.097 without, in alternating runs) and did not make the
+command come sooner (``benchmarks/live_loop.py``: p50 and p99 no lower,
+alternating runs): Zenoh sends a lone message at once anyway and batches only
+what queues behind a busy link, where the priority puts the command first.
 """
 
 from __future__ import annotations
@@ -88,14 +96,13 @@ def chain_data_keys(tractor: str) -> str:
     return f"tlog/{tractor}/*/data"
 
 
-def _publisher(session: zenoh.Session, key: str, priority: zenoh.Priority, express: bool = False) -> zenoh.Publisher:
+def _publisher(session: zenoh.Session, key: str, priority: zenoh.Priority) -> zenoh.Publisher:
     # reliable and blocking on every key: a congested link slows the publisher, it never drops silently
     return session.declare_publisher(
         key,
         congestion_control=zenoh.CongestionControl.BLOCK,
         reliability=zenoh.Reliability.RELIABLE,
         priority=priority,
-        express=express,
     )
 
 
@@ -105,8 +112,8 @@ def sensor_publisher(session: zenoh.Session, key: str) -> zenoh.Publisher:
 
 
 def control_publisher(session: zenoh.Session, key: str) -> zenoh.Publisher:
-    """The valve command's publisher (real time, express: no batching)."""
-    return _publisher(session, key, zenoh.Priority.REAL_TIME, express=True)
+    """The valve command's publisher (real time priority, ahead of everything else)."""
+    return _publisher(session, key, zenoh.Priority.REAL_TIME)
 
 
 def data_publisher(session: zenoh.Session, key: str) -> zenoh.Publisher:
