@@ -75,8 +75,8 @@ def verify_cmd(
                     err=True,
                 )
             typer.echo(
-                f"  valve commands: {len(run.recorded_command_data)} recorded, {len(run.commands)} recomputed; "
-                f"derived states: {len(run.recorded_derived_data)} recorded, {len(run.derived)} recomputed"
+                f"  valve commands: {len(run.recorded_command_data)} recorded, {len(run.command_data)} recomputed; "
+                f"derived states: {len(run.recorded_derived_data)} recorded, {len(run.derived_data)} recomputed"
             )
             if run.problem:
                 typer.echo(f"  warning: {run.problem}", err=True)

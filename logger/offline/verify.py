@@ -75,8 +75,10 @@ class Run:
 
     recorded_command_data: list[bytes] = field(default_factory=list)
     recorded_derived_data: list[bytes] = field(default_factory=list)
-    commands: list[pb.ValveCommand] = field(default_factory=list)
-    derived: list[pb.DerivedState] = field(default_factory=list)
+    #: the recomputed outputs, encoded as the live controller encodes them (bytes: an hour's 540,000 of them
+    #: held as messages made every garbage collection walk them, and verification slowed with the file's length)
+    command_data: list[bytes] = field(default_factory=list)
+    derived_data: list[bytes] = field(default_factory=list)
     sensor_messages: int = 0
     requests: int = 0
     #: J1939 EEC1 messages fed (the engine's power for PDE)
@@ -85,6 +87,14 @@ class Run:
     span_ns: int = 0
     problem: str = ""
     files: int = 0
+
+    @functools.cached_property
+    def commands(self) -> list[pb.ValveCommand]:
+        return [schemas.decode(pb.ValveCommand, d) for d in self.command_data]
+
+    @functools.cached_property
+    def derived(self) -> list[pb.DerivedState]:
+        return [schemas.decode(pb.DerivedState, d) for d in self.derived_data]
 
     @functools.cached_property
     def recorded_commands(self) -> list[pb.ValveCommand]:
@@ -240,9 +250,9 @@ def _recompute(paths: Paths, config: Config) -> Run:
         tractor = state["tractor"]
         for out in feed(core, pending):
             for c in out.commands:
-                run.commands.append(command_to_msg(c, tractor, len(run.commands)))
+                run.command_data.append(command_to_msg(c, tractor, len(run.command_data)).SerializeToString())
             for d in out.derived:
-                run.derived.append(derived_to_msg(d, tractor, len(run.derived)))
+                run.derived_data.append(derived_to_msg(d, tractor, len(run.derived_data)).SerializeToString())
         pending.clear()
 
     problems = []
@@ -328,24 +338,25 @@ def compare(run: Run) -> tuple[int, int, Divergence | None]:
     """(messages compared, diverging, the first divergence in time)."""
     compared = diverging = 0
     firsts: list[Divergence] = []
-    for name, rec_data, cls, new_list in (
-        ("control/valve", run.recorded_command_data, pb.ValveCommand, run.commands),
-        ("derived/state", run.recorded_derived_data, pb.DerivedState, run.derived),
+    for name, rec_data, cls, new_data in (
+        ("control/valve", run.recorded_command_data, pb.ValveCommand, run.command_data),
+        ("derived/state", run.recorded_derived_data, pb.DerivedState, run.derived_data),
     ):
         first = None
-        for data, new in zip(rec_data, new_list, strict=False):
+        for data, new in zip(rec_data, new_data, strict=False):
             compared += 1
-            if new.SerializeToString() == data:
+            if new == data:
                 continue  # encoded alike: every field agrees
-            d = _diff(schemas.decode(cls, data), new, name)
+            d = _diff(schemas.decode(cls, data), schemas.decode(cls, new), name)
             if d is not None:
                 diverging += 1
                 first = first or d
-        if len(rec_data) != len(new_list):
-            diverging += abs(len(rec_data) - len(new_list))
-            n = min(len(rec_data), len(new_list))
-            t = int(getattr(schemas.decode(cls, rec_data[n]), "t_ns")) if len(rec_data) > n else new_list[n].t_ns  # noqa: B009
-            first = first or Divergence(t, name, "count", len(rec_data), len(new_list))
+        if len(rec_data) != len(new_data):
+            diverging += abs(len(rec_data) - len(new_data))
+            n = min(len(rec_data), len(new_data))
+            extra = rec_data[n] if len(rec_data) > n else new_data[n]
+            t = int(getattr(schemas.decode(cls, extra), "t_ns"))  # noqa: B009
+            first = first or Divergence(t, name, "count", len(rec_data), len(new_data))
         if first is not None:
             firsts.append(first)
     return compared, diverging, min(firsts, key=lambda d: d.t_ns) if firsts else None
