@@ -114,18 +114,7 @@ def msg_to_block(chain: str, m: Message, with_raw: bool = True) -> ChainBlock:
     if not with_raw:
         return _values_block(b, chain, m, n)
     # every channel's values in one array (and its flag words in another), each channel a slice of its own
-    present = []
-    values: list[float] = []
-    has = m.HasField
-    for ch, fname in _FIELDS_BY_CHAIN[chain]:
-        if has(fname):
-            c = getattr(m, fname)
-            v = c.value[:]  # a list in one call: the quickest way out of the repeated field
-            if len(v) != n:
-                raise schemas.DecodeError(f"{chain}.{fname}: {len(v)} values for {n} samples")
-            values += v
-            present.append((ch, c, fname))
-    every = np.array(values, dtype=np.float64)
+    present, every = _present(chain, m, n)
     every_flags = np.zeros(every.size, dtype=np.uint32)
     flagged = False
     channels = b.channels
@@ -153,23 +142,12 @@ def msg_to_block(chain: str, m: Message, with_raw: bool = True) -> ChainBlock:
 def _values_block(b: ChainBlock, chain: str, m: Message, n: int) -> ChainBlock:
     """``msg_to_block`` without ``with_raw``: values (one array, a slice per
     channel) and flags (an unflagged channel shares one read-only zero array)."""
-    present = []
-    values: list[float] = []
-    has = m.HasField
-    for ch, fname in _FIELDS_BY_CHAIN[chain]:
-        if has(fname):
-            c = getattr(m, fname)
-            v = c.value[:]
-            if len(v) != n:
-                raise schemas.DecodeError(f"{chain}.{fname}: {len(v)} values for {n} samples")
-            values += v
-            present.append((ch, c))
-    every = np.array(values, dtype=np.float64)
+    present, every = _present(chain, m, n)
     zeros = _zero_flags(n)
     flagged = False
     channels = b.channels
     lo = 0
-    for ch, c in present:
+    for ch, c, _fname in present:
         hi = lo + n
         if c.flag_index:
             flagged = True
@@ -183,6 +161,23 @@ def _values_block(b: ChainBlock, chain: str, m: Message, n: int) -> ChainBlock:
         lo = hi
     b.flagged = flagged
     return b
+
+
+def _present(chain: str, m: Message, n: int) -> tuple[list[tuple[str, Any, str]], np.ndarray]:
+    """The channels a chain's message holds, (channel, its message, field),
+    and all their values in one float64 array, channel after channel."""
+    present = []
+    values: list[float] = []
+    has = m.HasField
+    for ch, fname in _FIELDS_BY_CHAIN[chain]:
+        if has(fname):
+            c = getattr(m, fname)
+            v = c.value[:]  # a list in one call: the quickest way out of the repeated field
+            if len(v) != n:
+                raise schemas.DecodeError(f"{chain}.{fname}: {len(v)} values for {n} samples")
+            values += v
+            present.append((ch, c, fname))
+    return present, np.array(values, dtype=np.float64)
 
 
 @functools.lru_cache(maxsize=64)
