@@ -20,7 +20,9 @@ class IdleCollector:
     which may be in the middle of the next command. Generation 0 at Python's
     own threshold, every 10th time generation 1, every 100th time all three:
     Python's own schedule, moved off the latency path. For a process of its
-    own (it turns the automatic collector off for the whole process)."""
+    own (it turns the automatic collector off for the whole process); while
+    no sample comes nothing is collected, and the node's other threads (its
+    main thread waiting for the stop) make next to nothing to collect."""
 
     def __init__(self, threshold: int | None = None) -> None:
         self.threshold = threshold or gc.get_threshold()[0] or 700
