@@ -124,9 +124,9 @@ def msg_to_block(chain: str, m: Message, with_raw: bool = True) -> ChainBlock:
         flags = every_flags[lo:hi]
         if c.flag_index:
             flagged = True
-            idx = np.array(c.flag_index, dtype=np.int64)
+            idx, bits = _flag_lists(chain, ch, c)
             ok = idx < n
-            flags[idx[ok]] = np.array(c.flag_bits, dtype=np.uint32)[: idx.size][ok]
+            flags[idx[ok]] = bits[ok]
         if with_raw:
             counts = np.array(c.raw_counts, dtype=np.int64)
             if counts.size != n:
@@ -143,7 +143,6 @@ def _values_block(b: ChainBlock, chain: str, m: Message, n: int) -> ChainBlock:
     """``msg_to_block`` without ``with_raw``: values (one array, a slice per
     channel) and flags (an unflagged channel shares one read-only zero array)."""
     present, every = _present(chain, m, n)
-    zeros = _zero_flags(n)
     flagged = False
     channels = b.channels
     lo = 0
@@ -152,11 +151,11 @@ def _values_block(b: ChainBlock, chain: str, m: Message, n: int) -> ChainBlock:
         if c.flag_index:
             flagged = True
             flags = np.zeros(n, dtype=np.uint32)
-            idx = np.array(c.flag_index, dtype=np.int64)
+            idx, bits = _flag_lists(chain, ch, c)
             ok = idx < n
-            flags[idx[ok]] = np.array(c.flag_bits, dtype=np.uint32)[: idx.size][ok]
+            flags[idx[ok]] = bits[ok]
         else:
-            flags = zeros
+            flags = _zero_flags(n)  # n is a checked length here: the channel's values came in n
         channels[ch] = ChannelData(ch, "", "", _NAN, _NAN, _NO_COUNTS, every[lo:hi], flags)
         lo = hi
     b.flagged = flagged
@@ -178,6 +177,15 @@ def _present(chain: str, m: Message, n: int) -> tuple[list[tuple[str, Any, str]]
             values += v
             present.append((ch, c, fname))
     return present, np.array(values, dtype=np.float64)
+
+
+def _flag_lists(chain: str, ch: str, c: Any) -> tuple[np.ndarray, np.ndarray]:
+    """A channel's sparse flags (sample indices, flag words), one word per index."""
+    idx = np.array(c.flag_index, dtype=np.int64)
+    bits = np.array(c.flag_bits, dtype=np.uint32)
+    if bits.size != idx.size:
+        raise schemas.DecodeError(f"{chain}.{ch}: {idx.size} flagged samples with {bits.size} flag words")
+    return idx, bits
 
 
 @functools.lru_cache(maxsize=64)

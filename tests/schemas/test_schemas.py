@@ -172,3 +172,23 @@ def test_the_controllers_decode_keeps_every_value_and_flag(
         if not c.flags.any():
             with pytest.raises(ValueError):
                 c.flags[0] = 1
+
+
+@pytest.mark.parametrize("with_raw", [True, False])
+def test_malformed_blocks_are_decode_errors_not_crashes(with_raw: bool) -> None:
+    """A header claiming 2**32 - 1 samples with no channel allocates nothing
+    for them; flag indices without a flag word each are a DecodeError (the
+    node and verify count those as rejected), both decodes alike."""
+    from schemas.codec import _zero_flags, msg_to_block
+
+    m = pb.DraughtPins()
+    m.header.n_samples = 2**32 - 1
+    made = _zero_flags.cache_info().misses
+    b = msg_to_block("pins", schemas.decode(pb.DraughtPins, schemas.encode(m)), with_raw=with_raw)
+    assert b.channels == {} and _zero_flags.cache_info().misses == made  # no 16 GiB of flag words
+    m = pb.DraughtPins()
+    m.header.n_samples = 3
+    schemas.fill_channel(m.left, "LLP", "kN", "V", 1.0, 0.0, [1, 2, 3], [1.0, 2.0, 3.0], [0, 4, 0])
+    m.left.flag_bits.append(8)  # two words for one flagged sample
+    with pytest.raises(schemas.DecodeError, match="1 flagged samples with 2 flag words"):
+        msg_to_block("pins", schemas.decode(pb.DraughtPins, schemas.encode(m)), with_raw=with_raw)
