@@ -29,6 +29,9 @@ EXIT_USAGE = 2
 EXIT_CONFIG = EXIT_USAGE
 
 ConfigOption = Annotated[Optional[Path], typer.Option(help="Tractor configuration (default: preset mf8480).")]
+ListenOption = Annotated[Optional[list[str]], typer.Option(help="Zenoh endpoint to listen on.")]
+ConnectOption = Annotated[Optional[list[str]], typer.Option(help="Zenoh endpoint to connect to.")]
+TractorOption = Annotated[Optional[str], typer.Option(help="Tractor id in the key expressions.")]
 SourceOptionOption = Annotated[
     Optional[list[str]],
     typer.Option("--source-option", help="SOURCE.KEY=VALUE for a source (over its [inputs.SOURCE] table)."),

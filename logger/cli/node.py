@@ -23,7 +23,9 @@ from logger.cli.common import (
     EXIT_FAILED,
     CellMOption,
     ConfigOption,
+    ConnectOption,
     LiftOption,
+    ListenOption,
     PassBreakOption,
     PasswordFileOption,
     RecordDbOption,
@@ -32,6 +34,7 @@ from logger.cli.common import (
     SummaryOption,
     SyncEveryOption,
     TlsRootOption,
+    TractorOption,
     UserOption,
     load_config,
     log_console,
@@ -82,9 +85,9 @@ def _drive_key(tractor: str) -> str:
 
 @app.command("controller")
 def node_controller(
-    listen: Annotated[Optional[list[str]], typer.Option(help="Zenoh endpoint to listen on.")] = None,
-    connect: Annotated[Optional[list[str]], typer.Option(help="Zenoh endpoint to connect to.")] = None,
-    tractor: Annotated[Optional[str], typer.Option(help="Tractor id in the key expressions.")] = None,
+    listen: ListenOption = None,
+    connect: ConnectOption = None,
+    tractor: TractorOption = None,
     config: ConfigOption = None,
     mode: ModeOption = None,
     set_depth: DepthOption = None,
@@ -124,9 +127,9 @@ def node_controller(
 
 @app.command("valve")
 def node_valve(
-    listen: Annotated[Optional[list[str]], typer.Option(help="Zenoh endpoint to listen on.")] = None,
-    connect: Annotated[Optional[list[str]], typer.Option(help="Zenoh endpoint to connect to.")] = None,
-    tractor: Annotated[Optional[str], typer.Option(help="Tractor id in the key expressions.")] = None,
+    listen: ListenOption = None,
+    connect: ConnectOption = None,
+    tractor: TractorOption = None,
     config: ConfigOption = None,
     handed_back: Annotated[
         bool, typer.Option("--handed-back", help="Start with the linkage handed back (a restart mid-session).")
@@ -214,8 +217,8 @@ def node_recorder(
     config: Annotated[Optional[Path], typer.Option(help="Tractor configuration to attach.")] = None,
     mode: ModeOption = None,
     set_depth: DepthOption = None,
-    listen: Annotated[Optional[list[str]], typer.Option(help="Zenoh endpoint to listen on.")] = None,
-    connect: Annotated[Optional[list[str]], typer.Option(help="Zenoh endpoint to connect to.")] = None,
+    listen: ListenOption = None,
+    connect: ConnectOption = None,
     duration: Annotated[Optional[float], typer.Option(help="Seconds to record (default: until stopped).")] = None,
     split_size: Annotated[Optional[str], typer.Option(help="Start a new file after this size.")] = None,
     split_duration: Annotated[Optional[str], typer.Option(help="Start a new file after this long.")] = None,
@@ -308,9 +311,9 @@ def node_sources(
     config: ConfigOption = None,
     mode: ModeOption = None,
     set_depth: DepthOption = None,
-    tractor: Annotated[Optional[str], typer.Option(help="Tractor id in the key expressions.")] = None,
-    listen: Annotated[Optional[list[str]], typer.Option(help="Zenoh endpoint to listen on.")] = None,
-    connect: Annotated[Optional[list[str]], typer.Option(help="Zenoh endpoint to connect to.")] = None,
+    tractor: TractorOption = None,
+    listen: ListenOption = None,
+    connect: ConnectOption = None,
     user: UserOption = None,
     password_file: PasswordFileOption = None,
     tls_root_ca: TlsRootOption = None,

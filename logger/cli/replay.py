@@ -9,7 +9,7 @@ from typing import Annotated, Optional
 
 import typer
 
-from logger.cli.common import stop_on_signals
+from logger.cli.common import ConnectOption, ListenOption, stop_on_signals
 
 app = typer.Typer()
 
@@ -27,8 +27,8 @@ def replay_cmd(
     ] = None,
     exclude: Annotated[Optional[str], typer.Option(help="Not the keys matching this regex.")] = None,
     remap: Annotated[Optional[str], typer.Option(help="Publish as this tractor id.")] = None,
-    listen: Annotated[Optional[list[str]], typer.Option(help="Zenoh endpoint to listen on.")] = None,
-    connect: Annotated[Optional[list[str]], typer.Option(help="Zenoh endpoint to connect to.")] = None,
+    listen: ListenOption = None,
+    connect: ConnectOption = None,
     keys: Annotated[
         bool, typer.Option(help="Space pauses/resumes, s steps one message, q stops (in a terminal).")
     ] = True,

@@ -14,7 +14,16 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from logger.cli.common import ConfigOption, default_dial, load_config, parse_fault, strict_json, with_control
+from logger.cli.common import (
+    ConfigOption,
+    ConnectOption,
+    ListenOption,
+    default_dial,
+    load_config,
+    parse_fault,
+    strict_json,
+    with_control,
+)
 from processing.compare import DEFAULT_FIELD, HITCHES
 from processing.config import WORK_MODES
 from processing.simulator import FieldSpec, HitchSpec, SimSpec
@@ -36,8 +45,8 @@ def sim_run(
     passes: Annotated[int, typer.Option(help="Passes in the field.")] = 12,
     length: Annotated[float, typer.Option(help="Pass length, m.")] = 200.0,
     fault: Annotated[Optional[list[str]], typer.Option(help="Inject KIND@START+DURATION (s), repeatable.")] = None,
-    listen: Annotated[Optional[list[str]], typer.Option(help="Zenoh endpoint to listen on.")] = None,
-    connect: Annotated[Optional[list[str]], typer.Option(help="Zenoh endpoint to connect to.")] = None,
+    listen: ListenOption = None,
+    connect: ConnectOption = None,
     config: ConfigOption = None,
     fmt: Annotated[str, typer.Option("--format", help="table or json")] = "table",
 ) -> None:
