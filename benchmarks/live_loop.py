@@ -49,7 +49,7 @@ from processing.kinematics import alpha_for_depth_deg
 from processing.simrig import SimRig
 from processing.simulator import FieldSpec, HitchSpec, SimSpec
 from schemas import pb
-from schemas.codec import block_to_msg
+from schemas.codec import encode_block
 
 TRACTOR = "bench"
 PERIOD_S = 0.010  #: a 10 ms step: one block of each 1 kHz chain
@@ -102,7 +102,7 @@ def ticks(seconds: float) -> list[list[tuple[str, bytes, int]]]:
                 gseq += 1
             else:
                 b = cals[r.chain].calibrate(r.t0_ns, r.counts, r.supply_v, r.excitation_v)
-            tick.append((b.chain, schemas.encode(block_to_msg(b)), b.t_end_ns))
+            tick.append((b.chain, encode_block(b), b.t_end_ns))
         out.append(tick)
     return out
 

@@ -46,7 +46,7 @@ from processing.blocks import ChainBlock
 from processing.config import load_preset
 from processing.controller import ControllerCore
 from processing.simulator import FieldSpec, SimSpec
-from schemas.codec import msg_to_block
+from schemas.codec import decode_values
 
 
 def blocks(seconds: float) -> list[ChainBlock]:
@@ -57,7 +57,7 @@ def blocks(seconds: float) -> list[ChainBlock]:
         parts = m.key.split("/")
         if parts[-1] == "data" and parts[2] in schemas.CHAIN_TYPES:
             chain = parts[2]
-            out.append(msg_to_block(chain, schemas.decode(schemas.CHAIN_TYPES[chain], m.payload), with_raw=False))
+            out.append(decode_values(chain, m.payload))
     return out
 
 

@@ -11,7 +11,9 @@ Figures:
   fed to the controller, outputs encoded and compared) as a multiple of the
   recording's duration. Target >= 100. verify_diverging: messages that did
   not agree (target 0: the file verifies clean), verify_compared: those
-  compared.
+  compared. verify_reference_codec_*: the same on the plain-Python codec
+  (``TLOG_PURE_CODEC=1``'s path), in the same process, and the compiled
+  codec's speed over it.
 - replay_max_msg_s: `tlog replay --max` publishing rate, with a subscriber
   in another process counting what arrives. Target >= 50,000.
 - view_s / view_peak_rss_mib / view_peak_anon_rss_mib: `tlog view --out` on
@@ -38,6 +40,7 @@ from logger.offline.replay import Replayer, ReplayOptions
 from logger.offline.verify import compare, recompute, recording_config
 from logger.runtime import bus
 from logger.runtime.clock import WallClock
+from schemas import codec
 
 
 def free_port() -> int:
@@ -94,6 +97,16 @@ def main() -> None:
         compared, diverging, _first = compare(run)
         verify_s = time.perf_counter() - t
         x_real = (run.span_ns / 1e9) / verify_s
+        # the same on the plain-Python codec (the compiled one's reference), in this process
+        wire, codec._wire = codec._wire, None
+        try:
+            t = time.perf_counter()
+            ref = recompute(f, recording_config(f))
+            _ref_compared, ref_diverging, _first = compare(ref)
+            ref_s = time.perf_counter() - t
+        finally:
+            codec._wire = wire
+        ref_x_real = (ref.span_ns / 1e9) / ref_s
 
         endpoint = f"tcp/127.0.0.1:{free_port()}"
         s = bus.open_session(bus.BusConfig(listen=(endpoint,)))
@@ -122,6 +135,9 @@ def main() -> None:
             ("verify_s", verify_s, "", ""),
             ("verify_compared", float(compared), "", ""),
             ("verify_diverging", float(diverging), "= 0", "ok" if diverging == 0 else "MISS"),
+            ("verify_reference_codec_x_real_time", ref_x_real, "", ""),
+            ("verify_reference_codec_diverging", float(ref_diverging), "= 0", "ok" if ref_diverging == 0 else "MISS"),
+            ("verify_compiled_over_reference", x_real / ref_x_real if wire is not None else 1.0, "", ""),
             ("replay_max_msg_s", replay_rate, ">= 50000", "ok" if replay_rate >= 50_000 else "MISS"),
             ("replay_messages", float(rs.messages), "", ""),
             ("replay_received_by_subscriber", float(received), "", ""),

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import functools
 import math
+import os
 from typing import Any
 
 import numpy as np
@@ -19,6 +20,55 @@ from schemas import pb
 _FIELDS_BY_CHAIN: dict[str, list[tuple[str, str]]] = {}
 for _ch, (_chain, _field) in schemas.CHANNEL_FIELDS.items():
     _FIELDS_BY_CHAIN.setdefault(_chain, []).append((_ch, _field))
+
+
+def _compiled() -> Any:
+    """The compiled codec (``schemas/_wire.pyx``), or None: not built, or
+    ``TLOG_PURE_CODEC=1`` (the plain-Python reference alone, for a check or a debugger)."""
+    if os.environ.get("TLOG_PURE_CODEC", "") not in ("", "0"):
+        return None
+    try:
+        from schemas import _wire
+    except ImportError:
+        return None
+    return _wire
+
+
+_wire = _compiled()
+#: True when the chains' messages are written and read by the compiled codec
+COMPILED = _wire is not None
+
+
+def _layouts() -> tuple[dict[str, tuple[tuple[tuple[str, int], ...], int]], dict[str, bytes]]:
+    """Each chain's message as the compiled codec takes it: for writing, its
+    channels with their field numbers and the field of its supply or excitation
+    float; for reading, what each field number holds (1 the header, 2 the float,
+    16 + slot the channel of that slot in ``_FIELDS_BY_CHAIN`` order)."""
+    enc: dict[str, tuple[tuple[tuple[str, int], ...], int]] = {}
+    dec: dict[str, bytes] = {}
+    for chain, cls in schemas.CHAIN_TYPES.items():
+        if chain == "gnss":
+            continue
+        fields = cls.DESCRIPTOR.fields_by_name
+        table = bytearray(16)
+        table[fields["header"].number] = 1
+        extra = 0
+        for name in ("supply_v", "excitation_v"):
+            if name in fields:
+                extra = fields[name].number
+                table[extra] = 2
+        chans = []
+        for slot, (ch, fname) in enumerate(_FIELDS_BY_CHAIN[chain]):
+            table[fields[fname].number] = 16 + slot
+            chans.append((ch, fields[fname].number))
+        known = {"header", "supply_v", "excitation_v"} | {f for _c, f in _FIELDS_BY_CHAIN[chain]}
+        assert set(fields) <= known, f"{chain}: a field the compiled codec does not know"
+        enc[chain] = (tuple(sorted(chans, key=lambda cf: cf[1])), extra)
+        dec[chain] = bytes(table)
+    return enc, dec
+
+
+_ENCODE_LAYOUT, _DECODE_LAYOUT = _layouts()
 
 EVENT_KINDS = {
     "pass_started": pb.PASS_STARTED,
@@ -40,8 +90,59 @@ _NO_COUNTS = np.zeros(0, dtype=np.int64)
 _NAN = float("nan")
 
 
+def encode_block(b: ChainBlock) -> bytes:
+    """A chain block as its message's bytes: the compiled codec where it is
+    built, the same bytes as ``encode(block_to_msg(b))`` (the reference)."""
+    if _wire is not None:
+        layout = _ENCODE_LAYOUT.get(b.chain)
+        if layout is not None:
+            extra = b.supply_v if b.chain == "pins" else b.excitation_v if b.chain == "links" else _NAN
+            out: bytes | None = _wire.encode_chain(b, layout[0], layout[1], extra)
+            if out is not None:
+                return out
+    return schemas.encode(block_to_msg(b))
+
+
+def decode_values(chain: str, payload: bytes) -> ChainBlock:
+    """What the controller takes of a chain's message (``msg_to_block`` without
+    ``with_raw``), read from its bytes: by the compiled codec where it is built
+    and the payload is in the canonical layout, else by the reference, which
+    raises :class:`schemas.DecodeError` on anything malformed."""
+    if _wire is not None:
+        table = _DECODE_LAYOUT.get(chain)
+        if table is not None and type(payload) is bytes:
+            r = _wire.decode_values(payload, table)
+            if r is not None:
+                return _compiled_block(chain, r)
+    return msg_to_block(chain, schemas.decode(schemas.CHAIN_TYPES[chain], payload), with_raw=False)
+
+
+def _compiled_block(chain: str, r: tuple[Any, ...]) -> ChainBlock:
+    tractor, seq, t0_ns, period_ns, n, source, extra, slots, every, flags = r
+    b = ChainBlock(chain, seq, t0_ns, period_ns, n, source, tractor)
+    if chain == "pins":
+        b.supply_v = extra if extra else _NAN
+    elif chain == "links":
+        b.excitation_v = extra if extra else _NAN
+    fields = _FIELDS_BY_CHAIN[chain]
+    channels = b.channels
+    flagged = False
+    lo = 0
+    for slot, f in zip(slots, flags, strict=True):
+        ch = fields[slot][0]
+        hi = lo + n
+        if f is None:
+            f = _zero_flags(n)
+        else:
+            flagged = True
+        channels[ch] = ChannelData(ch, "", "", _NAN, _NAN, _NO_COUNTS, every[lo:hi], f)
+        lo = hi
+    b.flagged = flagged
+    return b
+
+
 def block_to_msg(b: ChainBlock) -> Message:
-    """A chain block as its chain's message."""
+    """A chain block as its chain's message (the reference codec)."""
     cls = schemas.CHAIN_TYPES[b.chain]
     m = cls()
     h = m.header  # type: ignore[attr-defined]

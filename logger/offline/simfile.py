@@ -39,7 +39,7 @@ from processing.controller import ControllerCore
 from processing.simrig import UTC_EPOCH_NS, SimRig
 from processing.simulator import SimSpec
 from schemas import pb
-from schemas.codec import block_to_msg, command_to_msg, derived_to_msg, event_to_msg, msg_to_block
+from schemas.codec import command_to_msg, decode_values, derived_to_msg, encode_block, event_to_msg
 
 #: the source name the simulated tractor's publishers put into each block
 SOURCE = "sim"
@@ -91,10 +91,10 @@ def simulated_messages(config: Config, spec: SimSpec, duration_s: float, tractor
                     gnss_seq += 1
                 else:
                     block = ready[id(raw)]
-                sent.append((UTC_EPOCH_NS + tick.t_end_ns, block, schemas.encode(block_to_msg(block))))
+                sent.append((UTC_EPOCH_NS + tick.t_end_ns, block, encode_block(block)))
         # the controller takes the blocks as the bus delivers them: decoded from their payloads
         got = [
-            msg_to_block(b.chain, schemas.decode(schemas.CHAIN_TYPES[b.chain], p), with_raw=False) for _t, b, p in sent
+            decode_values(b.chain, p) for _t, b, p in sent
         ]
         commands: list[pb.ValveCommand] = []
         for (log_ns, block, payload), out in zip(sent, core.feed_many(got), strict=True):

@@ -37,7 +37,7 @@ from processing.control import band_mm, band_target_mm
 from processing.controller import ControllerCore, Outputs
 from processing.errors import TlogError
 from schemas import pb
-from schemas.codec import command_to_msg, derived_to_msg, engine_signals, msg_to_block
+from schemas.codec import command_to_msg, decode_values, derived_to_msg, engine_signals
 from storage.mcap_io import CONFIG_JSON_ATTACHMENT, META_RECORDING
 from storage.mcap_scan import NotMcapError, ScanReport, scan, scan_raw
 
@@ -272,7 +272,7 @@ def _recompute(paths: Paths, config: Config) -> Run:
             core = state["core"]
             try:
                 if kind == _CHAIN:
-                    block = msg_to_block(chain, schemas.decode(schemas.CHAIN_TYPES[chain], data), with_raw=False)
+                    block = decode_values(chain, data)
                     pending.append(block)
                     if len(pending) >= FEED_BLOCKS:
                         flush()

@@ -23,12 +23,12 @@ from processing.config import Config
 from processing.controller import CommandOut, ControllerCore, EventOut, Outputs
 from schemas import pb
 from schemas.codec import (
-    block_to_msg,
     command_to_msg,
+    decode_values,
     derived_to_msg,
+    encode_block,
     engine_signals,
     event_to_msg,
-    msg_to_block,
 )
 
 __all__ = ["ChainPublisher", "ControlRequests", "ControllerNode", "SensorNode", "ValveNode", "put_request"]
@@ -71,7 +71,7 @@ class ChainPublisher:
         else:
             block = ChainBlock("gnss", self.seq, raw.t0_ns, raw.period_ns, 1, self.source, self.tractor, gnss=raw.gnss)
             self.seq += 1
-        self.pub.put(schemas.encode(block_to_msg(block)))
+        self.pub.put(encode_block(block))
         self.messages += 1
         self.samples += block.n
         if block.flagged is not False:
@@ -290,7 +290,7 @@ class ControllerNode:
 
     @staticmethod
     def _decode(chain: str, payload: bytes) -> ChainBlock:
-        return msg_to_block(chain, schemas.decode(schemas.CHAIN_TYPES[chain], payload), with_raw=False)
+        return decode_values(chain, payload)
 
     def _feed(self, blocks: list[ChainBlock]) -> None:
         if not blocks or self._closed:

@@ -115,7 +115,7 @@ class CanSource(Source):
     def _mapped(self, d: Any, t: int) -> None:
         """Feed a decoded group into the mapped chains; emit the chains it drives."""
         import schemas
-        from schemas.codec import block_to_msg
+        from schemas.codec import encode_block
 
         for s in d.signals.values():
             sig = self.decoder.database.get_message_by_name(d.name).get_signal_by_name(s.name)
@@ -144,7 +144,7 @@ class CanSource(Source):
                     np.array([fl], dtype=np.uint32),
                 )
             self._out.append(
-                (f"{chain}/data", schemas.CHAIN_TYPES[chain].DESCRIPTOR.full_name, schemas.encode(block_to_msg(b)))
+                (f"{chain}/data", schemas.CHAIN_TYPES[chain].DESCRIPTOR.full_name, encode_block(b))
             )
 
     def read(self, timeout_s: float | None = None) -> list[RawBlock]:

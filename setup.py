@@ -1,0 +1,23 @@
+"""The compiled codec (``schemas/_wire.pyx``, Cython), built with the machine's C
+compiler when tlog is installed. It is optional: where it cannot be built (no
+compiler, no Cython, a big-endian machine) tlog installs without it and
+``schemas.codec`` runs its plain-Python reference, which gives the same bytes
+and values. Everything else is declared in ``pyproject.toml``."""
+
+import sys
+
+from setuptools import Extension, setup
+
+ext_modules = []
+if sys.byteorder == "little":  # the wire format is little-endian and the codec copies floats as they are
+    try:
+        from Cython.Build import cythonize
+    except ImportError:
+        print("Cython is not installed: tlog installs without its compiled codec", file=sys.stderr)
+    else:
+        ext_modules = cythonize(
+            [Extension("schemas._wire", ["schemas/_wire.pyx"], optional=True, extra_compile_args=["-O2"])],
+            compiler_directives={"language_level": "3"},
+        )
+
+setup(ext_modules=ext_modules)
