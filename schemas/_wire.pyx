@@ -427,35 +427,36 @@ cdef bint read_chan(const uint8_t* s, Py_ssize_t n, Chan* c):
     return True
 
 
-def decode_values(bytes payload not None, const uint8_t[::1] layout):
-    """What the controller takes of a chain's message: (tractor, seq, t0_ns,
-    period_ns, n_samples, source, the chain's float (0.0 when absent), the
-    slots present in slot order, every present channel's values in one float64
-    array, and each present channel's dense flag words or None). ``layout[f]``
-    says what field f holds: 1 the header, 2 the chain's float, 16 + slot a
-    channel, 0 nothing. None for anything not in the canonical layout."""
+cdef struct Parsed:
+    uint64_t seq, t0, period, n
+    const uint8_t* tractor
+    const uint8_t* source
+    Py_ssize_t tractor_n, source_n
+    float extra
+    int n_present
+    int present[MAX_SLOTS]
+    Chan chans[MAX_SLOTS]
+
+
+cdef bint parse(bytes payload, const uint8_t[::1] layout, Parsed* out):
+    """Read and check a whole chain message in the canonical layout into
+    ``out`` (pointers into ``payload``); False for anything else."""
     cdef const uint8_t* s = <const uint8_t*>PyBytes_AS_STRING(payload)
     cdef Reader r
     cdef uint64_t tag, v
-    cdef int fno, wt, kind, slot, k, n_present = 0
-    cdef Py_ssize_t ln, i, j
+    cdef int fno, wt, kind, slot
+    cdef Py_ssize_t ln, i
     cdef unsigned int seen = 0
     cdef const uint8_t* head = NULL
     cdef Py_ssize_t head_n = 0
     cdef const uint8_t* chan_at[MAX_SLOTS]
     cdef Py_ssize_t chan_n[MAX_SLOTS]
-    cdef Chan chans[MAX_SLOTS]
-    cdef int present[MAX_SLOTS]
-    cdef float extra = 0.0
-    cdef uint64_t seq = 0, t0 = 0, period = 0, n = 0
-    cdef const uint8_t* tractor = NULL
-    cdef const uint8_t* source = NULL
-    cdef Py_ssize_t tractor_n = 0, source_n = 0
-    cdef double[::1] every_v
-    cdef uint32_t[::1] fl
-    cdef float f
-    cdef Reader ri, rb
-    cdef uint64_t at, word
+    cdef Chan* c
+    out.seq = out.t0 = out.period = out.n = 0
+    out.tractor = out.source = NULL
+    out.tractor_n = out.source_n = 0
+    out.extra = 0.0
+    out.n_present = 0
     r.p = s
     r.end = s + PyBytes_GET_SIZE(payload)
     r.bad = False
@@ -464,24 +465,24 @@ def decode_values(bytes payload not None, const uint8_t[::1] layout):
     while r.p < r.end:
         tag = get_tag(&r)
         if r.bad:
-            return None
+            return False
         fno = <int>(tag >> 3)
         wt = <int>(tag & 7)
         if fno < 1 or fno >= MAX_FIELD or fno >= layout.shape[0] or (seen >> fno) & 1:
-            return None
+            return False
         seen |= 1u << fno
         kind = layout[fno]
         if kind == 2:
             if wt != 5 or r.end - r.p < 4:
-                return None
-            memcpy(&extra, r.p, 4)
+                return False
+            memcpy(&out.extra, r.p, 4)
             r.p += 4
             continue
         if wt != 2 or kind == 0:
-            return None
+            return False
         ln = get_len(&r)
         if r.bad:
-            return None
+            return False
         if kind == 1:
             head = r.p
             head_n = ln
@@ -489,10 +490,10 @@ def decode_values(bytes payload not None, const uint8_t[::1] layout):
             chan_at[kind - 16] = r.p
             chan_n[kind - 16] = ln
         else:
-            return None
+            return False
         r.p += ln
     if not (seen & 2):
-        return None  # no header: the reference reads it as zeros
+        return False  # no header: the reference reads it as zeros
     # the header
     r.p = head
     r.end = head + head_n
@@ -500,82 +501,114 @@ def decode_values(bytes payload not None, const uint8_t[::1] layout):
     while r.p < r.end:
         tag = get_tag(&r)
         if r.bad:
-            return None
+            return False
         fno = <int>(tag >> 3)
         wt = <int>(tag & 7)
         if fno < 1 or fno > 6 or (seen >> fno) & 1:
-            return None
+            return False
         seen |= 1u << fno
         if fno == 1 or fno == 6:
             if wt != 2:
-                return None
+                return False
             ln = get_len(&r)
             if r.bad or not utf8_ok(r.p, ln):
-                return None
+                return False
             if fno == 1:
-                tractor, tractor_n = r.p, ln
+                out.tractor, out.tractor_n = r.p, ln
             else:
-                source, source_n = r.p, ln
+                out.source, out.source_n = r.p, ln
             r.p += ln
             continue
         if wt != 0:
-            return None
+            return False
         v = get_varint(&r)
         if r.bad:
-            return None
+            return False
         if fno == 2:
-            seq = v
+            out.seq = v
         elif fno == 3:
-            t0 = v
+            out.t0 = v
         elif fno == 4:
-            period = v
+            out.period = v
         else:
             if v > 0xFFFFFFFF:
-                return None
-            n = v
+                return False
+            out.n = v
     # the channels, in slot order
     for slot in range(MAX_SLOTS):
         if chan_at[slot] == NULL:
             continue
-        if not read_chan(chan_at[slot], chan_n[slot], &chans[n_present]):
-            return None
-        if <uint64_t>chans[n_present].n_values != n:
-            return None  # the reference names the count
-        if chans[n_present].n_idx and chans[n_present].n_idx != chans[n_present].n_bits:
-            return None
-        present[n_present] = slot
-        n_present += 1
-    every = _empty(n_present * n, dtype=_f64)
+        c = &out.chans[out.n_present]
+        if not read_chan(chan_at[slot], chan_n[slot], c):
+            return False
+        if <uint64_t>c.n_values != out.n:
+            return False  # the reference names the count
+        if c.n_idx and c.n_idx != c.n_bits:
+            return False
+        out.present[out.n_present] = slot
+        out.n_present += 1
+    return True
+
+
+def decode_values(bytes payload not None, const uint8_t[::1] layout):
+    """What the controller takes of a chain's message: (tractor, seq, t0_ns,
+    period_ns, n_samples, source, the chain's float (0.0 when absent), the
+    slots present in slot order, every present channel's values in one float64
+    array, and each present channel's dense flag words or None). ``layout[f]``
+    says what field f holds: 1 the header, 2 the chain's float, 16 + slot a
+    channel, 0 nothing. None for anything not in the canonical layout."""
+    cdef Parsed m
+    cdef Py_ssize_t i, j, n
+    cdef int k
+    cdef double[::1] every_v
+    cdef uint32_t[::1] fl
+    cdef float f
+    cdef Reader ri, rb
+    cdef uint64_t at, word
+    if not parse(payload, layout, &m):
+        return None
+    n = <Py_ssize_t>m.n
+    every = _empty(m.n_present * n, dtype=_f64)
     every_v = every
     flags = []
     j = 0
-    for k in range(n_present):
-        for i in range(<Py_ssize_t>n):
-            memcpy(&f, chans[k].values + 4 * i, 4)
+    for k in range(m.n_present):
+        for i in range(n):
+            memcpy(&f, m.chans[k].values + 4 * i, 4)
             every_v[j] = <double>f
             j += 1
-        if chans[k].n_idx:
+        if m.chans[k].n_idx:
             a = _zeros(n, dtype=_u32)
             fl = a
-            ri.p, ri.end, ri.bad = chans[k].idx, chans[k].idx + chans[k].idx_n, False
-            rb.p, rb.end, rb.bad = chans[k].bits, chans[k].bits + chans[k].bits_n, False
-            for i in range(chans[k].n_idx):
+            ri.p, ri.end, ri.bad = m.chans[k].idx, m.chans[k].idx + m.chans[k].idx_n, False
+            rb.p, rb.end, rb.bad = m.chans[k].bits, m.chans[k].bits + m.chans[k].bits_n, False
+            for i in range(m.chans[k].n_idx):
                 at = get_varint(&ri)
                 word = get_varint(&rb)
-                if at < n:
+                if at < m.n:
                     fl[at] = <uint32_t>word  # a later index wins, as numpy's assignment does
             flags.append(a)
         else:
             flags.append(None)
     return (
-        PyUnicode_DecodeUTF8(<const char*>tractor, tractor_n, "strict") if tractor_n else "",
-        seq,
-        <int64_t>t0,
-        <int64_t>period,
-        <Py_ssize_t>n,
-        PyUnicode_DecodeUTF8(<const char*>source, source_n, "strict") if source_n else "",
-        <double>extra,
-        tuple([present[k] for k in range(n_present)]),
+        PyUnicode_DecodeUTF8(<const char*>m.tractor, m.tractor_n, "strict") if m.tractor_n else "",
+        m.seq,
+        <int64_t>m.t0,
+        <int64_t>m.period,
+        n,
+        PyUnicode_DecodeUTF8(<const char*>m.source, m.source_n, "strict") if m.source_n else "",
+        <double>m.extra,
+        tuple([m.present[k] for k in range(m.n_present)]),
         every,
         flags,
     )
+
+
+def stamp(bytes payload not None, const uint8_t[::1] layout):
+    """(seq, t0_ns) of a chain's message that is whole and valid in the
+    canonical layout (the checks of ``decode_values``, nothing built): what
+    the recorder needs of it. None for anything else."""
+    cdef Parsed m
+    if not parse(payload, layout, &m):
+        return None
+    return m.seq, <int64_t>m.t0

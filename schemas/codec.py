@@ -117,6 +117,16 @@ def decode_values(chain: str, payload: bytes) -> ChainBlock:
     return msg_to_block(chain, schemas.decode(schemas.CHAIN_TYPES[chain], payload), with_raw=False)
 
 
+def chain_stamp(chain: str, payload: bytes) -> tuple[int, int] | None:
+    """(seq, t0_ns) of a chain's message, checked whole as the reference's
+    parse checks it, by the compiled codec; None when it is not built or does
+    not answer (the caller parses it with protobuf: read, or refused)."""
+    if _wire is None or type(payload) is not bytes:
+        return None
+    table = _DECODE_LAYOUT.get(chain)
+    return None if table is None else _wire.stamp(payload, table)
+
+
 def _compiled_block(chain: str, r: tuple[Any, ...]) -> ChainBlock:
     tractor, seq, t0_ns, period_ns, n, source, extra, slots, every, flags = r
     b = ChainBlock(chain, seq, t0_ns, period_ns, n, source, tractor)

@@ -34,6 +34,7 @@ import schemas
 from logger.runtime import bus
 from logger.runtime.clock import Clock
 from schemas import pb
+from schemas.codec import chain_stamp
 from storage.mcap_io import META_ACCOUNTING, META_RECORDING, McapWriter
 from storage.recording import DiskSpaceLow, SplitMcapSink
 
@@ -95,6 +96,8 @@ class _Route(KeyCount):
         self.type_name = cls.DESCRIPTOR.full_name if cls is not None else ""
         self.stamp = stamp
         self.keep_latest = keep
+        #: the chain of a chain's key whose messages the compiled codec checks ("": others)
+        self.chain = _CHAIN_OF.get(cls, "") if cls is not None else ""
         self.next_seq: int | None = None
         self.at_file_open = KeyCount()
         self.observed = False
@@ -123,6 +126,8 @@ class _Route(KeyCount):
 
 
 _STREAMS = (pb.DerivedState, pb.ValveCommand)
+#: the chain of each chain message type the compiled codec reads (GNSS is not one)
+_CHAIN_OF: dict[type[Message], str] = {c: n for n, c in schemas.CHAIN_TYPES.items() if n != "gnss"}
 _VALVE_STATES = (pb.VALVE_FALLBACK, pb.VALVE_ENGAGED)
 
 
@@ -243,21 +248,28 @@ class Recorder:
             why = f"no tlog schema for key {key!r}" if r.topic == key else f"more than {MAX_KEYS} keys: {key!r}"
             self._reject(r, payload, log_ns, why, key)
             return
-        try:
-            msg = cls.FromString(payload)
-        except Exception as exc:
-            self._reject(r, payload, log_ns, f"not a valid {r.type_name}: {exc}", key)
-            return
+        # the chains (most of the traffic) checked and stamped by the compiled codec where it answers
+        st = chain_stamp(r.chain, payload) if r.chain and r.stamp is _header_stamp else None
+        msg: Message | None = None
+        if st is None:
+            try:
+                msg = cls.FromString(payload)
+            except Exception as exc:
+                self._reject(r, payload, log_ns, f"not a valid {r.type_name}: {exc}", key)
+                return
         stamp = r.stamp
         if stamp is _header_stamp:  # inline: the chains are most of the traffic
-            h = msg.header  # type: ignore[attr-defined]
-            seq, t = h.seq, h.t0_ns
+            if st is not None:
+                seq, t = st
+            else:
+                h = msg.header  # type: ignore[union-attr]
+                seq, t = h.seq, h.t0_ns
             if seq == r.next_seq:
                 r.next_seq = seq + 1
             else:
                 r.sequence(seq)
         elif stamp is _time_stamp:
-            seq, t = 0, msg.t_ns  # type: ignore[attr-defined]
+            seq, t = 0, msg.t_ns  # type: ignore[union-attr]
         elif stamp is not None:
             seq, t = stamp(msg)
             if seq == r.next_seq:
@@ -279,7 +291,7 @@ class Recorder:
         elif cls is pb.Event:
             self.events.append((key, msg))  # type: ignore[arg-type]
             self.event_count += 1
-            if msg.kind in _VALVE_STATES:  # type: ignore[attr-defined]
+            if msg.kind in _VALVE_STATES:  # type: ignore[union-attr]
                 self.valve_state = msg  # type: ignore[assignment]
         if r.observed:
             try:

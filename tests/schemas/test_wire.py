@@ -148,9 +148,13 @@ def test_the_compiled_reader_never_takes_what_the_reference_refuses_nor_reads_it
 ) -> None:
     """Where the compiled reader answers, the reference reads the payload and
     agrees; where it declines (None), ``decode_values`` is the reference, which
-    answers or raises ``DecodeError`` (never another exception)."""
+    answers or raises ``DecodeError`` (never another exception). The
+    recorder's stamp (``chain_stamp``) answers exactly where it does, with the
+    reference's header."""
     chain, payload = case
     fast = codec._wire.decode_values(payload, codec._DECODE_LAYOUT[chain])
+    stamp = codec.chain_stamp(chain, payload)  # the recorder's check: the same parse, nothing built
+    assert (stamp is None) == (fast is None)
     try:
         ref = _reference(chain, payload)
     except schemas.DecodeError:
@@ -160,6 +164,7 @@ def test_the_compiled_reader_never_takes_what_the_reference_refuses_nor_reads_it
         return
     if fast is not None:
         _same(codec._compiled_block(chain, fast), ref)
+        assert stamp == (ref.seq, ref.t0_ns)
     _same(decode_values(chain, payload), ref)
 
 

@@ -37,6 +37,42 @@ def _valve(seq: int) -> bytes:
     return schemas.encode(pb.ValveCommand(seq=seq, t_ns=seq * 10_000_000, command_v=4.2))
 
 
+def test_chain_messages_are_checked_whole_and_stamped_from_their_header(tmp_path: Path) -> None:
+    """The chains' messages (checked by the compiled codec where it is built):
+    a good block is written with its header's sequence and sample time; one
+    damaged where only a whole parse sees it (a tag of six bytes, a unit that
+    is not UTF-8) is refused as protobuf refuses it, and its sequence is a gap."""
+    from processing.blocks import ChannelData
+    from schemas.codec import encode_block
+
+    def pins(seq: int, unit: str = "kN") -> bytes:
+        b = ChainBlock("pins", seq, T0 + seq * 10_000_000, 1_000_000, 10, "sim", "t")
+        b.channels["LLP"] = ChannelData(
+            "LLP", unit, "V", 0.001, 0.0, np.arange(10, dtype=np.int64), np.linspace(0, 1, 10), np.zeros(10, np.uint32)
+        )
+        return encode_block(b)
+
+    good = [pins(k) for k in range(4)]
+    long_tag = bytes([0x8A, 0x80, 0x80, 0x80, 0x80, 0x00]) + good[1][1:]  # field 1 of six bytes, then the same
+    bad_unit = pins(2, "k\u00e9").replace("k\u00e9".encode(), b"k\xff\xfe"[:3])
+    with pytest.raises(schemas.DecodeError):
+        schemas.decode(pb.DraughtPins, long_tag)
+    with pytest.raises(schemas.DecodeError):
+        schemas.decode(pb.DraughtPins, bad_unit)
+    sink = SplitMcapSink(tmp_path, "rec", WriterOptions(fsync=False, schema_for=schemas.schema_for))
+    rec = Recorder("t", sink, {"tractor": "T"})
+    sink.open(T0)
+    for k, payload in enumerate([good[0], long_tag, bad_unit, good[3]]):
+        rec.ingest("tlog/t/pins/data", payload, T0 + k)
+    rec.close()
+    c = rec.counts()["tlog/t/pins/data"]
+    assert (c.received, c.written, c.rejected, c.gaps, c.missing) == (4, 2, 2, 1, 2)
+    written = [m for m in read_messages(sink.files[0]) if m.topic == "tlog/t/pins/data"]
+    assert [m.data for m in written] == [good[0], good[3]]
+    assert [m.sequence for m in written] == [0, 3]
+    assert [m.publish_time_ns for m in written] == [T0, T0 + 30_000_000]
+
+
 def test_malformed_and_unknown_payloads_are_kept_and_gaps_counted(tmp_path: Path) -> None:
     sink = SplitMcapSink(tmp_path, "rec", WriterOptions(fsync=False, schema_for=schemas.schema_for))
     rec = Recorder("t", sink, {"tractor": "T"})
