@@ -185,6 +185,7 @@ def record(
         else SimProcesses(cfg, spec, tractor_name, speed=speed, duration_s=duration, bus_config=bc)
     )
     sensor_error: Any = None
+    pace: Pace | None = None
     try:
         with live_cm as live:
             clock = FollowClock(UTC_EPOCH_NS, lambda: live.sim_t_ns)
@@ -214,6 +215,7 @@ def record(
             display = not no_display and console.is_terminal
             pace = Pace(speed, lambda: live.sim_t_ns, lambda: live.fell_behind)
             _watch(live, rs, stop, console, display, log_every, live.finished, pace)
+            pace.tick()
             live.stop_sources()
             time.sleep(0.05)  # the controller's last outputs
             summary = rs.stop()
@@ -225,6 +227,9 @@ def record(
     finally:
         restore()
     print_summary(console, summary)
+    held = pace.overall() if pace is not None else ""
+    if held:
+        console.print(held, highlight=False)
     if info:
         for f in summary.files:
             print_info(console, f)
@@ -247,6 +252,27 @@ class Pace:
         self._sim_ns, self._fell = sim_ns, fell_behind
         self._hist: list[tuple[float, int]] = []
         self.said = False
+        #: (wall, simulated ns) when simulated time was first seen moving, and when last
+        self._first: tuple[float, int] | None = None
+        self._last: tuple[float, int] | None = None
+
+    def tick(self) -> None:
+        """Note where simulated time is now (the watch loop's every turn)."""
+        now, sim = time.monotonic(), self._sim_ns()
+        if self._last is None or sim != self._last[1]:
+            if self._first is None:
+                self._first = (now, sim)
+            self._last = (now, sim)
+
+    def overall(self) -> str:
+        """The session's real speed from the first simulated time seen moving
+        to the last (start-up and the file's finish left out), for the end."""
+        if self._first is None or self._last is None or self._last[0] - self._first[0] < 1.0:
+            return ""
+        wall = self._last[0] - self._first[0]
+        sim_s = (self._last[1] - self._first[1]) / 1e9
+        asked = f"of {self.asked:.10g}x" if self.asked else "(--speed 0: as fast as it can)"
+        return f"simulated {sim_s:.1f} s in {wall:.1f} s of wall time: {sim_s / wall:.2f}x {asked}"
 
     def factor(self) -> float:
         """Simulated seconds per wall second over the last 5 s (NaN until there are two readings)."""
@@ -396,6 +422,8 @@ def _watch(
         printed = 0
         while not done():
             time.sleep(0.1)
+            if pace is not None:
+                pace.tick()
             printed = _print_pass_events(console, rs.recorder, printed)
             said = pace.warning() if pace is not None else ""
             if said:
@@ -423,6 +451,8 @@ def _watch(
         ) as lv:
             while not done():
                 time.sleep(0.25)
+                if pace is not None:
+                    pace.tick()
                 said = pace.warning() if pace is not None else ""
                 if said:
                     lv.console.print(said, highlight=False, soft_wrap=True)

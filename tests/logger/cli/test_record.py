@@ -191,6 +191,11 @@ def test_asked_for_more_than_the_machine_can_do_it_says_so_once_and_shows_the_re
     assert len(said) == 1 and 0.0 < float(said[0]) < 100_000, r.output
     speeds = [float(m) for m in re.findall(r"speed ([0-9.]+)x of 1000000x", text)]
     assert speeds and all(0.0 < x < 100_000 for x in speeds), r.output  # the real factor, not the one asked
+    # and at the end, the whole session's: simulated time over the wall time it took, start-up left out
+    held = re.findall(r"simulated ([0-9.]+) s in ([0-9.]+) s of wall time: ([0-9.]+)x of 1000000x", text)
+    assert len(held) == 1, r.output
+    sim_s, wall_s, x = map(float, held[0])
+    assert 80.0 < sim_s <= 90.0 and abs(sim_s / wall_s - x) < 0.01 * x and x < 100_000
 
 
 def test_a_node_that_dies_stops_the_recording_with_its_error_and_the_file_finished(tmp_path: Path) -> None:
