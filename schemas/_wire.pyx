@@ -331,6 +331,21 @@ cdef inline Py_ssize_t get_len(Reader* r) noexcept nogil:
     return <Py_ssize_t>n
 
 
+cdef inline bint next_field(Reader* r, int last, unsigned int* seen, int* fno, int* wt) noexcept nogil:
+    """The next field's number and wire type; False on a bad tag, a number
+    outside 1..``last``, or one seen before (protobuf merges a repeat: the
+    reference reads that)."""
+    cdef uint64_t tag = get_tag(r)
+    if r.bad:
+        return False
+    fno[0] = <int>(tag >> 3)
+    wt[0] = <int>(tag & 7)
+    if fno[0] < 1 or fno[0] > last or (seen[0] >> fno[0]) & 1:
+        return False
+    seen[0] |= 1u << fno[0]
+    return True
+
+
 cdef inline bint utf8_ok(const uint8_t* s, Py_ssize_t n):
     cdef Py_ssize_t i
     for i in range(n):
@@ -372,7 +387,6 @@ cdef struct Chan:
 
 cdef bint read_chan(const uint8_t* s, Py_ssize_t n, Chan* c):
     cdef Reader r
-    cdef uint64_t tag
     cdef int fno, wt
     cdef Py_ssize_t ln, cnt
     cdef unsigned int seen = 0
@@ -384,14 +398,8 @@ cdef bint read_chan(const uint8_t* s, Py_ssize_t n, Chan* c):
     c.n_idx = 0
     c.n_bits = 0
     while r.p < r.end:
-        tag = get_tag(&r)
-        if r.bad:
+        if not next_field(&r, 9, &seen, &fno, &wt):
             return False
-        fno = <int>(tag >> 3)
-        wt = <int>(tag & 7)
-        if fno < 1 or fno > 9 or (seen >> fno) & 1:
-            return False
-        seen |= 1u << fno
         if fno == 4 or fno == 5:
             if wt != 1 or r.end - r.p < 8:
                 return False
@@ -443,8 +451,8 @@ cdef bint parse(bytes payload, const uint8_t[::1] layout, Parsed* out):
     ``out`` (pointers into ``payload``); False for anything else."""
     cdef const uint8_t* s = <const uint8_t*>PyBytes_AS_STRING(payload)
     cdef Reader r
-    cdef uint64_t tag, v
-    cdef int fno, wt, kind, slot
+    cdef uint64_t v
+    cdef int fno, wt, kind, slot, last
     cdef Py_ssize_t ln, i
     cdef unsigned int seen = 0
     cdef const uint8_t* head = NULL
@@ -462,15 +470,10 @@ cdef bint parse(bytes payload, const uint8_t[::1] layout, Parsed* out):
     r.bad = False
     for i in range(MAX_SLOTS):
         chan_at[i] = NULL
+    last = <int>min(MAX_FIELD, layout.shape[0]) - 1
     while r.p < r.end:
-        tag = get_tag(&r)
-        if r.bad:
+        if not next_field(&r, last, &seen, &fno, &wt):
             return False
-        fno = <int>(tag >> 3)
-        wt = <int>(tag & 7)
-        if fno < 1 or fno >= MAX_FIELD or fno >= layout.shape[0] or (seen >> fno) & 1:
-            return False
-        seen |= 1u << fno
         kind = layout[fno]
         if kind == 2:
             if wt != 5 or r.end - r.p < 4:
@@ -499,14 +502,8 @@ cdef bint parse(bytes payload, const uint8_t[::1] layout, Parsed* out):
     r.end = head + head_n
     seen = 0
     while r.p < r.end:
-        tag = get_tag(&r)
-        if r.bad:
+        if not next_field(&r, 6, &seen, &fno, &wt):
             return False
-        fno = <int>(tag >> 3)
-        wt = <int>(tag & 7)
-        if fno < 1 or fno > 6 or (seen >> fno) & 1:
-            return False
-        seen |= 1u << fno
         if fno == 1 or fno == 6:
             if wt != 2:
                 return False
