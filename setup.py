@@ -1,8 +1,8 @@
 """The compiled codec (``schemas/_wire.pyx``, Cython), built with the machine's C
 compiler when tlog is installed. It is optional: where it cannot be built (no
-compiler, no Cython, a big-endian machine) tlog installs without it and
-``schemas.codec`` runs its plain-Python reference, which gives the same bytes
-and values. Everything else is declared in ``pyproject.toml``."""
+compiler or Python headers, no Cython, a big-endian machine) tlog installs
+without it and ``schemas.codec`` runs its plain-Python reference, which gives
+the same bytes and values. Everything else is declared in ``pyproject.toml``."""
 
 import sys
 
@@ -12,12 +12,15 @@ ext_modules = []
 if sys.byteorder == "little":  # the wire format is little-endian and the codec copies floats as they are
     try:
         from Cython.Build import cythonize
-    except ImportError:
-        print("Cython is not installed: tlog installs without its compiled codec", file=sys.stderr)
-    else:
+
         ext_modules = cythonize(
-            [Extension("schemas._wire", ["schemas/_wire.pyx"], optional=True, extra_compile_args=["-O2"])],
+            [Extension("schemas._wire", ["schemas/_wire.pyx"], extra_compile_args=["-O2"])],
             compiler_directives={"language_level": "3"},
         )
+    except Exception as exc:  # no Cython, or it could not translate the module: the reference codec alone
+        print(f"tlog installs without its compiled codec: {exc}", file=sys.stderr)
+        ext_modules = []
+    for ext in ext_modules:
+        ext.optional = True  # a failed C compile is a warning: cythonize does not carry optional= over
 
 setup(ext_modules=ext_modules)

@@ -12,7 +12,8 @@ Figures:
   first simulated time seen moving to the last), per simulated hour. Target
   <= 180 (a simulated hour in three minutes; --speed 20 paces it to exactly
   180 when the machine holds the speed, so the target is met at 180.5, the
-  watch loop's tenth of a second of resolution).
+  watch loop's tenth of a second of resolution), over a span
+  (record_held_sim_s) of at least 99 % of the session.
 - record_x_real_time: the simulated tractor's real speed over the same span
   (target 20: held, within 0.3 %).
 - record_wall_s_per_sim_hour: the command's whole wall time (start to exit:
@@ -137,13 +138,17 @@ def main() -> None:
         shutil.rmtree(out, ignore_errors=True)
     per_hour = wall * 3600.0 / duration
     sim_per_hour = held_wall_s * 3600.0 / held_sim_s
+    whole = held_sim_s >= 0.99 * duration
+    held_ok = "PASS" if sim_per_hour <= 180.5 and whole else "MISS"
     x = held_sim_s / held_wall_s
     rows = [
         ("record_simulated_s", duration, "", ""),
         ("record_wall_s", wall, "", ""),
         ("record_wall_s_per_sim_hour", per_hour, "", ""),
         ("record_startup_and_finish_s", wall - held_wall_s * duration / held_sim_s, "", ""),
-        ("record_sim_wall_s_per_sim_hour", sim_per_hour, "<= 180", "PASS" if sim_per_hour <= 180.5 else "MISS"),
+        # the span it measured must be (nearly) the whole session: a session that stopped early proves nothing
+        ("record_sim_wall_s_per_sim_hour", sim_per_hour, "<= 180", held_ok),
+        ("record_held_sim_s", held_sim_s, f">= {0.99 * duration:g}", "PASS" if whole else "MISS"),
         ("record_x_real_time", x, f">= {SPEED:g}", "PASS" if x >= SPEED * 0.997 else "MISS"),
         ("record_span_s", got["span_s"], "", ""),
         ("record_messages", got["messages"], "", ""),

@@ -43,13 +43,18 @@ def _layouts() -> tuple[dict[str, tuple[tuple[tuple[str, int], ...], int]], dict
     """Each chain's message as the compiled codec takes it: for writing, its
     channels with their field numbers and the field of its supply or excitation
     float; for reading, what each field number holds (1 the header, 2 the float,
-    16 + slot the channel of that slot in ``_FIELDS_BY_CHAIN`` order)."""
+    16 + slot the channel of that slot in ``_FIELDS_BY_CHAIN`` order). A chain
+    whose message has a field the codec does not know (a schema newer than
+    it), or a field number past 15, is left to the reference."""
     enc: dict[str, tuple[tuple[tuple[str, int], ...], int]] = {}
     dec: dict[str, bytes] = {}
+    if _wire is None:
+        return enc, dec
     for chain, cls in schemas.CHAIN_TYPES.items():
-        if chain == "gnss":
-            continue
         fields = cls.DESCRIPTOR.fields_by_name
+        known = {"header", "supply_v", "excitation_v"} | {f for _c, f in _FIELDS_BY_CHAIN.get(chain, [])}
+        if chain == "gnss" or not set(fields) <= known or max(f.number for f in fields.values()) > 15:
+            continue
         table = bytearray(16)
         table[fields["header"].number] = 1
         extra = 0
@@ -61,8 +66,6 @@ def _layouts() -> tuple[dict[str, tuple[tuple[tuple[str, int], ...], int]], dict
         for slot, (ch, fname) in enumerate(_FIELDS_BY_CHAIN[chain]):
             table[fields[fname].number] = 16 + slot
             chans.append((ch, fields[fname].number))
-        known = {"header", "supply_v", "excitation_v"} | {f for _c, f in _FIELDS_BY_CHAIN[chain]}
-        assert set(fields) <= known, f"{chain}: a field the compiled codec does not know"
         enc[chain] = (tuple(sorted(chans, key=lambda cf: cf[1])), extra)
         dec[chain] = bytes(table)
     return enc, dec

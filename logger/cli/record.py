@@ -252,27 +252,30 @@ class Pace:
         self._sim_ns, self._fell = sim_ns, fell_behind
         self._hist: list[tuple[float, int]] = []
         self.said = False
-        #: (wall, simulated ns) when simulated time was first seen moving, and when last
+        #: (wall, simulated ns) when simulated time was first seen under way, and when last seen moving
         self._first: tuple[float, int] | None = None
         self._last: tuple[float, int] | None = None
 
     def tick(self) -> None:
         """Note where simulated time is now (the watch loop's every turn)."""
         now, sim = time.monotonic(), self._sim_ns()
+        if sim <= 0:
+            return  # not under way yet (the nodes starting, the go not given)
+        if self._first is None:
+            self._first = (now, sim)
         if self._last is None or sim != self._last[1]:
-            if self._first is None:
-                self._first = (now, sim)
             self._last = (now, sim)
 
     def overall(self) -> str:
-        """The session's real speed from the first simulated time seen moving
-        to the last (start-up and the file's finish left out), for the end."""
+        """The session's real speed from the first look at simulated time under
+        way to the last time it was seen moving (start-up and the file's finish
+        left out; the watch loop looks every 0.1 s), for the end."""
         if self._first is None or self._last is None or self._last[0] - self._first[0] < 1.0:
             return ""
         wall = self._last[0] - self._first[0]
         sim_s = (self._last[1] - self._first[1]) / 1e9
         asked = f"of {self.asked:.10g}x" if self.asked else "(--speed 0: as fast as it can)"
-        return f"simulated {sim_s:.1f} s in {wall:.1f} s of wall time: {sim_s / wall:.2f}x {asked}"
+        return f"simulated {sim_s:.2f} s in {wall:.2f} s of wall time: {sim_s / wall:.2f}x {asked}"
 
     def factor(self) -> float:
         """Simulated seconds per wall second over the last 5 s (NaN until there are two readings)."""

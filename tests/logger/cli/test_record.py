@@ -195,7 +195,8 @@ def test_asked_for_more_than_the_machine_can_do_it_says_so_once_and_shows_the_re
     held = re.findall(r"simulated ([0-9.]+) s in ([0-9.]+) s of wall time: ([0-9.]+)x of 1000000x", text)
     assert len(held) == 1, r.output
     sim_s, wall_s, x = map(float, held[0])
-    assert 80.0 < sim_s <= 90.0 and abs(sim_s / wall_s - x) < 0.01 * x and x < 100_000
+    assert 80.0 < sim_s <= 90.0 and x < 100_000
+    assert abs(sim_s / wall_s - x) <= 0.005 + x * (0.005 / sim_s + 0.005 / wall_s)  # each printed to 2 decimals
 
 
 def test_a_node_that_dies_stops_the_recording_with_its_error_and_the_file_finished(tmp_path: Path) -> None:

@@ -52,7 +52,13 @@ def test_chain_messages_are_checked_whole_and_stamped_from_their_header(tmp_path
         )
         return encode_block(b)
 
+    from schemas import codec
+    from schemas.codec import chain_stamp
+
     good = [pins(k) for k in range(4)]
+    if codec.COMPILED:  # the recorder's own check of a chain message: the compiled stamp answers it
+        assert chain_stamp("pins", good[3]) == (3, T0 + 30_000_000)
+        assert chain_stamp("pins", bytes([0x8A, 0x80, 0x80, 0x80, 0x80, 0x00]) + good[1][1:]) is None
     long_tag = bytes([0x8A, 0x80, 0x80, 0x80, 0x80, 0x00]) + good[1][1:]  # field 1 of six bytes, then the same
     bad_unit = pins(2, "k\u00e9").replace("k\u00e9".encode(), b"k\xff\xfe"[:3])
     with pytest.raises(schemas.DecodeError):
