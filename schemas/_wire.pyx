@@ -248,6 +248,8 @@ def encode_chain(object b, tuple fields, int extra_fno, double extra):
         for ch, fno in fields:
             c = channels.get(ch)
             if c is not None:
+                if c.counts is None or c.value is None:
+                    return None  # a memoryview takes None as empty; the reference refuses it
                 chans.append(_chan(fno, ch, c, unflagged))
     except (ValueError, TypeError, BufferError, OverflowError):
         # not the plain dtypes, a number out of its field's range, a str without UTF-8 (or not a str): the reference

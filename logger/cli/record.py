@@ -269,7 +269,7 @@ class Pace:
     def overall(self) -> str:
         """The session's real speed from the first look at simulated time under
         way to the last time it was seen moving (start-up and the file's finish
-        left out; the watch loop looks every 0.1 s), for the end."""
+        left out; the watch loop looks every 0.1 s, or 0.25 s with the display), for the end."""
         if self._first is None or self._last is None or self._last[0] - self._first[0] < 1.0:
             return ""
         wall = self._last[0] - self._first[0]

@@ -215,17 +215,32 @@ def test_over_long_tags_and_lengths_and_what_the_reference_reads_alone(payload: 
 
 @needs_compiled
 @pytest.mark.parametrize(
-    "change", [{"seq": 1.5}, {"t0_ns": True}, {"period_ns": np.float64(1e7)}, {"tractor": b"T"}, {"n": 2.0}]
+    "change",
+    [
+        {"seq": 1.5},
+        {"t0_ns": True},
+        {"period_ns": np.float64(1e7)},
+        {"tractor": b"T"},
+        {"n": 2.0},
+        {"LLP.counts": None},
+        {"LLP.value": None},
+    ],
 )
 def test_the_compiled_writer_leaves_what_is_not_a_plain_block_to_the_reference(change: dict[str, object]) -> None:
-    """A float or a bool in an integer field, bytes for a str: not written by
-    the compiled writer (protobuf refuses or converts them its own way)."""
+    """A float or a bool in an integer field, bytes for a str, a channel without
+    its counts or values: not written by the compiled writer (protobuf refuses
+    or converts them its own way)."""
     b = ChainBlock("pins", 1, 0, 10_000_000, 2, "sim", "T")
     b.channels["LLP"] = ChannelData(
         "LLP", "kN", "V", 1.0, 0.0, np.zeros(2, np.int64), np.ones(2), np.zeros(2, np.uint32)
     )
+    assert codec._wire.encode_chain(b, *codec._ENCODE_LAYOUT["pins"], _extra(b)) is not None
     for k, v in change.items():
-        setattr(b, k, v)
+        if "." in k:
+            ch, attr = k.split(".")
+            setattr(b.channels[ch], attr, v)
+        else:
+            setattr(b, k, v)
     assert codec._wire.encode_chain(b, *codec._ENCODE_LAYOUT["pins"], _extra(b)) is None
 
 
@@ -257,16 +272,25 @@ def test_tlog_without_the_compiled_codec_verifies_a_recording_it_made(tmp_path: 
     """The README's way to run without it: ``TLOG_PURE_CODEC=1``. A recording
     made with this process's codec verifies clean in a process on the reference."""
     rec = record_sim(tmp_path, 6)
+    # out of the checkout, so that the subprocesses import the installed tlog (with its build) as this one does
+    run = tmp_path / "run"
+    run.mkdir()
+    probe = [sys.executable, "-c", "from schemas import codec; print(codec.COMPILED)"]
+    alone = dict(os.environ)
+    alone.pop("TLOG_PURE_CODEC", None)
+    if codec.COMPILED:  # the probe would see the build: so its False below is the variable's doing
+        built = subprocess.run(probe, env=alone, cwd=run, capture_output=True, text=True)
+        assert built.stdout.strip() == "True", built.stderr
     env = dict(os.environ, TLOG_PURE_CODEC="1")
-    probe = subprocess.run(
-        [sys.executable, "-c", "from schemas import codec; print(codec.COMPILED)"],
+    pure = subprocess.run(probe, env=env, cwd=run, capture_output=True, text=True)
+    assert pure.stdout.strip() == "False", pure.stderr
+    r = subprocess.run(
+        [sys.executable, "-m", "logger.cli", "verify", str(rec)],
         env=env,
+        cwd=run,
         capture_output=True,
         text=True,
-    )
-    assert probe.stdout.strip() == "False", probe.stderr
-    r = subprocess.run(
-        [sys.executable, "-m", "logger.cli", "verify", str(rec)], env=env, capture_output=True, text=True, timeout=300
+        timeout=300,
     )
     assert r.returncode == 0, r.stdout + r.stderr
     assert "verified: all" in r.stdout
