@@ -736,8 +736,8 @@ def create_app(options: ServeOptions, engine: Engine | None = None) -> Any:
 
     @app.get("/", include_in_schema=False)
     def index() -> Response:
-        return HTMLResponse((static_dir / "index.html").read_text(encoding="utf-8"),
-                            headers={"Cache-Control": "no-cache"})  # fmt: skip
+        page = (static_dir / "index.html").read_text(encoding="utf-8").replace("{{TLOG_VERSION}}", __version__)
+        return HTMLResponse(page, headers={"Cache-Control": "no-cache"})
 
     app.mount("/static", StaticFiles(directory=static_dir), name="static")
     # a field's layer is megabytes of GeoJSON: compressed for a tablet on the cab's WiFi (level 1: cheap)
