@@ -1,12 +1,12 @@
-"""Write the README's tables from `tlog sim compare` and `tlog sim validate`
-JSON output, never by hand.
+"""Write the manual's tables from `tlog sim compare` and `tlog sim validate`
+JSON output, never by hand (`scripts/figures.py` runs it for every committed table).
 
     python scripts/tables.py compare --json out.json --command "tlog sim compare --seeds 1,2,3,4,5 --format json"
     python scripts/tables.py compare --name compare-guarantee-depth --run -- --seeds 1,2,3,4,5 --equal-guarantee
     python scripts/tables.py validate --run
     python scripts/tables.py compare --json out.json --command "..." --check
 
-Each table sits in README.md between ``<!-- tables:NAME -->`` and
+Each table sits in a Markdown file (``--readme FILE``, default README.md) between ``<!-- tables:NAME -->`` and
 ``<!-- /tables:NAME -->`` (NAME defaults to the command: ``compare`` or
 ``validate``), headed by a line naming the command that made the figures,
 the date and the machine. ``--json FILE`` reads saved output (``--command``
@@ -126,7 +126,8 @@ def render_validate(rows: list[dict[str, Any]]) -> list[str]:
 
     study = {t.number: t.study for t in TREATMENTS}
     body = []
-    for r in rows:
+    # the 24 m windows' rows (the study's plots); the whole passes' rows are in the JSON beside them
+    for r in (r for r in rows if r.get("window", "24m") == "24m"):
         s = study[int(r["treatment"])]
         cells = [str(r["treatment"]), str(r["hitch"]), f"{float(r['nominal_depth_mm']):g}", str(r["role"])]
         cells += [f"{float(r['sim'][k]):.1f} / {float(s[k]):.1f}" for k, _h in VALIDATE_FIGS]
