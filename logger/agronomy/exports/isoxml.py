@@ -44,6 +44,7 @@ from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
+from processing import __version__
 from processing.maps import FieldMaps, WorkSamples
 
 #: the proprietary DDI tlog logs draught under (57344-65534 is the proprietary range)
@@ -145,7 +146,7 @@ def write_taskdata(
     task_name: str = "sub-soiling",
     period_s: float = 1.0,
     device_name: str = "tlog tractor + sub-soiler",
-    software_version: str = "0.1.0",
+    software_version: str = __version__,
 ) -> dict[str, int]:
     """Write TASKDATA.XML, TLG00001.XML and TLG00001.BIN into ``folder``; records written and bytes."""
     out = Path(folder)
