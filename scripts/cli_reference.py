@@ -5,9 +5,10 @@
 
 Walks the click command tree `typer.main.get_command(logger.cli.app.app)` gives: every
 command and group, each with its usage, help, arguments and options (each parameter's own
-help record, as `--help` prints it: names, type, help, default, required). One page per top-level command (`tlog record` -> `record.md`; a group's
-subcommands on its page), and `index.md` listing them all. Stale pages (a command removed) are
-reported by --check and deleted by a write.
+help record, as `--help` prints it: names, type, help, default, required). One page per
+top-level command (`tlog record` -> `record.md`; a group's subcommands on its page), and
+`index.md` listing them all. Stale pages (a command removed) are reported by --check and
+deleted by a write.
 """
 
 from __future__ import annotations
@@ -16,7 +17,6 @@ import argparse
 import difflib
 import sys
 from pathlib import Path
-
 from typing import Any
 
 import typer

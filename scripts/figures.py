@@ -30,7 +30,7 @@ from pathlib import Path
 from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-import tables  # noqa: E402  (scripts/tables.py)
+import tables
 
 ROOT = Path(__file__).resolve().parents[1]
 MANIFEST = ROOT / "docs" / "figures" / "figures.toml"
@@ -45,7 +45,7 @@ def _value(v: Any) -> str:
         return "–"
     if x == int(x) and abs(x) < 1e15:
         return f"{int(x):,}"
-    digits = max(0, 3 - int(math.floor(math.log10(abs(x)))) - 1) if x else 0
+    digits = max(0, 3 - math.floor(math.log10(abs(x))) - 1) if x else 0
     return f"{x:,.{digits}f}"
 
 
@@ -60,7 +60,7 @@ def _flat(doc: dict[str, Any], prefix: str = "") -> list[tuple[str, Any]]:
 
 
 def render_bench(doc: dict[str, Any]) -> list[str]:
-    """A benchmark's JSON object as a table: each figure (its key names the unit) and its value, 3 significant digits."""
+    """A benchmark's JSON object as a table: each figure (its key names the unit), its value to 3 digits."""
     return ["| figure | value |", "| --- | --- |"] + [f"| `{k}` | {_value(v)} |" for k, v in _flat(doc)]
 
 
