@@ -30,6 +30,8 @@ validation:
   absolute_links: warn
   unrecognized_links: warn
   anchors: warn
+# Every page must be in the nav (validation.omitted_files: warn, so strict fails): the commented
+# entries are other issues' pages, in their places.
 nav:
   - Home: index.md
   - Technician:
@@ -37,7 +39,9 @@ nav:
       - Quick start: technician/quick-start.md
       - Installing on the appliance: technician/installing.md
       - Configuring a tractor: technician/configuring.md
+      # - The rolling radius: technician/rolling-radius.md          (issue 26: uncomment at merge)
       - Real tractor inputs: technician/inputs.md
+      # - A stock ISOBUS tractor: technician/isobus.md              (issue 27: uncomment at merge)
       - Recording: technician/recording.md
       - The display: technician/display.md
       - Faults and what to do: technician/faults.md
@@ -46,20 +50,24 @@ nav:
   - Agronomist:
       - agronomist/index.md
       - The web app: agronomist/web-app.md
+      # - Fields and seasons: agronomist/fields-and-seasons.md       (issue 28: uncomment at merge)
       - Passes and quick maps: agronomist/passes.md
       - Exports into farm software: agronomist/exports.md
       - What each layer means: agronomist/layers.md
+      # - Slip and soil resistance: agronomist/slip-and-soil-resistance.md   (issue 26: uncomment at merge)
   - Engineer:
       - engineer/index.md
       - Layout: engineer/layout.md
       - The models: engineer/models.md
       - The live loop: engineer/live-loop.md
+      # - The controller: engineer/controller.md                    (issue 25: uncomment at merge)
       - The supervisor: engineer/supervisor.md
       - The simulator and its validation: engineer/simulator.md
       - The comparison: engineer/comparison.md
       - Inside a recording: engineer/recording-file.md
       - Replay, verify and view: engineer/replay-verify.md
       - Messages: engineer/messages.md
+      # - ISOBUS and J1939: engineer/isobus.md                      (issue 27: uncomment at merge)
       - The codec: engineer/codec.md
       - The web app's internals: engineer/web-app.md
       - Libraries: engineer/libraries.md
@@ -69,6 +77,7 @@ nav:
       - operations/index.md
       - Setting up a fleet: operations/fleet-setup.md
       - The fleet's nodes: operations/fleet.md
+      # - The office: operations/office.md                          (issue 28: uncomment at merge)
       - The summary database: operations/database.md
       - Serving the web app: operations/serve.md
       - Backups: operations/backups.md
