@@ -427,7 +427,7 @@ def node_router(
 ) -> None:
     """A Zenoh router in this process, until SIGTERM or Ctrl-C: the office's
     (users and passwords, access control, no multicast scouting, TLS optional),
-    or with --tractor a tractor appliance's own (see the README's fleet section)."""
+    or with --tractor a tractor appliance's own (see docs/operations/fleet-setup.md)."""
     from logger.fleet.config import Credentials, RouterOptions, TlsFiles
     from logger.fleet.router import FleetRouter
 

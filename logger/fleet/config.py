@@ -79,7 +79,7 @@ class Credentials:
 
 @dataclass(frozen=True)
 class TlsFiles:
-    """Certificates for ``tls/`` endpoints (PEM files; see the README's fleet section).
+    """Certificates for ``tls/`` endpoints (PEM files; see docs/operations/fleet-setup.md, TLS).
 
     ``root_ca`` verifies the other side's certificate; ``cert``/``key`` are this
     side's own (the router's, or a client's with mutual TLS)."""
@@ -396,7 +396,7 @@ def router_bus(opts: RouterOptions) -> BusConfig:
         raise FleetError("the router needs an endpoint to listen on (--listen tcp/0.0.0.0:7447)")
     acl = load_acl(opts.acl_file) if opts.acl_file is not None else json.dumps(fleet_acl_for_users(users))
     if any(e.startswith("tls/") for e in opts.listen) and (opts.tls is None or opts.tls.cert is None):
-        raise FleetError("a tls/ endpoint needs --tls-cert and --tls-key (see the README's fleet section)")
+        raise FleetError("a tls/ endpoint needs --tls-cert and --tls-key (see docs/operations/fleet-setup.md)")
     extra = {
         **_QUIET,
         **ROUTER_QUEUES,
