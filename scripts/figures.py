@@ -95,8 +95,8 @@ def _save_manifest(entries: list[dict[str, Any]]) -> None:
 def run(entry: dict[str, Any]) -> Any:
     """Run the entry's command; its JSON (saved), the manifest's date and machine updated."""
     argv = shlex.split(entry["run"])
-    if argv[0] == "tlog":
-        argv = [sys.executable, "-m", "logger.cli", *argv[1:]]
+    if argv[0] == "tlog":  # the installed command, as the figures' users run it
+        argv = [str(Path(sys.executable).with_name("tlog")), *argv[1:]]
     elif argv[0].endswith(".py"):
         argv = [sys.executable, *argv]
     out = subprocess.run(argv, check=True, capture_output=True, text=True, cwd=ROOT).stdout
