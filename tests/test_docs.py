@@ -210,3 +210,14 @@ def test_one_version_everywhere() -> None:
     assert r.stdout.strip() == f"tlog {version}"
     releases = re.findall(r"^## (\d+\.\d+\.\d+)", (ROOT / "CHANGELOG.md").read_text(), re.M)
     assert releases and releases[0] == version
+
+
+def test_the_readmes_links_lead_to_files_that_exist() -> None:
+    """README.md is outside the manual's build: its relative links and pictures checked here."""
+    for readme in (ROOT / "README.md", ROOT / "deploy" / "README.md"):
+        targets = re.findall(r"\]\(([^)#\s]+)(?:#[^)]*)?\)", readme.read_text())
+        local = [t for t in targets if "://" not in t]
+        assert local, readme
+        for t in local:
+            assert (readme.parent / t).exists(), f"{readme.name}: {t}"
+    assert len((ROOT / "README.md").read_text().splitlines()) <= 250
