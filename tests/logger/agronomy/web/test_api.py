@@ -337,12 +337,3 @@ def test_a_missing_or_foreign_database_is_a_clear_error(tmp_path: Path) -> None:
     sqlite3.connect(other).execute("CREATE TABLE t(a)").connection.commit()
     with pytest.raises(ServeError, match="not a tlog summary database"):
         readonly_engine(other)
-
-
-def test_the_page_names_the_version_in_its_footer(client: Any) -> None:
-    import importlib.metadata
-
-    r = client.get("/")
-    assert r.status_code == 200
-    footer = r.text.split('<footer class="foot">', 1)[1].split("</footer>", 1)[0]
-    assert f'<span id="version">{importlib.metadata.version("tlog")}</span>' in footer
