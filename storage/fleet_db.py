@@ -48,7 +48,7 @@ from sqlalchemy import (
 
 from storage import summary_db as sdb
 
-FLEET_HEAD = "f0002"
+FLEET_HEAD = "f0003"
 SRID = 4326
 
 fleet_metadata = MetaData()
@@ -179,6 +179,36 @@ def office_triggers_ddl(conn: Connection, track: bool = True) -> list[str]:
     return out
 
 
+_PG_FIELD_FN = """
+CREATE OR REPLACE FUNCTION tlog_field_geom() RETURNS trigger AS $$
+BEGIN
+  IF NEW.boundary_wkt LIKE 'MULTIPOLYGON%' THEN
+    NEW.geom := ST_Multi(ST_GeomFromText(NEW.boundary_wkt, 4326));
+  ELSE
+    NEW.geom := NULL;
+  END IF;
+  RETURN NEW;
+END $$ LANGUAGE plpgsql
+"""
+
+
+def field_geom_ddl(conn: Connection) -> list[str]:
+    """With PostGIS: ``field.geom`` (MultiPolygon, SRID 4326: the boundary) with its GiST index and the
+    trigger that fills it from ``field.boundary_wkt`` (summary revision 0005 on); idempotent."""
+    if not postgis_available(conn):
+        return []
+    return [
+        "CREATE EXTENSION IF NOT EXISTS postgis",
+        f"ALTER TABLE field ADD COLUMN IF NOT EXISTS geom geometry(MultiPolygon, {SRID})",
+        "CREATE INDEX IF NOT EXISTS ix_field_geom ON field USING GIST (geom)",
+        _PG_FIELD_FN,
+        "DROP TRIGGER IF EXISTS tlog_field_geom ON field",
+        "CREATE TRIGGER tlog_field_geom BEFORE INSERT OR UPDATE ON field FOR EACH ROW "
+        "EXECUTE FUNCTION tlog_field_geom()",
+        "UPDATE field SET boundary_wkt = boundary_wkt",
+    ]
+
+
 def migrate_fleet(engine: Engine, revision: str = "head") -> None:
     """Bring the office chain to ``revision`` (the summary chain must be at its head)."""
     from alembic import command
@@ -223,7 +253,7 @@ def open_office_db(db: str | os.PathLike[str]) -> Engine:
         elif engine.dialect.name == "postgresql" and not has_geometry(engine):
             with engine.begin() as conn:
                 if postgis_available(conn):
-                    for stmt in office_triggers_ddl(conn):
+                    for stmt in office_triggers_ddl(conn) + field_geom_ddl(conn):
                         conn.execute(text(stmt))
     except Exception as exc:
         raise sdb.DatabaseError(f"cannot make the office tables in {db}: {exc}") from exc

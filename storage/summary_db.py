@@ -49,11 +49,13 @@ from sqlalchemy import (
 )
 from sqlalchemy.engine import Connection
 
+from processing import fields as pf
 from processing.errors import TlogError
 from processing.passes import Cell, PassResult, PassSummary
+from processing.track import from_wkt
 
 DEFAULT_DB_NAME = "tlog.sqlite"
-HEAD = "0004"
+HEAD = "0005"
 
 metadata = MetaData()
 
@@ -62,6 +64,11 @@ fields_t = Table(
     metadata,
     Column("id", Integer, primary_key=True),
     Column("name", String(200), nullable=False, unique=True),
+    # from 0005: the field's boundary (``tlog field import``), MULTIPOLYGON WKT in WGS84 ("" for none)
+    Column("farm", String(200), nullable=False, server_default=""),
+    Column("boundary_wkt", Text, nullable=False, server_default=""),
+    Column("boundary_area_ha", Float, nullable=True),
+    Column("boundary_source", String(1024), nullable=False, server_default=""),
 )
 
 recordings_t = Table(
@@ -130,6 +137,9 @@ passes_t = Table(
     Column("field_id", Integer, ForeignKey("field.id"), nullable=True),
     Column("tractor", String(100), nullable=False),
     *_summary_columns(),
+    #: from 0005: the share of the pass's track inside its field's boundary (NULL: no boundary to place it by,
+    #: so its field is the name typed at the recording; field_id NULL with a share: outside every boundary)
+    Column("field_share", Float, nullable=True),
     UniqueConstraint("session_id", "number", name="uq_pass_session_number"),
     Index("ix_pass_field_start", "field_id", "t_start_ns"),
     Index("ix_pass_start", "t_start_ns"),
@@ -309,13 +319,16 @@ def write_pass(
     """Insert or update one pass and its cells (in the caller's transaction); its id."""
     rid, eid = _recording_id(conn, start), _recording_id(conn, end)
     s = result.summary
+    fid, share = place_pass(boundaries(conn), _field_id(conn, start.field), s.track_wkt, s.start_lat_deg,
+                            s.start_lon_deg, s.end_lat_deg, s.end_lon_deg)  # fmt: skip
     row = {
         "session_id": start.session_id,
         "recording_id": rid,
         "end_recording_id": eid,
-        "field_id": _field_id(conn, start.field),
+        "field_id": fid,
         "tractor": start.tractor,
         **_summary_row(s),
+        "field_share": share,
     }
     old = (
         conn.execute(
@@ -351,6 +364,94 @@ def write_pass(
     _insert_cells(conn, pid, cells)
     counts.inserted += 1
     return pid
+
+
+# --- fields: boundaries and where a pass ran -----------------------------------------------------
+
+_BOUNDARIES: dict[tuple[int, str], pf.Boundary] = {}
+
+
+def boundaries(conn: Connection) -> list[pf.Boundary]:
+    """Every field's boundary (those with one), parsed once per text."""
+    out = []
+    q = select(fields_t.c.id, fields_t.c.boundary_wkt).where(fields_t.c.boundary_wkt != "")
+    for fid, text in conn.execute(q):
+        key = (int(fid), str(text))
+        b = _BOUNDARIES.get(key)
+        if b is None:
+            if len(_BOUNDARIES) > 256:
+                _BOUNDARIES.clear()
+            b = _BOUNDARIES[key] = pf.Boundary.from_wkt(int(fid), str(text))
+        out.append(b)
+    return out
+
+
+def place_pass(
+    bounds: Sequence[pf.Boundary], typed_field_id: int | None, track_wkt: str, lat0: float | None,
+    lon0: float | None, lat1: float | None, lon1: float | None,
+) -> tuple[int | None, float | None]:
+    """(field id, share of the track inside it): by where the pass ran when any field has a boundary (its
+    track, else the line from its start to its end; (None, share) outside every boundary), else the typed
+    field and no share."""  # fmt: skip
+    if not bounds:
+        return typed_field_id, None
+    line = from_wkt(track_wkt) if track_wkt else np.zeros((0, 2))
+    if line.shape[0] < 2:
+        pts = [(a, b) for a, b in ((lat0, lon0), (lat1, lon1)) if a is not None and b is not None]
+        line = np.array(pts, dtype=np.float64).reshape(-1, 2)
+    fid, share = pf.assign(bounds, line[:, 0], line[:, 1])
+    return fid, round(share, 6)
+
+
+@dataclass
+class PlaceCounts:
+    """What placing every pass by the boundaries did."""
+
+    passes: int = 0
+    changed: int = 0
+    outside: int = 0
+    by_field: dict[str, int] | None = None
+
+
+def assign_fields(conn: Connection) -> PlaceCounts:
+    """Place every pass in the field it ran in (see :func:`place_pass`), in the caller's transaction."""
+    bounds = boundaries(conn)
+    p, r = passes_t.c, recordings_t.c
+    q = select(p.id, p.field_id, p.field_share, p.track_wkt, p.start_lat_deg, p.start_lon_deg, p.end_lat_deg,
+               p.end_lon_deg, r.field_id.label("typed")).select_from(
+        passes_t.join(recordings_t, p.recording_id == r.id))  # fmt: skip
+    names = {int(i): str(n) for i, n in conn.execute(select(fields_t.c.id, fields_t.c.name))}
+    out = PlaceCounts(by_field={})
+    for row in conn.execute(q).all():
+        fid, share = place_pass(bounds, row.typed, row.track_wkt, row.start_lat_deg, row.start_lon_deg,
+                                row.end_lat_deg, row.end_lon_deg)  # fmt: skip
+        out.passes += 1
+        if bounds and fid is None:
+            out.outside += 1
+        elif fid is not None and out.by_field is not None:
+            out.by_field[names.get(fid, "")] = out.by_field.get(names.get(fid, ""), 0) + 1
+        if fid != row.field_id or not _same(share, row.field_share):
+            conn.execute(update(passes_t).where(p.id == row.id).values(field_id=fid, field_share=share))
+            out.changed += 1
+    return out
+
+
+def set_boundary(conn: Connection, name: str, wkt: str, farm: str = "", source: str = "") -> int:
+    """Give the field ``name`` (made if new) its boundary (WKT, WGS84); its id. Passes are not placed here:
+    :func:`assign_fields` does."""
+    text = pf.multipolygon_wkt([pf.parse_boundary(wkt)])
+    values = {"boundary_wkt": text, "boundary_area_ha": pf.area_ha(text), "farm": farm, "boundary_source": source}
+    fid = conn.execute(select(fields_t.c.id).where(fields_t.c.name == name)).scalar()
+    if fid is None:
+        return int(conn.execute(insert(fields_t).values(name=name, **values)).inserted_primary_key[0])  # type: ignore[index]
+    conn.execute(update(fields_t).where(fields_t.c.id == fid).values(**values))
+    return int(fid)
+
+
+def list_field_rows(engine: Engine) -> list[dict[str, Any]]:
+    """Every field row (id, name, farm, boundary, its area and source), by name."""
+    with engine.connect() as conn:
+        return [dict(r) for r in conn.execute(select(fields_t).order_by(fields_t.c.name)).mappings()]
 
 
 def _insert_cells(conn: Connection, pid: int, cells: list[dict[str, Any]]) -> None:

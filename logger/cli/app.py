@@ -13,6 +13,7 @@ from logger.cli import (
     can,
     config,
     export,
+    field,
     fleet,
     gnss,
     info,
@@ -80,6 +81,7 @@ app.add_typer(config.app, name="config")
 app.add_typer(node.app, name="node")
 app.add_typer(sim.app, name="sim")
 app.add_typer(passes.app, name="passes")
+app.add_typer(field.app, name="field")
 app.add_typer(gnss.app, name="gnss")
 app.add_typer(fleet.fleet_app, name="fleet")
 app.add_typer(can.app, name="can")

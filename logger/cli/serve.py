@@ -38,6 +38,10 @@ def serve_cmd(
         Optional[Path], typer.Option(help="The users file (`tlog serve users add`): every request needs a user's "
                                      "token; each is logged with its user.", envvar="TLOG_SERVE_USERS")
     ] = None,
+    season_start: Annotated[
+        str, typer.Option(help="When a season (work campaign) starts, MM-DD (UTC); 01-01: the calendar year.",
+                          envvar="TLOG_SEASON_START")
+    ] = "01-01",
 ) -> None:
     """Serve the web app: fields, maps, passes, comparisons and exports, read-only
     over the summary database (SQLite or PostgreSQL); Ctrl-C stops it."""
@@ -50,7 +54,10 @@ def serve_cmd(
 
     target = db_target(db)
     # a ServeError (a TlogError) reaches the app's handler: its message and exit 2
+    from processing.fields import SeasonRule
+
     opts = options_for(target, listen, recordings, token, token_file, users)
+    opts.season = SeasonRule.parse(season_start)
     web = build(opts)
     if opts.token or opts.users is not None:  # the access log: one line per request, on stderr
         h = logging.StreamHandler(sys.stderr)

@@ -132,7 +132,7 @@ def local_passes(engine: Engine) -> list[dict[str, Any]]:
         .select_from(
             p.join(r, p.c.recording_id == r.c.id)
             .join(r_end, p.c.end_recording_id == r_end.c.id)
-            .outerjoin(f, p.c.field_id == f.c.id)
+            .outerjoin(f, r.c.field_id == f.c.id)  # the name typed at the recording (the office places passes)
         )
         .order_by(p.c.t_start_ns, p.c.id)
     )

@@ -40,10 +40,12 @@ from starlette.middleware.gzip import GZipMiddleware
 from starlette.staticfiles import StaticFiles
 
 from processing import __version__
+from processing import fields as pf
 from processing.control import band_mm
 from storage import fleet_db
 
 from . import geojson, queries
+from . import seasons as season_maps
 from .db import describe, readonly_engine
 from .exports import Selection, registry, render, select_passes
 from .fieldmaps import FieldMapsCache, Unavailable, maps_installed, render_field_export, squares
@@ -87,6 +89,8 @@ class ServeOptions:
     users: Path | None = None
     host: str = "127.0.0.1"
     port: int = 8765
+    #: when a season (work campaign) starts: a calendar year by default
+    season: pf.SeasonRule = field(default_factory=pf.SeasonRule)
     extra: dict[str, Any] = field(default_factory=dict)
 
 
@@ -409,15 +413,17 @@ def create_app(options: ServeOptions, engine: Engine | None = None) -> Any:
 
     @app.get(f"{API}/fields", responses={200: {"model": list[FieldInfo]}, **_ERR}, tags=["fields"])
     def fields() -> Response:
-        """Every field with its passes counted, area worked, first and last pass and bounds."""
-        return JSONBody(_clean(queries.list_fields(st.engine)))
+        """Every field with its passes counted, its boundary's area (``area_ha``; None without one), the area
+        its passes worked (``worked_area_ha``), first and last pass, bounds and seasons. Passes are in the
+        field whose boundary holds most of their track (id 0: outside every boundary, or no field typed)."""
+        return JSONBody(_clean(queries.list_fields(st.engine, options.season)))
 
     def field_known(field_id: int) -> None:
         if not queries.field_exists(st.engine, field_id):
             raise not_found(f"no field {field_id} (GET {API}/fields lists them)")
 
     def field_row(field_id: int) -> dict[str, Any]:
-        for f in queries.list_fields(st.engine):
+        for f in queries.list_fields(st.engine, options.season):
             if f["id"] == field_id:
                 return f
         raise not_found(f"no field {field_id} (GET {API}/fields lists them)")
@@ -426,11 +432,53 @@ def create_app(options: ServeOptions, engine: Engine | None = None) -> Any:
     def field_detail(field_id: _FieldId) -> Response:
         """A field, its layers (available or not, and why) and the exports."""
         f = field_row(field_id)
-        seasons: list[int] = []
-        if f["first_utc"] and f["last_utc"]:
-            seasons = list(range(int(f["first_utc"][:4]), int(f["last_utc"][:4]) + 1))
+        seasons = [int(x["season"]) for x in f.get("seasons") or []]
         return JSONBody(_clean({"field": f, "layers": _layer_infos(st, field_id), "exports": _export_infos(st),
-                                "seasons": seasons}))  # fmt: skip
+                                "seasons": seasons, "season_rule": options.season.describe()}))  # fmt: skip
+
+    @app.get(f"{API}/fields/{{field_id}}/boundary", responses=_geo_responses(), tags=["fields"],
+             response_class=GeoJSONBody)  # fmt: skip
+    def field_boundary(field_id: _FieldId) -> Response:
+        """The field's boundary (``tlog field import``) as one MultiPolygon feature with its area, farm and
+        source; no feature for a field without one."""
+        f = field_row(field_id)
+        wkt = queries.boundary_of(st.engine, field_id)
+        feats = []
+        if wkt:
+            import shapely
+
+            geo = json.loads(shapely.to_geojson(shapely.from_wkt(wkt)))
+            feats.append({"type": "Feature", "geometry": geo,
+                          "properties": {"id": field_id, "name": f["name"], "farm": f["farm"],
+                                         "area_ha": f["area_ha"]}})  # fmt: skip
+        body = json.dumps({"type": "FeatureCollection", "count": len(feats), "features": feats}, allow_nan=False)
+        return Response(body, media_type=GEOJSON)
+
+    @app.get(f"{API}/fields/{{field_id}}/seasons/difference", responses=_geo_responses(), tags=["compare"],
+             response_class=GeoJSONBody)  # fmt: skip
+    def season_difference(
+        field_id: _FieldId,
+        a: Annotated[int, Query(ge=1970, le=2200, description="season A (the year it starts)")],
+        b: Annotated[int, Query(ge=1970, le=2200, description="season B")],
+        layer: Annotated[CellLayerName, Query()] = CellLayerName.soil_resistance,  # type: ignore[attr-defined]
+        grid_m: Annotated[float, Query(ge=2, le=50, description="grid square, m")] = 5.0,
+        z: Annotated[float, Query(ge=0, le=10, description="a change: |B - A| > z x combined error")] = 1.0,
+    ) -> Response:
+        """Season B − A of one layer of the field on a common grid clipped to its boundary: each season's
+        cells kriged (its standard error beside it; IDW where no variogram holds, said so), and per square
+        both values, both errors, the combined error sqrt(se_A² + se_B²) and whether |B − A| is larger than
+        ``z`` times it (``significant``: the squares the page colours)."""
+        f = field_row(field_id)
+        lay = LAYERS[layer.value]
+        assert lay.column is not None
+        try:
+            cols, about = season_maps.difference(st.engine, field_id, lay.column, lay.unit, options.season, a, b,
+                                                 grid_m, z)  # fmt: skip
+        except ValueError as exc:
+            raise not_found(f"no season difference for field {f['label']}: {exc}") from None
+        members = {"layer": lay.name, "label": lay.label, "unit": lay.unit, "a": f"season {a}",
+                   "b": f"season {b}", **_clean(about)}  # fmt: skip
+        return Response(season_maps.collection(cols, members), media_type=GEOJSON)
 
     @app.get(
         f"{API}/fields/{{field_id}}/layers/{{layer}}",
@@ -457,10 +505,22 @@ def create_app(options: ServeOptions, engine: Engine | None = None) -> Any:
         if any(not 1 <= i <= MAX_ID for i in ids):
             raise HTTPException(400, f"pass ids are between 1 and {MAX_ID}")
         c = queries.cells(st.engine, [lay.column], field_id=field_id, pass_ids=ids, since_ns=since, until_ns=until)
+        clipped = _clip_cells(c, field_id)
         members = {"layer": lay.name, "label": lay.label, "unit": lay.unit, "diverging": lay.diverging,
-                   "percent": lay.percent, "confidence": list(queries.CONFIDENCE_COLUMNS)}  # fmt: skip
+                   "percent": lay.percent, "confidence": list(queries.CONFIDENCE_COLUMNS),
+                   "outside_boundary": clipped}  # fmt: skip
         text = geojson.cells_collection(c, lay.column, queries.CONFIDENCE_COLUMNS, members, lay.diverging)
         return Response(text, media_type=GEOJSON)
+
+    def _clip_cells(c: dict[str, Any], field_id: int | None) -> int:
+        """Keep the cells whose midpoint lies inside the field's boundary (in place); how many were dropped."""
+        wkt = queries.boundary_of(st.engine, field_id) if field_id is not None else ""
+        if not wkt or not c["pass_id"].size:
+            return 0
+        keep = pf.inside(wkt, (c["lat0_deg"] + c["lat1_deg"]) / 2, (c["lon0_deg"] + c["lon1_deg"]) / 2)
+        for k in list(c):
+            c[k] = c[k][keep]
+        return int((~keep).sum())
 
     @app.get(
         f"{API}/fields/{{field_id}}/outlines", responses=_geo_responses(), tags=["maps"], response_class=GeoJSONBody
@@ -488,6 +548,11 @@ def create_app(options: ServeOptions, engine: Engine | None = None) -> Any:
         try:
             made = st.maps.get(st.engine, field_id, f["name"])
             cols, about = squares(made, layer.value)
+            wkt = queries.boundary_of(st.engine, field_id)
+            if wkt:  # the squares whose centre lies inside the boundary
+                keep = pf.inside(wkt, cols["lat"][:, :4].mean(axis=1), cols["lon"][:, :4].mean(axis=1))
+                cols = {k: v[keep] for k, v in cols.items()}
+                about["clipped_to_boundary"] = True
         except Unavailable as exc:
             raise not_found(f"the {layer.value} surface is not available: {exc}") from None
         lay = LAYERS[layer.value]
@@ -662,7 +727,7 @@ def create_app(options: ServeOptions, engine: Engine | None = None) -> Any:
                 raise not_found(f"no pass {', '.join(map(str, absent))}")
         elif field_id is not None and a_year is not None and b_year is not None:
             field_known(field_id)
-            sets = [dict(field_id=field_id, since_ns=_ns(datetime(y, 1, 1)), until_ns=_ns(datetime(y + 1, 1, 1)))
+            sets = [dict(zip(("since_ns", "until_ns"), options.season.bounds_ns(y), strict=True), field_id=field_id)
                     for y in (a_year, b_year)]  # fmt: skip
             label_a, label_b = f"season {a_year}", f"season {b_year}"
         else:

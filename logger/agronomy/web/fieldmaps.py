@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 from sqlalchemy import Engine, select
 
-from storage.summary_db import recordings_t
+from storage.summary_db import passes_t, recordings_t
 
 from .queries import NO_FIELD
 from .series import Recordings
@@ -59,11 +59,16 @@ def maps_installed() -> str:
 
 
 def field_files(engine: Engine, field_id: int) -> list[tuple[str, str]]:
-    """(stored path, name) of every recording of the field."""
-    r = recordings_t.c
-    q = select(r.path, r.name).where(r.field_id.is_(None) if field_id == NO_FIELD else r.field_id == field_id)
+    """(stored path, name) of every recording of the field: the sessions of the passes placed in it (by
+    where they ran, or the name typed), else the recordings made under its name (a session without passes)."""
+    r, p = recordings_t.c, passes_t.c
+    placed = p.field_id.is_(None) if field_id == NO_FIELD else p.field_id == field_id
+    sessions = select(p.session_id).where(placed).distinct()
+    q = select(r.path, r.name).where(r.session_id.in_(sessions))
     with engine.connect() as conn:
-        return [(str(p), str(n)) for p, n in conn.execute(q.order_by(r.session_id, r.file_index))]
+        if conn.execute(select(p.id).where(placed).limit(1)).first() is None:
+            q = select(r.path, r.name).where(r.field_id.is_(None) if field_id == NO_FIELD else r.field_id == field_id)
+        return [(str(a), str(n)) for a, n in conn.execute(q.order_by(r.session_id, r.file_index))]
 
 
 class FieldMapsCache:

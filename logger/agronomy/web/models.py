@@ -51,16 +51,32 @@ class ExportInfo(BaseModel):
     scope: Literal["field", "selection"]
 
 
+class SeasonInfo(BaseModel):
+    season: int
+    passes: int
+    worked_area_ha: float | None
+    first_utc: str | None
+    last_utc: str | None
+    start_utc: str | None
+    end_utc: str | None
+
+
 class FieldInfo(BaseModel):
     id: int
     name: str
     label: str
     passes: int
     recordings: int
+    farm: str
+    boundary: bool
+    #: the boundary's area (None without one)
     area_ha: float | None
+    #: the area the field's passes worked
+    worked_area_ha: float | None
     first_utc: str | None
     last_utc: str | None
     bounds: list[list[float]] | None
+    seasons: list[SeasonInfo] = []
 
 
 class FieldDetail(BaseModel):
@@ -68,6 +84,7 @@ class FieldDetail(BaseModel):
     layers: list[LayerInfo]
     exports: list[ExportInfo]
     seasons: list[int]
+    season_rule: str
 
 
 class Info(BaseModel):

@@ -18,6 +18,7 @@ import numpy as np
 from sqlalchemy import BigInteger, Engine, Float, Integer, and_, func, select
 from sqlalchemy.sql import ColumnElement
 
+from processing.fields import CALENDAR_YEAR, SeasonRule
 from processing.track import from_wkt
 from storage.summary_db import CELL_COLUMNS, cells_t, fields_t, passes_t, recordings_t
 
@@ -214,8 +215,47 @@ def get_passes(engine: Engine, ids: Sequence[int]) -> dict[int, dict[str, Any]]:
     return out
 
 
-def list_fields(engine: Engine) -> list[dict[str, Any]]:
-    """Every field with passes or recordings: id, name, passes, cells, area, first and last pass, bounds."""
+def field_seasons(engine: Engine, rule: SeasonRule = CALENDAR_YEAR) -> dict[int, list[dict[str, Any]]]:
+    """Per field id (:data:`NO_FIELD`: passes in none) its seasons, oldest first: the season, its passes,
+    their worked area (ha), first and last pass."""
+    p = passes_t.c
+    out: dict[int, dict[int, dict[str, Any]]] = {}
+    with engine.connect() as conn:
+        for fid, t0, t1, area in conn.execute(select(p.field_id, p.t_start_ns, p.t_end_ns, p.area_ha)):
+            k = NO_FIELD if fid is None else int(fid)
+            season = rule.season(int(t0))
+            s = out.setdefault(k, {}).setdefault(season, {"season": season, "passes": 0, "worked_area_ha": 0.0,
+                                                          "first_ns": t0, "last_ns": t1})  # fmt: skip
+            s["passes"] += 1
+            if area is not None and math.isfinite(area):
+                s["worked_area_ha"] += float(area)
+            s["first_ns"], s["last_ns"] = min(s["first_ns"], t0), max(s["last_ns"], t1)
+    res: dict[int, list[dict[str, Any]]] = {}
+    for k, by in out.items():
+        rows = []
+        for season in sorted(by):
+            s = by[season]
+            a, b = rule.bounds_ns(season)
+            rows.append({"season": season, "passes": s["passes"], "worked_area_ha": s["worked_area_ha"],
+                         "first_utc": iso(s["first_ns"]), "last_utc": iso(s["last_ns"]), "start_utc": iso(a),
+                         "end_utc": iso(b)})  # fmt: skip
+        res[k] = rows
+    return res
+
+
+def boundary_of(engine: Engine, field_id: int) -> str:
+    """The field's boundary (MULTIPOLYGON WKT, WGS84), "" for none."""
+    if field_id == NO_FIELD:
+        return ""
+    with engine.connect() as conn:
+        v = conn.execute(select(fields_t.c.boundary_wkt).where(fields_t.c.id == field_id)).scalar()
+    return str(v or "")
+
+
+def list_fields(engine: Engine, rule: SeasonRule | None = None) -> list[dict[str, Any]]:
+    """Every field with passes or recordings: id, name, passes, cells, area, first and last pass, bounds;
+    its boundary's area and farm (``area_ha``: the boundary's, None without one; ``worked_area_ha``: the
+    passes'), and with ``rule`` its seasons."""
     p = passes_t.c
     agg = select(
         p.field_id,
@@ -228,7 +268,10 @@ def list_fields(engine: Engine) -> list[dict[str, Any]]:
     ).group_by(p.field_id)
     with engine.connect() as conn:
         stats = {r["field_id"]: dict(r) for r in conn.execute(agg).mappings()}
-        names = {int(r[0]): str(r[1]) for r in conn.execute(select(fields_t.c.id, fields_t.c.name))}
+        fcols = (fields_t.c.id, fields_t.c.name, fields_t.c.farm, fields_t.c.boundary_area_ha,
+                 fields_t.c.boundary_wkt != "")  # fmt: skip
+        frows = {int(r[0]): r for r in conn.execute(select(*fcols))}
+        names = {k: str(r[1]) for k, r in frows.items()}
         recs = {
             k: int(v)
             for k, v in conn.execute(
@@ -236,6 +279,7 @@ def list_fields(engine: Engine) -> list[dict[str, Any]]:
             )
         }
     out = []
+    any_boundary = any(bool(r[4]) for r in frows.values())
     keys = sorted(set(names) | {k for k in stats if k is not None}) + ([None] if None in stats else [])
     for fid in keys:
         s = stats.get(fid, {})
@@ -253,15 +297,23 @@ def list_fields(engine: Engine) -> list[dict[str, Any]]:
             {
                 "id": NO_FIELD if fid is None else int(fid),
                 "name": "" if fid is None else names.get(fid, ""),
-                "label": "(no field)" if fid is None else names.get(fid, ""),
+                "label": ("(outside every boundary)" if any_boundary else "(no field)") if fid is None
+                else names.get(fid, ""),
                 "passes": int(s.get("passes", 0)),
                 "recordings": int(recs.get(fid, 0)),
-                "area_ha": plain(float(s.get("area_ha") or 0.0)),
+                "farm": "" if fid is None else str(frows[fid][2] or ""),
+                "boundary": False if fid is None else bool(frows[fid][4]),
+                "area_ha": None if fid is None or frows[fid][3] is None else plain(float(frows[fid][3])),
+                "worked_area_ha": plain(float(s.get("area_ha") or 0.0)),
                 "first_utc": iso(s.get("first_ns")),
                 "last_utc": iso(s.get("last_ns")),
                 "bounds": bounds,
             }
         )
+    if rule is not None:
+        seasons = field_seasons(engine, rule)
+        for f in out:
+            f["seasons"] = seasons.get(f["id"], [])
     return out
 
 
