@@ -172,11 +172,22 @@ class FieldModel:
         return out
 
     def resistance(self, x: FloatArray, y: FloatArray) -> FloatArray:
-        """Soil resistance factor (1 = the reference soil): the small scale times the large scale."""
+        """Soil resistance factor (1 = the reference soil): the small scale times the large scale, times the
+        soil's changes (:class:`fieldsim.specs.SoilChange`)."""
         k = self.small_resistance(x, y)
-        if not self.varies:
-            return k
-        return k * self.large_factor(x, y)
+        if self.varies:
+            k = k * self.large_factor(x, y)
+        if self.soil.changes:
+            k = k * self.change_factor(x, y)
+        return k
+
+    def change_factor(self, x: FloatArray, y: FloatArray) -> FloatArray:
+        """The soil's changes: 1 + gain inside each change's disc, 1 elsewhere (the changes multiply)."""
+        out: FloatArray = np.ones(np.shape(x))
+        for c in self.soil.changes:
+            inside = (np.asarray(x) - c.east_m) ** 2 + (np.asarray(y) - c.north_m) ** 2 <= c.radius_m**2
+            out = out * np.where(inside, 1.0 + c.gain, 1.0)
+        return out
 
     def small_resistance(self, x: FloatArray, y: FloatArray) -> FloatArray:
         """The small-scale soil resistance factor alone (smooth field and patches)."""

@@ -11,13 +11,14 @@ import numpy as np
 import numpy.typing as npt
 
 from fieldsim import BASE_RATE_HZ, DT_NS, GnssModel, SensorModel, SimSpec, TractorSim, Truth
+from fieldsim.specs import UTC_EPOCH_NS as _EPOCH
 from processing.blocks import GnssData, RawBlock, chain_channels, volts_to_codes
 from processing.config import Config
 from processing.nmea import format_gga, format_vtg
 from processing.validity import NOT_AVAILABLE
 
-#: 2026-06-01 06:00 UTC: the simulated receiver's clock at sim time 0
-UTC_EPOCH_NS = 1_780_293_600 * 1_000_000_000
+#: 2026-06-01 06:00 UTC: the simulated receiver's clock at sim time 0 (by default: ``SimSpec.start_utc_ns``)
+UTC_EPOCH_NS = _EPOCH
 
 
 @dataclass
@@ -162,7 +163,7 @@ class SimRig:
     def _gnss_block(self, tr: Truth, k: int, lost: bool) -> RawBlock:
         fx = self.gnss.fix(tr, k, lost)
         t = int(tr.t_ns[k]) + self.t0_ns
-        utc = UTC_EPOCH_NS + t
+        utc = self.spec.start_utc_ns + t
         g = GnssData(time_utc_ns=utc)
         for key, val in fx.items():
             setattr(g, key, val)

@@ -108,6 +108,32 @@ VARIATION: dict[str, VariationSpec] = {
 }  # fmt: skip
 
 
+#: 2026-06-01 06:00 UTC: the simulated receiver's clock at sim time 0 by default
+UTC_EPOCH_NS = 1_780_293_600 * 1_000_000_000
+
+
+@dataclass(frozen=True)
+class SoilChange:
+    """The soil changed in a known place (a second season: compaction, or loosening): its resistance
+    times ``1 + gain`` within ``radius_m`` of (``east_m``, ``north_m``) from the field's origin."""
+
+    east_m: float
+    north_m: float
+    radius_m: float
+    gain: float
+
+    @classmethod
+    def parse(cls, text: str) -> SoilChange:
+        """From ``EAST,NORTH,RADIUS,GAIN`` (m, m, m, fraction: ``100,10,15,0.3`` is 30 % more resistance)."""
+        try:
+            e, n, r, g = (float(x) for x in text.split(","))
+        except ValueError:
+            raise ValueError(f"a soil change is EAST_M,NORTH_M,RADIUS_M,GAIN, not {text!r}") from None
+        if not r > 0 or not g > -1:
+            raise ValueError(f"a soil change needs a radius above 0 and a gain above -1: {text!r}")
+        return cls(e, n, r, g)
+
+
 @dataclass(frozen=True)
 class SoilSpec:
     """The simulated soil: draught from depth and speed, and the forces it makes.
@@ -127,6 +153,8 @@ class SoilSpec:
     patches_per_ha: float = 5.0
     patch_gain: float = 0.2
     patch_radius_m: float = 8.0
+    #: the soil changed in known places (a second season of the same field: the same seed)
+    changes: tuple[SoilChange, ...] = ()
     fast_std: float = 0.062  # fitted on treatment 4's Fx std: relative fluctuation (tine-soil failure)
     fast_tau_s: float = 0.12
     chatter_kn: float = 3.15  # fitted on treatment 1's Fx std: additive fluctuation (tine vibration), kN
@@ -310,6 +338,8 @@ class SimSpec:
     hitch: HitchSpec = HitchSpec()
     engine: EngineSpec = EngineSpec()
     faults: tuple[Fault, ...] = ()
+    #: the simulated receiver's UTC clock at sim time 0, ns (a second season: a later start)
+    start_utc_ns: int = UTC_EPOCH_NS
 
 
 def with_hitch(spec: SimSpec, mode: HitchMode, dial: float) -> SimSpec:

@@ -77,13 +77,15 @@ def sim_spec(
     stops: list[str] | None = None,
     lifts: list[str] | None = None,
     variation: str = "moderate",
+    start_utc: str | None = None,
+    soil_changes: list[str] | None = None,
 ) -> Any:
     """The simulated tractor's run from the command line's options."""
     from fieldsim import FieldSpec, HitchSpec, SimSpec
 
     if hitch not in ("position", "draught", "mixed", "tlog"):
         raise typer.BadParameter(f"--hitch {hitch!r}: use tlog, position, draught or mixed", param_hint="--hitch")
-    return SimSpec(
+    spec = SimSpec(
         seed=seed,
         field=FieldSpec(
             passes=passes,
@@ -95,6 +97,31 @@ def sim_spec(
         faults=tuple(parse_fault(f) for f in (faults or [])),
         hitch=HitchSpec(mode=hitch, dial=default_dial(cfg, hitch, cfg.control.set_depth_mm)),  # type: ignore[arg-type]
     )
+    return with_season(spec, start_utc, soil_changes)
+
+
+def with_season(spec: Any, start_utc: str | None, soil_changes: list[str] | None) -> Any:
+    """The run on another start (``--start-utc``, ISO 8601, UTC) with the soil changed (``--soil-change``)."""
+    import dataclasses
+    from datetime import UTC, datetime
+
+    from fieldsim import SoilChange
+
+    if start_utc:
+        try:
+            t = datetime.fromisoformat(start_utc.replace("Z", "+00:00"))
+        except ValueError:
+            raise typer.BadParameter(f"{start_utc!r} is not an ISO 8601 time", param_hint="--start-utc") from None
+        if t.tzinfo is None:
+            t = t.replace(tzinfo=UTC)
+        spec = dataclasses.replace(spec, start_utc_ns=round(t.timestamp() * 1e6) * 1000)
+    if soil_changes:
+        try:
+            changes = tuple(SoilChange.parse(c) for c in soil_changes)
+        except ValueError as exc:
+            raise typer.BadParameter(str(exc), param_hint="--soil-change") from None
+        spec = dataclasses.replace(spec, soil=dataclasses.replace(spec.soil, changes=changes))
+    return spec
 
 
 #: the simulated field's large-scale variation (FieldSpec.variation)
@@ -373,3 +400,15 @@ def stop_fleet_agent(agent: Any, console: Any) -> None:
         f"({rep.bytes_sent / 1e6:.1f} MB), {rep.files_live} held live, {rep.pending_files} file(s) waiting",
         highlight=False,
     )
+
+
+StartUtcOption = Annotated[
+    Optional[str],
+    typer.Option(help="Simulated tractor: the UTC time its field work starts (ISO 8601; a second season: a later "
+                      "one), default 2026-06-01T06:00Z."),
+]  # fmt: skip
+SoilChangeOption = Annotated[
+    Optional[list[str]],
+    typer.Option(help="Simulated tractor: the soil changed in a known place, EAST_M,NORTH_M,RADIUS_M,GAIN from the "
+                      "field's origin (resistance x (1 + GAIN) in the disc); repeatable."),
+]  # fmt: skip

@@ -28,7 +28,9 @@ from logger.cli.common import (
     PassBreakOption,
     PasswordFileOption,
     RecordDbOption,
+    SoilChangeOption,
     SourceOptionOption,
+    StartUtcOption,
     StopOption,
     SummaryOption,
     SyncEveryOption,
@@ -104,6 +106,8 @@ def record(
     stop_at: StopOption = None,
     lift: LiftOption = None,
     field_variation: FieldVariationOption = "moderate",
+    start_utc: StartUtcOption = None,
+    soil_change: SoilChangeOption = None,
     processes: Annotated[
         bool,
         typer.Option(
@@ -122,7 +126,6 @@ def record(
     With --connect to the office's router, --user and --password-file the tractor
     joins the fleet: its stream goes up live, and `tlog sync` runs every --sync-every
     seconds; the recording here goes on whatever the link does."""
-    from fieldsim.rig import UTC_EPOCH_NS
     from logger.runtime.clock import FollowClock
     from logger.runtime.procs import SimProcesses
     from logger.runtime.record import RecordSession
@@ -136,7 +139,10 @@ def record(
     if names != ["sim"] and "sim" in names:
         typer.echo("the simulated tractor delivers every chain: it cannot be mixed with other sources", err=True)
         raise typer.Exit(EXIT_USAGE)
-    spec = sim_spec(cfg, seed, passes, length, hitch, fault, stop_at, lift, field_variation)
+    spec = sim_spec(cfg, seed, passes, length, hitch, fault, stop_at, lift, field_variation, start_utc, soil_change)
+    if processes and (start_utc or soil_change):
+        raise typer.BadParameter("--processes runs the simulated tractor from its own options: record a second "
+                                 "season without it", param_hint="--start-utc")  # fmt: skip
     if processes:
         from logger.cli.supervised import SupervisedRun, record_processes
 
@@ -190,7 +196,7 @@ def record(
     pace: Pace | None = None
     try:
         with live_cm as live:
-            clock = FollowClock(UTC_EPOCH_NS, lambda: live.sim_t_ns)
+            clock = FollowClock(spec.start_utc_ns, lambda: live.sim_t_ns)
             try:
                 rs = RecordSession(
                     live.sessions[0],

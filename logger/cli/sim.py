@@ -20,12 +20,15 @@ from logger.cli.common import (
     ConnectOption,
     FieldVariationOption,
     ListenOption,
+    SoilChangeOption,
+    StartUtcOption,
     default_dial,
     field_variation,
     load_config,
     parse_fault,
     strict_json,
     with_control,
+    with_season,
 )
 from processing.config import WORK_MODES, Config
 from trials.compare import DEFAULT_FIELD, HITCHES
@@ -357,6 +360,8 @@ def sim_truth(
     ] = None,
     patch_gain: Annotated[Optional[float], typer.Option(help="Their mean gain, likewise.")] = None,
     variation: FieldVariationOption = "moderate",
+    start_utc: StartUtcOption = None,
+    soil_change: SoilChangeOption = None,
     series: Annotated[
         Optional[str],
         typer.Option(help="Also write the run's 10 Hz truth (slip, ground speed, depth, draught) to this CSV."),
@@ -396,9 +401,15 @@ def sim_truth(
     spec = SimSpec(seed=seed, field=FieldSpec(passes=passes, length_m=length, variation=field_variation(variation)))
     if soil_args:
         spec = dataclasses.replace(spec, soil=dataclasses.replace(spec.soil, **soil_args))
+    spec = with_season(spec, start_utc, soil_change)
     sim = TractorSim(cfg, spec)
     field, f, soil = sim.field, spec.field, spec.soil
     feats: list[dict[str, object]] = []
+    for c in soil.changes:
+        clat, clon = local_to_wgs84(f, np.array([c.east_m]), np.array([c.north_m]))
+        feats.append({"type": "Feature", "geometry": {"type": "Point", "coordinates": [float(clon[0]), float(clat[0])]},
+                      "properties": {"kind": "soil_change", "east_m": c.east_m, "north_m": c.north_m,
+                                     "radius_m": c.radius_m, "gain": c.gain}})  # fmt: skip
     if field.patches.size:
         plat, plon = local_to_wgs84(f, field.patches[:, 0], field.patches[:, 1])
         for la, lo, g in zip(plat.tolist(), plon.tolist(), field.patch_gain.tolist(), strict=True):
@@ -432,6 +443,7 @@ def sim_truth(
         "zone_factor": field.zone_factor(gx, gy),
         "gradient_factor": field.gradient_factor(gx, gy),
         "moisture_factor": ph.moisture_draught_factor(ci, soil),
+        "change_factor": field.change_factor(gx, gy),
         "small_scale_factor": field.small_resistance(gx, gy),
         "moisture_pct": moist,
         "cone_index_ratio": ci,
@@ -453,7 +465,8 @@ def sim_truth(
         "name": f"tlog_sim_truth_seed_{seed}",
         "tlog": {"seed": seed, "passes": passes, "length_m": length, "reference_depth_mm": soil.ref_depth_mm,
                  "work_speed_m_s": f.work_speed_m_s, "depth_exponent": soil.depth_exponent,
-                 "field_variation": f.variation, "reference_moisture_pct": soil.ref_moisture_pct},
+                 "field_variation": f.variation, "reference_moisture_pct": soil.ref_moisture_pct,
+                 "start_utc_ns": spec.start_utc_ns},
         "features": feats,
     }
     with open(out, "w", encoding="utf-8") as fh:

@@ -11,7 +11,6 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from fieldsim import SimSpec
-from fieldsim.rig import UTC_EPOCH_NS
 from logger.fleet.agent import FleetAgent
 from logger.fleet.sync import SyncReport
 from logger.runtime.bus import BusConfig
@@ -47,7 +46,7 @@ def record_simulated(
     of everything finished (``final_sync``)."""
     with LiveSim(config, spec, speed=speed, bus_config=bus_config, tractor=tractor) as live:
         sim = live.source
-        clock = FollowClock(UTC_EPOCH_NS, lambda: sim.sim_t_ns)
+        clock = FollowClock(spec.start_utc_ns, lambda: sim.sim_t_ns)
         rs = RecordSession(live.sessions[0], config, tractor, options, clock, "sim", {"sim_seed": str(spec.seed)})
         agent = FleetAgent(
             live.sessions[0],

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import schemas
 from fieldsim import SimSpec
-from fieldsim.rig import UTC_EPOCH_NS, SimRig
+from fieldsim.rig import SimRig
 from logger.runtime import bus
 from logger.runtime.record import (
     RecordOptions,
@@ -91,7 +91,7 @@ def simulated_messages(config: Config, spec: SimSpec, duration_s: float, tractor
                     gnss_seq += 1
                 else:
                     block = ready[id(raw)]
-                sent.append((UTC_EPOCH_NS + tick.t_end_ns, block, encode_block(block)))
+                sent.append((spec.start_utc_ns + tick.t_end_ns, block, encode_block(block)))
         # the controller takes the blocks as the bus delivers them: decoded from their payloads
         got = [
             decode_values(b.chain, p) for _t, b, p in sent
@@ -124,12 +124,12 @@ def write_simulated_recording(
     messages: Callable[[SimMessage], None] | None = None,
 ) -> RecordSummary:
     """Record a simulated session through the recorder into ``options.out_dir``."""
-    meta = recording_metadata(config, tractor, options, "sim-offline", UTC_EPOCH_NS, {"sim_seed": str(spec.seed)})
+    meta = recording_metadata(config, tractor, options, "sim-offline", spec.start_utc_ns, {"sim_seed": str(spec.seed)})
     sink = open_sink(config, tractor, options)
     # the pass log writes as it goes, in this thread: the file and the rows come out deterministic
     passlog = open_passlog(config, tractor, options, meta, background=False)
     rec = Recorder(tractor, sink, meta, passlog)
-    sink.open(UTC_EPOCH_NS)
+    sink.open(spec.start_utc_ns)
     try:
         for m in simulated_messages(config, spec, duration_s, tractor):
             rec.ingest(m.key, m.payload, m.log_ns)
