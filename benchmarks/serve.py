@@ -26,6 +26,10 @@ one request at a time, asking for gzip as a browser does:
   connections busy with the pass list for a few seconds.
 
 --quick: fewer requests and a shorter load (the same season).
+
+--fleet: the office instead: 50 tractors x a season (15,000 passes, 2 million cells) in PostgreSQL/PostGIS,
+the pass list, a field's layer, a season difference map and the spatial queries' plans
+(benchmarks/serve_fleet.py says what and how).
 """
 
 from __future__ import annotations
@@ -330,8 +334,58 @@ class Postgres:
         shutil.rmtree(self.root, ignore_errors=True)
 
 
+def fleet_main(quick: bool, as_json: bool) -> None:
+    """``--fleet``: the office database of 50 tractors x a season (see benchmarks/serve_fleet.py)."""
+    import serve_fleet as sf
+
+    bindir = _pg_bindir()
+    if bindir is None:
+        raise SystemExit("--fleet needs PostgreSQL with PostGIS (Debian: postgresql, postgresql-15-postgis-3)")
+    pg = Postgres(bindir)
+    try:
+        nt, npf, n = (10, 300, 20) if quick else (50, 300, 100)
+        got = sf.fill(pg.url, nt, npf, 133)
+        srv = Server(pg.url)
+        try:
+            rows: list[tuple[str, float, str, str]] = [
+                ("fleet_passes", got["passes"], "", ""), ("fleet_cells", got["cells"], "", ""),
+                ("fleet_fill_s", got["fill_s"], "", "")]  # fmt: skip
+            _latencies_ms(srv.port, ["/api/v1/passes"] * 3)
+            lat = _latencies_ms(srv.port, ["/api/v1/passes"] * n)
+            rows += [("fleet_pass_list_p50_ms", _pct(lat, 50), "", ""),
+                     ("fleet_pass_list_p99_ms", _pct(lat, 99), "<= 50", "ok" if _pct(lat, 99) <= 50 else "MISSED")]
+            lat = _latencies_ms(srv.port, [f"/api/v1/passes?tractor=t{k % nt}" for k in range(n)])
+            rows.append(("fleet_pass_list_tractor_p99_ms", _pct(lat, 99), "", ""))
+            layer = [f"/api/v1/fields/{k % nt + 1}/layers/soil-resistance?since=2027-01-01" for k in range(n // 2)]
+            sizes: list[int] = []
+            lat = _latencies_ms(srv.port, layer, sizes)
+            rows += [("fleet_layer_p50_ms", _pct(lat, 50), "", ""),
+                     ("fleet_layer_p99_ms", _pct(lat, 99), "<= 300", "ok" if _pct(lat, 99) <= 300 else "MISSED"),
+                     ("fleet_layer_kb_gzip", float(np.median(sizes)) / 1024, "", "")]  # fmt: skip
+            diff = [f"/api/v1/fields/{k + 1}/seasons/difference?a=2026&b=2027" for k in range(2 if quick else 5)]
+            lat = _latencies_ms(srv.port, diff)
+            med = float(np.median(lat))
+            rows.append(("fleet_season_difference_ms", med, "<= 2000", "ok" if med <= 2000 else "MISSED"))
+        finally:
+            srv.stop()
+        plans = sf.plans(pg.url)
+    finally:
+        pg.stop()
+    if not as_json:
+        for k, v in plans.items():
+            print(f"EXPLAIN {k}:\n{v}\n")
+    report(f"tlog serve over the office: {got['passes']:,} passes, {got['cells']:,} cells of {nt} tractors", rows,
+           as_json)  # fmt: skip
+
+
 def main() -> None:
+    fleet = "--fleet" in sys.argv
+    if fleet:
+        sys.argv.remove("--fleet")
     args = parse(__doc__.splitlines()[0])
+    if fleet:
+        fleet_main(args.quick, args.json)
+        return
     rows: list[tuple[str, float, str, str]] = []
     bindir = _pg_bindir()
     # the PostgreSQL cluster starts (its own processes) while SQLite is measured
