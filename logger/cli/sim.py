@@ -8,7 +8,7 @@ import signal
 import threading
 from concurrent.futures import ProcessPoolExecutor
 from contextlib import nullcontext
-from typing import Annotated, Optional
+from typing import Annotated, Any, Optional
 
 import typer
 from rich.console import Console
@@ -397,7 +397,8 @@ def sim_truth(
             return
     if out is None:
         raise typer.BadParameter("give --out (the GeoJSON) or --series (the CSV)", param_hint="--out")
-    soil_args = {k: v for k, v in (("patches_per_ha", patches_per_ha), ("patch_gain", patch_gain)) if v is not None}
+    soil_args: dict[str, Any] = {
+        k: v for k, v in (("patches_per_ha", patches_per_ha), ("patch_gain", patch_gain)) if v is not None}
     spec = SimSpec(seed=seed, field=FieldSpec(passes=passes, length_m=length, variation=field_variation(variation)))
     if soil_args:
         spec = dataclasses.replace(spec, soil=dataclasses.replace(spec.soil, **soil_args))

@@ -55,11 +55,11 @@ def difference(engine: Engine, field_id: int, column: str, unit: str, rule: pf.S
     d = season_difference((xa, ya, ca["value"]), (xb, yb, cb["value"]), epsg, column, unit, grid_m, clip, z)
     grid = d.grid
     rows, cols_ = np.nonzero(np.isfinite(d.difference))
-    c = grid.cell_m
-    x0 = grid.x0_m + cols_ * c
-    y0 = grid.y0_m - rows * c
-    xs = np.stack([x0, x0 + c, x0 + c, x0, x0], axis=1)
-    ys = np.stack([y0 - c, y0 - c, y0, y0, y0 - c], axis=1)
+    cm = grid.cell_m
+    x0 = grid.x0_m + cols_ * cm
+    y0 = grid.y0_m - rows * cm
+    xs = np.stack([x0, x0 + cm, x0 + cm, x0, x0], axis=1)
+    ys = np.stack([y0 - cm, y0 - cm, y0, y0, y0 - cm], axis=1)
     lat, lon = from_utm(xs.ravel(), ys.ravel(), grid.epsg)
     sig = d.significant[rows, cols_]
     out = {
@@ -72,7 +72,7 @@ def difference(engine: Engine, field_id: int, column: str, unit: str, rule: pf.S
     n = int(rows.size)
     shown = out["diff"][sig]
     about: dict[str, Any] = {
-        "grid_m": c, "epsg": grid.epsg, "z": z, "nodes": n, "significant_nodes": int(sig.sum()),
+        "grid_m": cm, "epsg": grid.epsg, "z": z, "nodes": n, "significant_nodes": int(sig.sum()),
         "significant_share": float(sig.mean()) if n else 0.0,
         "mean_diff": float(np.mean(out["diff"])) if n else None,
         "mean_significant_diff": float(np.mean(shown)) if shown.size else None,

@@ -66,19 +66,19 @@ def test_boundaries_from_every_format_give_the_same_field(tmp_path: Path) -> Non
     (pyogrio), and as ISOXML by hand: each read back to WGS84 with the same area (1800 m², to 0.5 %)."""
     import pyogrio.raw
     import shapely
+    from pyproj import Transformer
 
     from logger.agronomy.fields import BoundaryFileError, read_boundary
     from processing.fields import area_ha
-    from pyproj import Transformer
 
     lat, lon = _ring(-5.0, 85.0, -5.0, 15.0)
     poly = shapely.Polygon(np.column_stack((lon, lat)))
     e, n = Transformer.from_crs(4326, 27700, always_xy=True).transform(lon, lat)
     gj = tmp_path / "b.geojson"
+    ring = [list(map(list, zip(e, n, strict=True)))]
     gj.write_text(json.dumps({
         "type": "FeatureCollection", "crs": {"type": "name", "properties": {"name": "urn:ogc:def:crs:EPSG::27700"}},
-        "features": [{"type": "Feature", "properties": {}, "geometry": {"type": "Polygon",
-                                                                        "coordinates": [list(map(list, zip(e, n)))]}},
+        "features": [{"type": "Feature", "properties": {}, "geometry": {"type": "Polygon", "coordinates": ring}},
                      {"type": "Feature", "properties": {}, "geometry": {"type": "Point", "coordinates": [e[0], n[0]]}}],
     }))  # fmt: skip
     files = {"geojson": gj}
