@@ -122,7 +122,7 @@ def test_postgis_geometry_reads_back_with_a_spatial_query(
         srids = c.execute(text("SELECT Find_SRID('public', 'cell', 'geom'), Find_SRID('public', 'pass', 'geom')")).one()
         assert tuple(srids) == (4326, 4326)
         idx = c.execute(text("SELECT indexname FROM pg_indexes WHERE indexdef LIKE '%USING gist%' ORDER BY 1")).all()
-        assert [i[0] for i in idx] == ["ix_cell_geom", "ix_pass_geom"]
+        assert [i[0] for i in idx] == ["ix_cell_geom", "ix_field_geom", "ix_pass_geom"]
         p = c.execute(text("SELECT id, start_lat_deg, start_lon_deg, area_ha, distance_m FROM pass ORDER BY number"
                            " LIMIT 1")).one()
         width_m = p.area_ha * 1e4 / p.distance_m
