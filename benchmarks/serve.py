@@ -343,8 +343,9 @@ def fleet_main(quick: bool, as_json: bool) -> None:
         raise SystemExit("--fleet needs PostgreSQL with PostGIS (Debian: postgresql, postgresql-15-postgis-3)")
     pg = Postgres(bindir)
     try:
-        nt, npf, n = (10, 300, 20) if quick else (50, 300, 100)
-        got = sf.fill(pg.url, nt, npf, 133)
+        nt, fpt, n = (5, 2, 20) if quick else (50, 5, 100)
+        got = sf.fill(pg.url, nt, fpt, 30, 133)
+        nf = got["fields"]
         srv = Server(pg.url)
         try:
             rows: list[tuple[str, float, str, str]] = [
@@ -356,16 +357,18 @@ def fleet_main(quick: bool, as_json: bool) -> None:
                      ("fleet_pass_list_p99_ms", _pct(lat, 99), "<= 50", "ok" if _pct(lat, 99) <= 50 else "MISSED")]
             lat = _latencies_ms(srv.port, [f"/api/v1/passes?tractor=t{k % nt}" for k in range(n)])
             rows.append(("fleet_pass_list_tractor_p99_ms", _pct(lat, 99), "", ""))
-            layer = [f"/api/v1/fields/{k % nt + 1}/layers/soil-resistance?since=2027-01-01" for k in range(n // 2)]
+            layer = [f"/api/v1/fields/{k % nf + 1}/layers/soil-resistance?since=2027-01-01" for k in range(n // 2)]
             sizes: list[int] = []
             lat = _latencies_ms(srv.port, layer, sizes)
             rows += [("fleet_layer_p50_ms", _pct(lat, 50), "", ""),
                      ("fleet_layer_p99_ms", _pct(lat, 99), "<= 300", "ok" if _pct(lat, 99) <= 300 else "MISSED"),
                      ("fleet_layer_kb_gzip", float(np.median(sizes)) / 1024, "", "")]  # fmt: skip
-            diff = [f"/api/v1/fields/{k + 1}/seasons/difference?a=2026&b=2027" for k in range(2 if quick else 5)]
+            diff = [f"/api/v1/fields/{k + 1}/seasons/difference?a=2026&b=2027" for k in range(3 if quick else 6)]
             lat = _latencies_ms(srv.port, diff)
-            med = float(np.median(lat))
-            rows.append(("fleet_season_difference_ms", med, "<= 2000", "ok" if med <= 2000 else "MISSED"))
+            med = float(np.median(lat[1:]))
+            # the server's first one also imports GSTools and SciPy's optimiser (seconds, once per process)
+            rows += [("fleet_season_difference_first_ms", lat[0], "", ""),
+                     ("fleet_season_difference_ms", med, "<= 2000", "ok" if med <= 2000 else "MISSED")]
         finally:
             srv.stop()
         plans = sf.plans(pg.url)
