@@ -5,6 +5,7 @@ tractors' panel, and a pass's time series read from the office's copies
 
 from __future__ import annotations
 
+import json
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -271,3 +272,166 @@ def test_the_page_in_chromium_shows_the_tractors_and_filters_by_one(office_db) -
             proc.wait()
     web = [u for u in urls if urlsplit(u).scheme.startswith("http")]
     assert web and all(urlsplit(u).netloc == f"127.0.0.1:{port}" for u in web)
+
+
+@pytest.fixture(scope="session")
+def t3_recording(tmp_path_factory: pytest.TempPathFactory, preset):  # type: ignore[no-untyped-def]
+    """Tractor t3's recording folder: t1's field (seed 3, two 60 m passes) a season later (2027-06-01),
+    the soil 50 % harder in a 10 m disc (fieldsim's SoilChange), its SQLite summary database."""
+    import dataclasses
+
+    from fieldsim import FieldSpec, SimSpec, SoilChange
+    from logger.agronomy.feed import open_summary_log
+    from logger.offline.simfile import write_simulated_recording
+    from logger.runtime.record import RecordOptions
+    from storage.mcap_io import WriterOptions
+
+    out = tmp_path_factory.mktemp("t3-recording")
+    spec = SimSpec(seed=3, field=FieldSpec(passes=2, length_m=60.0), start_utc_ns=1_811_829_600 * 10**9)
+    spec = dataclasses.replace(spec, soil=dataclasses.replace(spec.soil, changes=(SoilChange(30.0, 1.65, 10.0, 0.5),)))
+    opts = RecordOptions(out, writer=WriterOptions(fsync=False), min_free_bytes=0, field_name="long-acre",
+                         db=str(out / "tlog.sqlite"), summary_log=open_summary_log)  # fmt: skip
+    s = write_simulated_recording(preset, spec, 120.0, opts, tractor="t3")
+    assert s.passes == 2 and not s.db_error
+    return SimpleNamespace(dir=out, db=out / "tlog.sqlite")
+
+
+def _shot(page: Any, name: str) -> None:
+    """A screenshot of the page, checked not blank; into $TLOG_WEB_SCREENSHOTS (e.g. docs/) when set, as
+    the web tests' own (tests/logger/agronomy/web/test_browser.py) are."""
+    import os
+
+    from PIL import Image
+
+    dest = os.environ.get("TLOG_WEB_SCREENSHOTS")
+    path = Path(dest) / f"tlog-office-{name}.png" if dest else None
+    png = page.screenshot()
+    import io
+
+    img = Image.open(io.BytesIO(png))
+    assert img.size[0] >= 800 and len(img.convert("RGB").getcolors(1 << 20) or []) > 50, f"{name}: a blank screenshot"
+    if path is not None:
+        img.convert("RGB").quantize(colors=256, method=Image.Quantize.MEDIANCUT).save(path, optimize=True)
+
+
+def test_the_office_page_in_chromium_tractors_charts_a_boundary_and_two_seasons(  # type: ignore[no-untyped-def]
+    open_office: Callable[[], zenoh.Session], open_tractor: Callable[..., zenoh.Session], pg_url: str,
+    tmp_path: Path, t1_dir: Path, t2_recording, t3_recording,
+) -> None:
+    """The office node fills PostgreSQL from three tractors (t1 synced whole, t2 and t3 their passes; t3 is
+    t1's field a season later); `tlog field import` gives the field a boundary around the passes (every
+    simulated tractor starts at the simulator's origin, so t2's pass lies in it too). Then `tlog serve` over
+    it in Chromium: every tractor in the pass table and the tractor filter, a t1 pass's charts from the
+    office's synced copy, the field with its boundary and seasons, and the season difference map."""
+    import shutil
+    import signal
+    import socket
+    import subprocess
+    import sys
+    import urllib.request
+    from urllib.parse import urlsplit
+
+    import numpy as np
+    from typer.testing import CliRunner
+
+    from fieldsim import FieldSpec
+    from fieldsim.sensors import local_to_wgs84
+    from logger.cli import app
+
+    pytest.importorskip("playwright.sync_api", reason="the playwright package is not installed (a dev dependency)")
+    from playwright.sync_api import sync_playwright
+
+    chromium = next((p for p in ("/usr/bin/chromium", "/usr/bin/chromium-browser") if Path(p).exists()),
+                    shutil.which("chromium"))  # fmt: skip
+    if chromium is None:
+        pytest.skip("Chromium is not installed (Debian: apt-get install chromium, as .ci/run does)")
+    t2_dir, t3_dir = tmp_path / "t2", tmp_path / "t3"
+    shutil.copytree(t2_recording.dir, t2_dir)
+    shutil.copytree(t3_recording.dir, t3_dir)
+    node = OfficeNode(open_office(), tmp_path / "office", pg_url, flush_s=0.2)
+    try:
+        _sync(open_tractor, "t1", t1_dir)
+        _sync(open_tractor, "t2", t2_dir, files=False)
+        _sync(open_tractor, "t3", t3_dir, files=False)
+        time.sleep(0.5)
+    finally:
+        node.close()
+    # the boundary: around the simulated field (every tractor's passes start at the simulator's origin)
+    lat, lon = local_to_wgs84(FieldSpec(), np.array([-20.0, 80.0, 80.0, -20.0, -20.0]),
+                              np.array([-3.0, -3.0, 6.5, 6.5, -3.0]))  # fmt: skip
+    gj = tmp_path / "long-acre.geojson"
+    gj.write_text(json.dumps({"type": "Polygon", "coordinates": [
+        [[a, b] for a, b in zip(lon.tolist(), lat.tolist(), strict=True)]]}))
+    r = CliRunner().invoke(app, ["field", "import", str(gj), "--name", "long-acre", "--farm", "Manor", "--db", pg_url])
+    assert r.exit_code == 0, r.output
+    assert "5 passes placed by where they ran: 5 in long-acre, 0 outside every boundary" in r.output, r.output
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = int(s.getsockname()[1])
+    base = f"http://127.0.0.1:{port}"
+    cmd = [str(Path(sys.executable).parent / "tlog"), "serve", "--db", pg_url, "--listen", f"127.0.0.1:{port}",
+           "--recordings", str(tmp_path / "office")]  # fmt: skip
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    urls: list[str] = []
+    try:
+        deadline = time.monotonic() + 30
+        while True:
+            assert proc.poll() is None, proc.stdout.read() if proc.stdout else ""
+            try:
+                with urllib.request.urlopen(base + "/api/v1/info", timeout=2):
+                    break
+            except OSError:
+                assert time.monotonic() < deadline, "the server did not answer within 30 s"
+                time.sleep(0.2)
+        with sync_playwright() as p:
+            args = ["--no-sandbox", "--disable-gpu", "--disable-background-networking"]
+            browser = p.chromium.launch(executable_path=chromium, headless=True, args=args)
+            page = browser.new_page(viewport={"width": 1280, "height": 860})
+            page.on("request", lambda r: urls.append(r.url))
+            ready = "main[data-ready='1'][data-route='{}']"
+            # the pass table: every tractor's passes, then the filter
+            page.goto(base + "/#/passes")
+            page.wait_for_selector(ready.format("passes") + " [data-testid=pass-row]")
+            shown = page.locator("[data-testid=pass-row] [data-testid=tractor]").all_inner_texts()
+            assert sorted(shown) == ["t1", "t1", "t2", "t3", "t3"]
+            _shot(page, "passes")
+            page.select_option("[data-testid=filters] select[name=tractor]", "t3")
+            page.click("[data-testid=apply-filters]")
+            page.wait_for_function("() => location.hash.includes('tractor=t3')")
+            page.wait_for_selector(ready.format("passes") + " [data-testid=pass-row]")
+            assert page.locator("[data-testid=pass-row] [data-testid=tractor]").all_inner_texts() == ["t3", "t3"]
+            # a t1 pass: its charts from the office's synced copy of its recording
+            t1_pass = json.loads(urllib.request.urlopen(base + "/api/v1/passes?tractor=t1").read())["passes"][0]
+            page.goto(base + f"/#/pass/{t1_pass['id']}")
+            page.wait_for_selector(ready.format("pass") + " [data-testid=chart-draught]")
+            assert page.locator("[data-testid=no-series]").count() == 0
+            _shot(page, "pass")
+            # the field: its boundary's area and seasons in the list, the boundary on its map
+            page.goto(base + "/#/")
+            page.wait_for_selector(ready.format("fields") + " [data-testid=field][data-field='long-acre']")
+            card = page.locator("[data-testid=field][data-field='long-acre']")
+            assert "ha (boundary)" in card.locator("[data-testid=field-area]").inner_text()
+            assert card.locator("[data-testid=field-seasons]").inner_text() == "2026 (3), 2027 (2)"
+            card.click()
+            page.wait_for_selector(ready.format("field") + " [data-testid=map][data-boundary='1'][data-layer]")
+            _shot(page, "field")
+            # the two seasons: the difference map
+            page.click("[data-testid=compare-seasons]")
+            page.wait_for_selector(ready.format("compare") + " [data-testid=diff-map][data-squares]")
+            page.wait_for_function(
+                "() => +document.querySelector('[data-testid=diff-map]').dataset.squares > 0")
+            stats = page.inner_text("[data-testid=diff-stats]")
+            assert "season 2026 → season 2027" in stats and "their combined error" in stats, stats
+            _shot(page, "seasons")
+            browser.close()
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+    web = [u for u in urls if urlsplit(u).scheme.startswith("http")]
+    assert web and all(urlsplit(u).netloc == f"127.0.0.1:{port}" for u in web)
+

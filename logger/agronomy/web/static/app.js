@@ -173,8 +173,12 @@
       grid.append(h("a", { class: "card field-card", href: `#/field/${f.id}`, dataset: { testid: "field", field: f.label } },
         h("h2", { text: f.label }),
         h("dl", { class: "kv" },
+          f.farm ? [h("dt", { text: "farm" }), h("dd", { text: f.farm })] : [],
           h("dt", { text: "passes" }), h("dd", { text: f.passes }),
-          h("dt", { text: "area worked" }), h("dd", { text: num(f.area_ha, 2) + " ha" }),
+          h("dt", { text: "area" }), h("dd", { dataset: { testid: "field-area" }, text: f.boundary ? num(f.area_ha, 2) + " ha (boundary)" : "no boundary" }),
+          h("dt", { text: "area worked" }), h("dd", { text: num(f.worked_area_ha, 2) + " ha" }),
+          h("dt", { text: "seasons" }), h("dd", { dataset: { testid: "field-seasons" },
+            text: (f.seasons || []).map(x => `${x.season} (${x.passes})`).join(", ") || "–" }),
           h("dt", { text: "first" }), h("dd", { text: utc(f.first_utc) }),
           h("dt", { text: "last" }), h("dd", { text: utc(f.last_utc) }))));
     }
@@ -236,7 +240,9 @@
     const mode0 = q.get("show") === "surface" ? "surface" : "cells";
     const firstOk = (layers.find(l => okIn(l, mode0)) || {}).name;
     const state = { layer: q.get("layer") || firstOk, season: q.get("season") || "", outlines: q.get("outlines") !== "0", mode: mode0 };
-    view.append(h("h1", {}, f.label, h("span", { class: "muted", text: ` · ${f.passes} passes · ${num(f.area_ha, 2)} ha` })));
+    view.append(h("h1", {}, f.label, h("span", { class: "muted", text: ` · ${f.passes} passes · `
+      + (f.boundary ? `${num(f.area_ha, 2)} ha, ${num(f.worked_area_ha, 2)} ha worked` : `${num(f.worked_area_ha, 2)} ha worked`) })));
+    const seasonOf = y => (f.seasons || []).find(x => String(x.season) === String(y));
     const page = h("div", { class: "field-page" });
     const panel = h("div", { class: "panel" });
     const mapEl = h("div", { class: "map", id: "map", dataset: { testid: "map" } });
@@ -310,13 +316,20 @@
     const cellsGroup = L.layerGroup().addTo(m);
     const outlineGroup = L.layerGroup().addTo(m);
     let fitted = false;
+    if (f.boundary) {
+      const bfc = await api(`/fields/${id}/boundary`);
+      const bl = L.geoJSON(bfc, { style: { color: "#c2185b", weight: 2.5, fill: false }, interactive: false }).addTo(m);
+      mapEl.dataset.boundary = bfc.count;
+      if (bfc.count) { m.fitBounds(bl.getBounds(), { padding: [20, 20] }); fitted = true; }
+    }
     if (f.bounds) { m.fitBounds(f.bounds, { padding: [20, 20] }); }
     let seq = 0; // the newest request wins when layers are switched quickly
 
     async function go() {
       const mine = ++seq;
       const season = state.season;
-      const since = season ? `${season}-01-01` : null, until = season ? `${+season + 1}-01-01` : null;
+      const sn = seasonOf(season);
+      const since = sn ? sn.start_utc : null, until = sn ? sn.end_utc : null;
       const qp = new URLSearchParams({ layer: state.layer || "", show: state.mode, season: season, outlines: state.outlines ? "1" : "0" });
       history.replaceState(null, "", `#/field/${id}?${qp}`);
       const fieldEx = d.exports.filter(e => e.scope === "field"), selEx = d.exports.filter(e => e.scope !== "field");
@@ -354,6 +367,7 @@
       else if (surface) m._legend.set(Object.assign({}, layer, { unit: fc.unit, percent: false }), fc.range, `${fc.grid_m} m grid`);
       else m._legend.set(layer, fc.range, fc.unplaced ? `${fc.unplaced} cells without a position` : "");
       if (!fitted && fc.features.length) { m.fitBounds(gj.getBounds(), { padding: [20, 20] }); fitted = true; }
+      if (fc.outside_boundary) status.dataset.clipped = fc.outside_boundary;
       status.textContent = surface ? `${fc.count} grid squares of ${fc.grid_m} m · ${fc.method}`
         : `${fc.count} cells · ${layer.label}` + (fc.unplaced ? ` · ${fc.unplaced} without a position, not drawn` : "");
       mapEl.dataset.layer = layer.name;
@@ -649,7 +663,8 @@
     async function summaries() {
       const rows = [];
       for (const y of [a.value, b.value]) {
-        const r = await api("/passes", { field_id: id, since: `${y}-01-01`, until: `${+y + 1}-01-01`, limit: 5000 });
+        const sn = (d.field.seasons || []).find(x => String(x.season) === String(y)) || {};
+        const r = await api("/passes", { field_id: id, since: sn.start_utc || `${y}-01-01`, until: sn.end_utc || `${+y + 1}-01-01`, limit: 5000 });
         const m = k => { const v = r.passes.map(p => p[k]).filter(x => x !== null); return v.length ? v.reduce((s, x) => s + x, 0) / v.length : null; };
         rows.push({ y, n: r.total, area: r.passes.reduce((s, p) => s + (p.area_ha || 0), 0), fx: m("fx_kn_mean"), depth: m("depth_mm_mean"), sr: m("soil_resistance_kn"), fuel: m("fuel_l_ha"), slip: m("slip_rear_mean") });
       }
@@ -662,7 +677,46 @@
     await summaries();
     a.addEventListener("change", () => summaries().catch(showError));
     b.addEventListener("change", () => summaries().catch(showError));
-    await differencePanel(right, () => ({ field_id: id, a_year: a.value, b_year: b.value }), [a, b], q.get("layer"));
+    await seasonPanel(right, id, [a, b], q.get("layer"));
+  }
+
+  // two seasons of a field: both kriged on one grid; only differences beyond their combined error coloured
+  async function seasonPanel(box, id, selects, layerName) {
+    const info = await api("/info");
+    const layers = info.layers.filter(l => l.available);
+    const sel = h("select", { dataset: { testid: "diff-layer" } }, layers.map(l => h("option", { value: l.name, text: l.label, selected: l.name === layerName })));
+    const stats = h("p", { class: "note", dataset: { testid: "diff-stats" } });
+    const method = h("p", { class: "note muted", dataset: { testid: "diff-method" } });
+    const mapEl = h("div", { class: "map", dataset: { testid: "diff-map" } });
+    box.append(h("div", { class: "card" }, h("h2", { text: "Difference map (B − A)" }), h("div", { class: "row" }, ...selects, sel), stats, method), mapEl);
+    const m = newMap(mapEl);
+    const group = L.layerGroup().addTo(m);
+    async function go() {
+      const [a, b] = selects;
+      const layer = layers.find(l => l.name === sel.value) || layers[0];
+      mapEl.dataset.squares = "";
+      const fc = await api(`/fields/${id}/seasons/difference`, { layer: layer.name, a: a.value, b: b.value });
+      group.clearLayers();
+      const dl = { name: "diff", label: `${layer.label}: B − A beyond the error`, unit: layer.unit, diverging: true, percent: layer.percent };
+      const [lo, hi] = fc.range || [-1, 1];
+      const gj = L.geoJSON(fc, {
+        style: f => f.properties.significant ? { stroke: false, fillOpacity: 0.9, fillColor: colour(f.properties.diff, lo, hi, true) }
+          : { stroke: false, fillOpacity: 0.35, fillColor: "#bdbdbd" },
+        onEachFeature: (f, l) => { const p = f.properties; l.bindTooltip(`<b>B − A ${fmtValue(p.diff, dl)}</b> ± ${fmtValue(p.stderr, dl)}`
+          + (p.significant ? "" : " (within the error: not coloured)")
+          + `<br>A ${fmtValue(p.a, dl)} ± ${fmtValue(p.stderr_a, dl)}<br>B ${fmtValue(p.b, dl)} ± ${fmtValue(p.stderr_b, dl)}`, { sticky: true, className: "cell-tip" }); },
+      }).addTo(group);
+      m._legend.set(dl, fc.range, "grey: within the combined error");
+      stats.textContent = fc.nodes ? `${fc.a} → ${fc.b}: ${fc.nodes} squares of ${fc.grid_m} m both seasons worked`
+        + (fc.clipped ? " inside the boundary" : "") + `; ${fc.significant_nodes} differ by more than ${fc.z === 1 ? "" : fc.z + " × "}their combined error`
+        + (fc.mean_significant_diff !== null ? ` (mean ${fmtValue(fc.mean_significant_diff, dl)})` : "") : "the two seasons do not cover the same ground";
+      method.textContent = `A: ${fc.method_a}. B: ${fc.method_b}.`;
+      mapEl.dataset.squares = fc.features.length;
+      mapEl.dataset.significant = fc.significant_nodes;
+      if (fc.features.length) m.fitBounds(gj.getBounds(), { padding: [20, 20] });
+    }
+    for (const e of [...selects, sel]) e.addEventListener("change", () => go().catch(showError));
+    await go();
   }
 
   async function differencePanel(box, sets, selects, layerName) {
