@@ -172,7 +172,9 @@ def list_passes(engine: Engine, q: PassQuery) -> tuple[int, list[dict[str, Any]]
     where = _where(q)
     cols = [passes_t.c[k] for k in LIST_COLUMNS]
     base = select(*cols, fields_t.c.name.label("field"), recordings_t.c.name.label("file")).select_from(_joined())
-    count = select(func.count()).select_from(_joined())
+    # every pass has its recording (a foreign key, NOT NULL): the count needs the field only when filtered by name
+    counted = passes_t.outerjoin(fields_t, passes_t.c.field_id == fields_t.c.id) if q.field is not None else passes_t
+    count = select(func.count()).select_from(counted)
     if where:
         base = base.where(and_(*where))
         count = count.where(and_(*where))
