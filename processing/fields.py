@@ -50,6 +50,8 @@ class Boundary:
     lat0_deg: float
     lon0_deg: float
     local: BaseGeometry
+    #: (lon min, lat min, lon max, lat max), deg: tracks wholly outside it are not measured
+    bbox: tuple[float, float, float, float] = (-math.inf, -math.inf, math.inf, math.inf)
 
     @classmethod
     def from_wkt(cls, field_id: int, text: str) -> Boundary:
@@ -57,7 +59,8 @@ class Boundary:
         c = g.centroid
         loc = _local(g, float(c.y), float(c.x))
         shapely.prepare(loc)
-        return cls(field_id, float(c.y), float(c.x), loc)
+        x0, y0, x1, y1 = (float(v) for v in g.bounds)
+        return cls(field_id, float(c.y), float(c.x), loc, (x0, y0, x1, y1))
 
     def share(self, lat_deg: np.ndarray, lon_deg: np.ndarray) -> float:
         """The share (0..1) of the track's length inside the boundary (one point: inside or not)."""
@@ -65,6 +68,9 @@ class Boundary:
         ok = np.isfinite(lat) & np.isfinite(lon)
         lat, lon = lat[ok], lon[ok]
         if lat.size == 0:
+            return 0.0
+        x0, y0, x1, y1 = self.bbox
+        if lon.max() < x0 or lon.min() > x1 or lat.max() < y0 or lat.min() > y1:
             return 0.0
         k = math.cos(math.radians(self.lat0_deg))
         x = np.radians(lon - self.lon0_deg) * EARTH_RADIUS_M * k
