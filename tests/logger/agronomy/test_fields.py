@@ -234,12 +234,16 @@ def test_the_season_difference_finds_the_change_put_in(two_seasons, tmp_path: Pa
         dist.append(float(np.hypot(e[0], n[0])))
     sig_a, diff_a, truth_a, dist_a = np.array(sig), np.array(diff), np.array(truth_at), np.array(dist)
     radius = CHANGE[2]
-    # where the soil did not change (beyond the disc and the kriging's reach of it), little is coloured
+    mid = dist_a <= radius - 4.0
     far = dist_a > radius + 10.0
+    print(f"season difference: {sig_a.size} squares, {int(sig_a.sum())} coloured; coloured within 5 m of the disc "
+          f"{(dist_a[sig_a] <= radius + 5.0).mean():.2f}; far squares coloured {sig_a[far].mean():.2f} of "
+          f"{int(far.sum())}; middle coloured {sig_a[mid].mean():.2f} of {int(mid.sum())}; middle mean difference "
+          f"{np.mean(diff_a[mid]):.2f} kN, truth {np.mean(truth_a[mid]):.2f} kN")
+    # where the soil did not change (beyond the disc and the kriging's reach of it), little is coloured
     assert far.sum() >= 10 and sig_a[far].mean() <= 0.2, (far.sum(), sig_a[far].mean())
     # the coloured squares lie in or near the changed disc
     assert sig_a.sum() >= 5 and (dist_a[sig_a] <= radius + 5.0).mean() >= 0.8
     # the disc's middle is coloured, with the truth's change (+50 % of the soil there) within 30 %
-    mid = dist_a <= radius - 4.0
     assert mid.sum() >= 4 and sig_a[mid].mean() >= 0.75
     assert float(np.mean(diff_a[mid])) == pytest.approx(float(np.mean(truth_a[mid])), rel=0.3)
