@@ -319,8 +319,9 @@ def test_the_office_page_in_chromium_tractors_charts_a_boundary_and_two_seasons(
     tmp_path: Path, t1_dir: Path, t2_recording, t3_recording,
 ) -> None:
     """The office node fills PostgreSQL from three tractors (t1 synced whole, t2 and t3 their passes; t3 is
-    t1's field a season later); `tlog field import` gives the field a boundary around the passes (every
-    simulated tractor starts at the simulator's origin, so t2's pass lies in it too). Then `tlog serve` over
+    t1's field a season later, synced after `tlog field import` gave the field a boundary around the passes:
+    the office places them as it writes them; every simulated tractor starts at the simulator's origin, so
+    t2's pass lies in it too). Then `tlog serve` over
     it in Chromium: every tractor in the pass table and the tractor filter, a t1 pass's charts from the
     office's synced copy, the field with its boundary and seasons, and the season difference map."""
     import shutil
@@ -348,23 +349,26 @@ def test_the_office_page_in_chromium_tractors_charts_a_boundary_and_two_seasons(
     t2_dir, t3_dir = tmp_path / "t2", tmp_path / "t3"
     shutil.copytree(t2_recording.dir, t2_dir)
     shutil.copytree(t3_recording.dir, t3_dir)
-    node = OfficeNode(open_office(), tmp_path / "office", pg_url, flush_s=0.2)
-    try:
-        _sync(open_tractor, "t1", t1_dir)
-        _sync(open_tractor, "t2", t2_dir, files=False)
-        _sync(open_tractor, "t3", t3_dir, files=False)
-        time.sleep(0.5)
-    finally:
-        node.close()
     # the boundary: around the simulated field (every tractor's passes start at the simulator's origin)
     lat, lon = local_to_wgs84(FieldSpec(), np.array([-20.0, 80.0, 80.0, -20.0, -20.0]),
                               np.array([-3.0, -3.0, 6.5, 6.5, -3.0]))  # fmt: skip
     gj = tmp_path / "long-acre.geojson"
     gj.write_text(json.dumps({"type": "Polygon", "coordinates": [
         [[a, b] for a, b in zip(lon.tolist(), lat.tolist(), strict=True)]]}))
-    r = CliRunner().invoke(app, ["field", "import", str(gj), "--name", "long-acre", "--farm", "Manor", "--db", pg_url])
-    assert r.exit_code == 0, r.output
-    assert "5 passes placed by where they ran: 5 in long-acre, 0 outside every boundary" in r.output, r.output
+    node = OfficeNode(open_office(), tmp_path / "office", pg_url, flush_s=0.2)
+    try:
+        _sync(open_tractor, "t1", t1_dir)
+        _sync(open_tractor, "t2", t2_dir, files=False)
+        time.sleep(0.5)
+        r = CliRunner().invoke(app, ["field", "import", str(gj), "--name", "long-acre", "--farm", "Manor", "--db",
+                                     pg_url])  # fmt: skip
+        assert r.exit_code == 0, r.output
+        assert "3 passes placed by where they ran: 3 in long-acre, 0 outside every boundary" in r.output, r.output
+        # t3's passes arrive after the boundary: the office places them as it writes them
+        _sync(open_tractor, "t3", t3_dir, files=False)
+        time.sleep(0.5)
+    finally:
+        node.close()
 
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
