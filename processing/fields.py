@@ -166,7 +166,7 @@ class SeasonRule:
 
     def season(self, t_ns: int) -> int:
         """The season a time (UTC ns) falls in."""
-        t = datetime.fromtimestamp(t_ns / 1e9, UTC)
+        t = datetime.fromtimestamp(t_ns // 1_000_000_000, UTC)  # whole seconds: t_ns / 1e9 rounds up at the edge
         return t.year if (t.month, t.day) >= (self.month, self.day) else t.year - 1
 
     def bounds_ns(self, season: int) -> tuple[int, int]:
