@@ -247,3 +247,29 @@ def test_the_season_difference_finds_the_change_put_in(two_seasons, tmp_path: Pa
     # the disc's middle is coloured, with the truth's change (+50 % of the soil there) within 30 %
     assert mid.sum() >= 4 and sig_a[mid].mean() >= 0.75
     assert float(np.mean(diff_a[mid])) == pytest.approx(float(np.mean(truth_a[mid])), rel=0.3)
+
+
+def test_a_file_without_a_boundary_is_refused_saying_why(tmp_path: Path) -> None:
+    """Not a vector file; a Shapefile without its .prj (no CRS); ISOXML with only a treatment zone: each
+    refused with its reason, the database untouched."""
+    import pyogrio.raw
+    import shapely
+
+    from storage import summary_db as sdb
+
+    db = tmp_path / "tlog.sqlite"
+    sdb.open_db(db).dispose()
+    (tmp_path / "notes.txt").write_text("not a boundary")
+    lat, lon = _ring(0.0, 50.0, 0.0, 20.0)
+    shp = tmp_path / "b.shp"
+    pyogrio.raw.write(shp, np.array([shapely.to_wkb(shapely.Polygon(np.column_stack((lon, lat))))], dtype=object),
+                      [], [], driver="ESRI Shapefile", geometry_type="Polygon", crs="EPSG:4326")  # fmt: skip
+    shp.with_suffix(".prj").unlink()
+    iso = _isoxml(tmp_path / "T", lat, lon, None)
+    xml = (iso / "TASKDATA.XML").read_text().replace('<PLN A="1"', '<PLN A="3"')
+    (iso / "TASKDATA.XML").write_text(xml)
+    for path, why in ((tmp_path / "notes.txt", "cannot read it as a vector file"),
+                      (shp, "no coordinate reference system"), (iso, "no boundary polygon (PLN type 1)")):  # fmt: skip
+        r = CliRunner().invoke(app, ["field", "import", str(path), "--name", "x", "--db", str(db)])
+        assert r.exit_code == 1 and why in r.output, (path, r.output)
+    assert sdb.list_field_rows(sdb.open_db(db)) == []
