@@ -50,7 +50,7 @@ nav:
   - Agronomist:
       - agronomist/index.md
       - The web app: agronomist/web-app.md
-      # - Fields and seasons: agronomist/fields-and-seasons.md       (issue 28: uncomment at merge)
+      - Fields and seasons: agronomist/fields-and-seasons.md
       - Passes and quick maps: agronomist/passes.md
       - Exports into farm software: agronomist/exports.md
       - What each layer means: agronomist/layers.md
@@ -77,7 +77,7 @@ nav:
       - operations/index.md
       - Setting up a fleet: operations/fleet-setup.md
       - The fleet's nodes: operations/fleet.md
-      # - The office: operations/office.md                          (issue 28: uncomment at merge)
+      - The office: operations/office.md
       - The summary database: operations/database.md
       - Serving the web app: operations/serve.md
       - Backups: operations/backups.md
