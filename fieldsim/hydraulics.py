@@ -95,6 +95,15 @@ class Hitch:
         if a != last and not (math.isnan(a) and math.isnan(last)):
             insort(self._valve, _Cmd(int(t_ns), a), key=lambda c: c.t_ns)
 
+    def position_command(self, t_ns: int, alpha_deg: float) -> None:
+        """A remote position command through the tractor's ECU (ISO 11783-7's
+        65090) from ``t_ns``: the hitch's target angle (deg), nan to hand the
+        hitch back to the tractor's own control. It takes the place of tlog's
+        valve (the same position loop, the same dead times)."""
+        last = self._valve[-1].value
+        if alpha_deg != last and not (math.isnan(alpha_deg) and math.isnan(last)):
+            insort(self._valve, _Cmd(int(t_ns), alpha_deg), key=lambda c: c.t_ns)
+
     # the hydraulics ---------------------------------------------------------
 
     def move(self, t_ns: np.ndarray, lowered: np.ndarray) -> tuple[FloatArray, np.ndarray]:
