@@ -19,6 +19,7 @@ from collections import deque
 from typing import Any
 
 from fieldsim import SimSpec
+from fieldsim.ecu import EcuSpec, TractorEcu
 from fieldsim.rig import SimRig, Tick
 from logger.runtime.clock import Clock, WallClock
 from logger.runtime.sources import Source
@@ -56,11 +57,24 @@ class SimSource(Source):
         speed: float = 1.0,
         clock: Clock | None = None,
         t0_ns: int = 0,
+        isobus_interface: str | None = None,
+        isobus_channel: str | None = None,
+        ecu: EcuSpec | None = None,
         **options: Any,
     ) -> None:
         super().__init__(config, **options)
         self.spec = spec or SimSpec()
         self.rig = SimRig(config, self.spec, t0_ns, chunk=sim_chunk(config, self.spec))
+        #: the simulated tractor's own ECU on a python-can bus (``isobus_interface``): its frames as ticks are
+        #: delivered, its answer to the implement's commands (fieldsim.ecu)
+        self.ecu: TractorEcu | None = None
+        self.isobus: Any = None
+        self._ecu_out: deque[tuple[int, int, bytes]] = deque()
+        if isobus_interface:
+            import can
+
+            self.ecu = TractorEcu(ecu or EcuSpec(), self.rig.sim.hitch, self.spec.seed, t0_ns)
+            self.isobus = can.Bus(interface=isobus_interface, channel=isobus_channel)
         self.t0_ns = t0_ns
         self.speed = speed
         self.clock = clock or WallClock()
@@ -83,6 +97,8 @@ class SimSource(Source):
         self.fell_behind = 0
         #: simulator runs that went ahead without the controller's commands (it did not answer in time)
         self.late_commands = 0
+        #: the tractor ECU's frames its bus refused
+        self.isobus_send_errors = 0
         #: called with the simulated time of each tick as it is delivered
         self.on_tick: Any = None
 
@@ -102,6 +118,8 @@ class SimSource(Source):
                 truth, ticks = self.rig.advance_ticks()
             self.stats.add(truth)
             self.last_truth = truth
+            if self.ecu is not None:
+                self._ecu_out.extend(self.ecu.frames(truth))
             self._ticks.extend(ticks)
             self._fresh = [b for t in ticks for b in t.blocks]
         tick = self._ticks[0]
@@ -118,9 +136,37 @@ class SimSource(Source):
                 self._wake_until = due + int(WAKE_S * 1e9)
         self._ticks.popleft()
         self._t_ns = tick.t_end_ns
+        if self.ecu is not None:
+            self._isobus(tick.t_end_ns + self.t0_ns)
         if self.on_tick is not None:
             self.on_tick(tick.t_end_ns)
         return tick.blocks
+
+    def _isobus(self, upto_ns: int) -> None:
+        """The tractor ECU's frames due by ``upto_ns`` onto its bus; what came from the bus into it."""
+        import can
+
+        assert self.ecu is not None
+        bus = self.isobus
+        msg = bus.recv(0)
+        while msg is not None:
+            if msg.is_extended_id and not msg.is_error_frame:
+                with self._lock:
+                    answer = self.ecu.receive(self._t_ns, msg.arbitration_id, bytes(msg.data))
+                self._ecu_out.extend(answer)
+            msg = bus.recv(0)
+        out = self._ecu_out
+        while out and out[0][0] <= upto_ns:
+            _t, cid, data = out.popleft()
+            try:
+                bus.send(can.Message(arbitration_id=cid, data=data, is_extended_id=True))
+            except can.CanError:
+                self.isobus_send_errors += 1
+
+    def close(self) -> None:
+        if self.isobus is not None:
+            self.isobus.shutdown()
+            self.isobus = None
 
     def lookahead(self) -> list[RawBlock]:
         """Once per simulator run: every block of it, in delivery order, the

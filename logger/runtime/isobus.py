@@ -1,0 +1,482 @@
+"""tlog on the tractor's implement bus (ISO 11783): its own address, and the
+rear hitch position command where the tractor offers it.
+
+- **Address claim** (ISO 11783-5): tlog is a working set of its own (a single
+  control function, its own working set master). It claims its preferred
+  address with its NAME (PGN 60928), answers a request for address claimed,
+  defends its address against a claim with a higher NAME, and gives way to a
+  lower one: to the next free address of 128-247 when its NAME says it is
+  self-configurable, else with a cannot-claim (source 254). It uses the
+  address 250 ms after its claim stands. Written here on python-can: every
+  message involved is a single 8-byte frame (no transport protocol), and the
+  ``can-j1939`` package declares pytest as a runtime dependency.
+- **Facilities**: it requests 65033 from the tractor ECU; only when "rear
+  hitch position command supported" (byte 4 bit 8) is set does it command.
+- **Command** (65090): every 100 ms while engaged, byte 2 the rear hitch
+  position (0.4 %/bit, 0 % fully down), every other field 0xFF (not
+  commanded: 0x00 would mean fully down). It watches 65093: an exit/reason
+  code other than 0 or a limit status "operator limited" (the operator's
+  lever), a NACK of 65090, the tractor's status going silent, or tlog's own
+  commands stopping (the controller's, as the valve watchdog has it) stops
+  the stream and hands the hitch back, with an event. It commands again
+  only when the operator re-enables.
+
+The valve side's node takes this in place of the voltage valve: its
+``apply(volts, active, t_ns)`` and ``handback()`` (see ``logger.runtime.valve``).
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import can
+
+log = logging.getLogger("tlog.isobus")
+
+PGN_ADDRESS_CLAIMED = 60928  # 0xEE00
+PGN_REQUEST = 59904  # 0xEA00
+PGN_ACK = 59392  # 0xE800
+PGN_WORKING_SET_MASTER = 65037  # 0xFE0D
+PGN_FACILITIES = 65033
+PGN_HITCH_COMMAND = 65090
+PGN_HITCH_STATUS = 65093
+NULL_ADDRESS = 254
+GLOBAL = 255
+TRACTOR_ECU = 0xF0
+CLAIM_WAIT_S = 0.25  #: ISO 11783-5: an address is used 250 ms after its claim
+DYNAMIC = range(128, 248)  #: the addresses a self-configurable CF may take
+
+EXIT_ALL_CLEAR = 0
+LIMIT_OPERATOR = 1
+
+
+def make_id(priority: int, pgn: int, source: int, destination: int = GLOBAL) -> int:
+    """A 29-bit identifier (PDU1 groups carry the destination in PS)."""
+    pf = (pgn >> 8) & 0xFF
+    ps = destination if pf < 240 else pgn & 0xFF
+    return ((priority & 7) << 26) | (((pgn >> 16) & 3) << 24) | (pf << 16) | (ps << 8) | (source & 0xFF)
+
+
+def parse_id(can_id: int) -> tuple[int, int, int]:
+    """(PGN, source, destination) of a 29-bit identifier."""
+    pf, ps, sa = (can_id >> 16) & 0xFF, (can_id >> 8) & 0xFF, can_id & 0xFF
+    dp = (can_id >> 24) & 3
+    if pf < 240:
+        return (dp << 16) | (pf << 8), sa, ps
+    return (dp << 16) | (pf << 8) | ps, sa, GLOBAL
+
+
+@dataclass(frozen=True)
+class Name:
+    """An ISO 11783-5 NAME (64 bits; the lower number wins a contention)."""
+
+    identity: int = 0x2701  #: 21 bits: the unit's serial number (set per unit)
+    manufacturer: int = 0  #: 11 bits: no manufacturer code is registered for tlog; set yours
+    ecu_instance: int = 0
+    function_instance: int = 0
+    function: int = 128  #: the first device-class-specific function
+    device_class: int = 2  #: tillage
+    device_class_instance: int = 0
+    industry_group: int = 2  #: agricultural and forestry equipment
+    self_configurable: bool = True
+
+    @property
+    def value(self) -> int:
+        return (
+            (self.identity & 0x1FFFFF)
+            | (self.manufacturer & 0x7FF) << 21
+            | (self.ecu_instance & 7) << 32
+            | (self.function_instance & 0x1F) << 35
+            | (self.function & 0xFF) << 40
+            | (self.device_class & 0x7F) << 49
+            | (self.device_class_instance & 0xF) << 56
+            | (self.industry_group & 7) << 60
+            | int(self.self_configurable) << 63
+        )
+
+    def data(self) -> bytes:
+        return self.value.to_bytes(8, "little")
+
+    @staticmethod
+    def self_configurable_in(value: int) -> bool:
+        return bool(value >> 63)
+
+
+class AddressClaim:
+    """The address-claim state machine (ISO 11783-5) on frames; no I/O.
+
+    :meth:`start` and :meth:`on_claim` return the frames to send as
+    ``(can_id, data)``; the caller sends them and calls :meth:`tick` with
+    the time to learn when the address may be used."""
+
+    def __init__(self, name: Name, preferred: int = 0x80) -> None:
+        self.name = name
+        self.preferred = preferred
+        self.address = NULL_ADDRESS  #: the address it holds (NULL_ADDRESS: none)
+        self.taken: dict[int, int] = {}  #: address -> NAME of the other CFs seen
+        self.claimed_at: float | None = None
+        self.lost = 0  #: contentions lost
+        self.defended = 0  #: contentions won (its claim sent again)
+        self.cannot_claim = False
+
+    def _claim(self, address: int) -> list[tuple[int, bytes]]:
+        self.address = address
+        return [(make_id(6, PGN_ADDRESS_CLAIMED, address, GLOBAL), self.name.data())]
+
+    def start(self, now_s: float) -> list[tuple[int, bytes]]:
+        """Its first claim (after a request for everyone's claims, to learn the bus)."""
+        self.claimed_at = now_s
+        req = (make_id(6, PGN_REQUEST, NULL_ADDRESS, GLOBAL), PGN_ADDRESS_CLAIMED.to_bytes(3, "little"))
+        return [req, *self._claim(self.preferred)]
+
+    def ready(self, now_s: float) -> bool:
+        """It holds an address whose claim has stood 250 ms."""
+        return (
+            self.address != NULL_ADDRESS
+            and self.claimed_at is not None
+            and now_s - self.claimed_at >= CLAIM_WAIT_S
+        )
+
+    def _free(self) -> int | None:
+        for a in [*DYNAMIC[DYNAMIC.index(self.preferred) :], *DYNAMIC] if self.preferred in DYNAMIC else DYNAMIC:
+            if a not in self.taken:
+                return a
+        return None
+
+    def on_claim(self, now_s: float, source: int, name_value: int) -> list[tuple[int, bytes]]:
+        """Another CF's address claim (or cannot-claim, source 254)."""
+        if source == NULL_ADDRESS:
+            return []
+        self.taken[source] = name_value
+        if source != self.address or self.address == NULL_ADDRESS:
+            return []
+        if self.name.value < name_value:
+            self.defended += 1
+            return self._claim(self.address)  # ours is the higher priority: it stays ours
+        self.lost += 1
+        nxt = self._free() if self.name.self_configurable else None
+        if nxt is None:
+            self.address = NULL_ADDRESS
+            self.cannot_claim = True
+            return [(make_id(6, PGN_ADDRESS_CLAIMED, NULL_ADDRESS, GLOBAL), self.name.data())]
+        self.claimed_at = now_s
+        return self._claim(nxt)
+
+    def on_request(self, destination: int) -> list[tuple[int, bytes]]:
+        """A request for address claimed, to everyone or to its address."""
+        if destination not in (GLOBAL, self.address):
+            return []
+        if self.address == NULL_ADDRESS:
+            return [(make_id(6, PGN_ADDRESS_CLAIMED, NULL_ADDRESS, GLOBAL), self.name.data())] if self.cannot_claim else []
+        return self._claim(self.address)
+
+
+# the hitch command's guard -------------------------------------------------
+
+IDLE, ENGAGED, HANDED_BACK, NOT_OFFERED = "idle", "engaged", "handed_back", "not_offered"
+
+
+class HitchGuard:
+    """When tlog's hitch command stream may run, on times (ns) of one clock; no I/O.
+
+    Engaged by tlog's first command once the tractor offers the command;
+    handed back (with the reason) by the operator (65093's exit code or limit
+    status), a NACK, the tractor's status going silent for ``status_timeout_ns``,
+    or tlog's own commands stopping for ``timeout_ns``."""
+
+    def __init__(self, timeout_ns: int = 200_000_000, status_timeout_ns: int = 300_000_000) -> None:
+        self.timeout_ns = timeout_ns
+        self.status_timeout_ns = status_timeout_ns
+        self.state = IDLE
+        self.offered: bool | None = None  #: 65033's answer (None: not yet)
+        self.last_cmd_ns: int | None = None
+        self.last_status_ns: int | None = None
+        self.reason = ""
+        self.handbacks = 0
+        self.engaged_ns = 0
+        #: a status with all clear seen since engaging: until then an old exit code is the last stream's
+        self.acked = False
+        self.ack_timeout_ns = 500_000_000
+
+    def facilities(self, supported: bool) -> None:
+        self.offered = supported
+        if not supported:
+            self.state = NOT_OFFERED
+
+    def command(self, now_ns: int) -> bool:
+        """tlog's command at ``now_ns``: True when the stream carries it."""
+        self.last_cmd_ns = now_ns
+        if self.state == IDLE and self.offered:
+            self.state, self.engaged_ns, self.acked = ENGAGED, now_ns, False
+            if self.last_status_ns is None:
+                self.last_status_ns = now_ns  # a tractor that never sends its status times out too
+        return self.state == ENGAGED
+
+    def status(self, now_ns: int, exit_code: float, limit: float) -> str | None:
+        """65093 at ``now_ns``; the reason to hand back, if it is one."""
+        self.last_status_ns = now_ns
+        if self.state != ENGAGED:
+            return None
+        clear = limit != LIMIT_OPERATOR and exit_code in (EXIT_ALL_CLEAR, 63)
+        if not self.acked:
+            self.acked = clear
+            if not clear and now_ns - self.engaged_ns > self.ack_timeout_ns:
+                return self._back(f"the tractor did not take the command (65093 exit/reason code {int(exit_code)})")
+            return None
+        if limit == LIMIT_OPERATOR:
+            return self._back("operator override (65093 limit status: operator limited)")
+        if exit_code == exit_code and exit_code not in (EXIT_ALL_CLEAR, 63):
+            return self._back(f"the tractor stopped accepting the command (65093 exit/reason code {int(exit_code)})")
+        return None
+
+    def nack(self) -> str | None:
+        return self._back("the tractor refused 65090 (NACK)") if self.state == ENGAGED else None
+
+    def tick(self, now_ns: int) -> str | None:
+        """The reason to hand back now, if one: a command or status timeout."""
+        if self.state != ENGAGED:
+            return None
+        if self.last_cmd_ns is not None and now_ns - self.last_cmd_ns > self.timeout_ns:
+            return self._back(f"no command from tlog's controller for {self.timeout_ns / 1e6:.0f} ms")
+        if self.last_status_ns is not None and now_ns - self.last_status_ns > self.status_timeout_ns:
+            return self._back(f"no hitch status (65093) for {self.status_timeout_ns / 1e6:.0f} ms")
+        return None
+
+    def handback(self, why: str) -> str | None:
+        return self._back(why) if self.state == ENGAGED else None
+
+    def _back(self, why: str) -> str:
+        self.state, self.reason = HANDED_BACK, why
+        self.handbacks += 1
+        return why
+
+    def enable(self) -> bool:
+        """The operator re-enables after a hand-back: engaged again at tlog's next command."""
+        if self.state == HANDED_BACK:
+            self.state = IDLE
+            return True
+        return False
+
+
+# the node on the bus -------------------------------------------------------
+
+
+def _facility_supported(data: bytes) -> bool:
+    """65033 byte 4 bit 8: rear hitch position command supported."""
+    return len(data) >= 4 and bool(data[3] & 0x80)
+
+
+class HitchCommander:
+    """tlog's control function on the implement bus: address claim, 65033,
+    the 65090 stream and its guard. ``pct_for_alpha`` maps tlog's target
+    lower-link angle (deg) to the tractor's hitch position (%) (the inverse of
+    the profile's fitted position-to-alpha map); ``alpha_for_volts`` tlog's
+    valve voltage to the angle (the valve's lowering calibration), so that the
+    valve side's ``apply`` is this node's too. ``on_event(kind, text)``:
+    ``engaged``, ``handed_back``, ``not_offered``, ``claim_lost``."""
+
+    def __init__(
+        self,
+        bus: can.BusABC,
+        pct_for_alpha: Callable[[float], float],
+        alpha_for_volts: Callable[[float], float] | None = None,
+        name: Name | None = None,
+        preferred_address: int = 0x80,
+        tractor_address: int = TRACTOR_ECU,
+        period_ms: float = 100.0,
+        timeout_ms: float = 200.0,
+        on_event: Callable[[str, str], None] | None = None,
+    ) -> None:
+        self.bus = bus
+        self.pct_for_alpha = pct_for_alpha
+        self.alpha_for_volts = alpha_for_volts or (lambda v: v)
+        self.claim = AddressClaim(name or Name(), preferred_address)
+        self.tractor = tractor_address
+        self.period_ns = int(period_ms * 1e6)
+        self.guard = HitchGuard(int(timeout_ms * 1e6))
+        self.on_event = on_event
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._target_raw = 0xFF
+        self.sent = 0  #: 65090 frames sent
+        self.sent_ns: list[int] = []  #: their send times (monotonic ns), kept when ``keep_times``
+        self.keep_times = False
+        self.bad_frames = 0  #: frames of the groups it reads that were too short: counted, dropped
+        self.events: list[tuple[str, str]] = []
+        self._threads = [
+            threading.Thread(target=self._receive, name="tlog-isobus-rx", daemon=True),
+            threading.Thread(target=self._stream, name="tlog-isobus-65090", daemon=True),
+        ]
+
+    # -- start-up ------------------------------------------------------------
+
+    def start(self, facilities_timeout_s: float = 2.0) -> bool:
+        """Claim an address and read 65033; True when the tractor offers the hitch command."""
+        self._threads[0].start()
+        self._send(self.claim.start(time.monotonic()))
+        deadline = time.monotonic() + facilities_timeout_s + CLAIM_WAIT_S
+        while not self.claim.ready(time.monotonic()):
+            if self.claim.cannot_claim or time.monotonic() > deadline:
+                self._event("claim_lost", "no address on the implement bus: the hitch stays on the voltage valve")
+                return False
+            time.sleep(0.01)
+        sa = self.claim.address
+        self._send([(make_id(7, PGN_WORKING_SET_MASTER, sa, GLOBAL), bytes([1, 0xFF, 0xFF, 0xFF, 0xFF, 0xFF, 0xFF, 0xFF]))])
+        asked = 0.0
+        while self.guard.offered is None and time.monotonic() < deadline:
+            if time.monotonic() - asked > 0.5:
+                req = PGN_FACILITIES.to_bytes(3, "little")
+                self._send([(make_id(6, PGN_REQUEST, self.claim.address, self.tractor), req)])
+                asked = time.monotonic()
+            time.sleep(0.01)
+        if not self.guard.offered:
+            if self.guard.offered is None:
+                self.guard.facilities(False)
+            self._event("not_offered", "the tractor does not offer the rear hitch position command (65033): "
+                        "the hitch stays on the voltage valve")  # fmt: skip
+            return False
+        self._threads[1].start()
+        return True
+
+    # -- the valve side's interface -----------------------------------------
+
+    def apply(self, volts: float, active: bool, t_ns: int = 0) -> None:
+        """tlog's command (a valve voltage, as the valve takes it)."""
+        now = time.monotonic_ns()
+        with self._lock:
+            if not active or volts != volts:
+                self._target_raw = 0xFF
+                why = self.guard.handback("tlog released the hitch")
+            else:
+                pct = self.pct_for_alpha(self.alpha_for_volts(volts))
+                self._target_raw = min(max(round(pct / 0.4), 0), 250)
+                was = self.guard.state
+                self.guard.command(now)
+                why = None
+                if was != ENGAGED and self.guard.state == ENGAGED:
+                    self._event("engaged", "tlog commands the tractor's rear hitch (65090)")
+        if why:
+            self._event("handed_back", why)
+
+    def command_pct(self, pct: float) -> None:
+        """A hitch position (%) directly (tests, the calibration drive)."""
+        now = time.monotonic_ns()
+        with self._lock:
+            self._target_raw = min(max(round(pct / 0.4), 0), 250)
+            self.guard.command(now)
+
+    def handback(self) -> None:
+        with self._lock:
+            why = self.guard.handback("the valve side handed back")
+        if why:
+            self._event("handed_back", why)
+
+    def enable(self) -> bool:
+        with self._lock:
+            return self.guard.enable()
+
+    @property
+    def state(self) -> str:
+        return self.guard.state
+
+    # -- threads -------------------------------------------------------------
+
+    def _send(self, frames: list[tuple[int, bytes]]) -> None:
+        for cid, data in frames:
+            try:
+                self.bus.send(can.Message(arbitration_id=cid, data=data, is_extended_id=True))
+            except can.CanError as exc:
+                log.warning("isobus: send failed: %s", exc)
+
+    def _receive(self) -> None:
+        while not self._stop.is_set():
+            try:
+                msg = self.bus.recv(0.05)
+            except (can.CanError, OSError, ValueError):
+                return
+            if msg is None or not msg.is_extended_id or msg.is_error_frame:
+                continue
+            self._frame(msg.arbitration_id, bytes(msg.data))
+
+    def _frame(self, can_id: int, data: bytes) -> None:
+        pgn, sa, da = parse_id(can_id)
+        now_s = time.monotonic()
+        out: list[tuple[int, bytes]] = []
+        why = None
+        with self._lock:
+            if pgn == PGN_ADDRESS_CLAIMED:
+                if len(data) < 8:
+                    self.bad_frames += 1
+                    return
+                had = self.claim.address
+                out = self.claim.on_claim(now_s, sa, int.from_bytes(data[:8], "little"))
+                if had != self.claim.address:
+                    why = self.guard.handback(f"address {had} lost to a higher-priority NAME")
+            elif pgn == PGN_REQUEST and len(data) >= 3:
+                if int.from_bytes(data[:3], "little") == PGN_ADDRESS_CLAIMED:
+                    out = self.claim.on_request(da)
+            elif sa == self.tractor and pgn == PGN_FACILITIES:
+                if len(data) < 8:
+                    self.bad_frames += 1
+                    return
+                self.guard.facilities(_facility_supported(data))
+            elif sa == self.tractor and pgn == PGN_HITCH_STATUS:
+                if len(data) < 8:
+                    self.bad_frames += 1
+                    return
+                limit = (data[1] >> 3) & 0x7
+                code = data[5] & 0x3F
+                why = self.guard.status(time.monotonic_ns(), code, limit)
+                if why:
+                    self._target_raw = 0xFF
+            elif pgn == PGN_ACK and da == self.claim.address and len(data) >= 8:
+                if data[0] in (1, 2, 3) and int.from_bytes(data[5:8], "little") == PGN_HITCH_COMMAND:
+                    why = self.guard.nack()
+        if out:
+            self._send(out)
+        if why:
+            self._event("handed_back", why)
+
+    def _stream(self) -> None:
+        """65090 every ``period_ns`` on an absolute schedule while engaged."""
+        nxt = time.monotonic_ns()
+        while not self._stop.is_set():
+            nxt += self.period_ns
+            now = time.monotonic_ns()
+            if nxt < now:  # fell behind (a paused process): start the schedule again, no burst
+                nxt = now + self.period_ns
+            self._stop.wait((nxt - now) / 1e9)
+            if self._stop.is_set():
+                return
+            with self._lock:
+                why = self.guard.tick(time.monotonic_ns())
+                go = self.guard.state == ENGAGED and self._target_raw != 0xFF and self.claim.address != NULL_ADDRESS
+                raw, sa = self._target_raw, self.claim.address
+            if why:
+                self._event("handed_back", why)
+            if not go:
+                continue
+            data = bytes([0xFF, raw, 0xFF, 0xFF, 0xFF, 0xFF, 0xFF, 0xFF])
+            self._send([(make_id(3, PGN_HITCH_COMMAND, sa, self.tractor), data)])
+            self.sent += 1
+            if self.keep_times:
+                self.sent_ns.append(time.monotonic_ns())
+
+    def _event(self, kind: str, text: str) -> None:
+        self.events.append((kind, text))
+        log.warning("isobus: %s", text)
+        if self.on_event is not None:
+            try:
+                self.on_event(kind, text)
+            except Exception:
+                log.exception("isobus: event callback failed")
+
+    def close(self) -> None:
+        self._stop.set()
+        for t in self._threads:
+            if t.is_alive() and t is not threading.current_thread():
+                t.join(1.0)
