@@ -29,11 +29,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from fieldsim.hydraulics import Hitch
+from fieldsim.specs import SimSpec
 from fieldsim.truth import Truth
+
+if TYPE_CHECKING:
+    from processing.config import Config
 
 PGN_HITCH_STATUS = 65093
 PGN_WHEEL_SPEED = 65096
@@ -201,7 +206,9 @@ class TractorEcu:
             tk = int(t[k])
             self._distances(truth, k, tk)
             self._watch(tk)
-            out.extend((tk + self.t0_ns, cid, d) for cid, d in self._broadcast(truth, k))
+            row = (float(truth.alpha_deg[k]), float(truth.llp_kn[k] + truth.rlp_kn[k]))
+            speeds = (float(truth.omega_r_rad_s[k]), float(truth.speed_m_s[k]))
+            out.extend((tk + self.t0_ns, cid, d) for cid, d in self._broadcast(*row, *speeds))
             self._next_ns += self._period_ns
         return out
 
@@ -227,12 +234,11 @@ class TractorEcu:
         self.exit_code = code
         self.hitch.position_command(t_ns, math.nan)
 
-    def _broadcast(self, truth: Truth, k: int) -> list[tuple[int, bytes]]:
+    def _broadcast(self, alpha: float, pins_kn: float, omega_r: float, ground_m_s: float) -> list[tuple[int, bytes]]:
         s, sa, rng = self.spec, self.spec.source_address, self._rng
-        alpha = float(truth.alpha_deg[k])
         true_pct = float(position_pct(alpha, s, self._amin, self._amax))
         pos = true_pct + rng.normal(0.0, s.position_noise_pct)
-        draft_n = 1000.0 * float(truth.llp_kn[k] + truth.rlp_kn[k]) * s.draft_gain + rng.normal(0.0, s.draft_noise_n)
+        draft_n = 1000.0 * pins_kn * s.draft_gain + rng.normal(0.0, s.draft_noise_n)
         h = _Frame()
         h.put(1, 1, 8, _raw(pos, 0.4, 0.0, 8))
         h.put(2, 7, 2, 1 if true_pct < s.in_work_below_pct else 0)
@@ -240,8 +246,8 @@ class TractorEcu:
         h.put(3, 1, 8, _raw(100.0 * draft_n / s.nominal_force_n, 0.8, -100.0, 8))
         h.put(4, 1, 16, _raw(draft_n, 10.0, -320_000.0, 16))
         h.put(6, 1, 6, self.exit_code)
-        v_w = float(truth.omega_r_rad_s[k]) * s.wheel_radius_mm / 1000.0
-        v_g = max(float(truth.speed_m_s[k]) + rng.normal(0.0, s.radar_noise_m_s), 0.0)
+        v_w = omega_r * s.wheel_radius_mm / 1000.0
+        v_g = max(ground_m_s + rng.normal(0.0, s.radar_noise_m_s), 0.0) if ground_m_s > 0 else 0.0
         w = _Frame()
         w.put(1, 1, 16, _raw(v_w, 0.001, 0.0, 16))
         w.put(3, 1, 32, round(self._wheel_m * 1000.0) % 0xFAFFFFFF)
@@ -299,3 +305,39 @@ class TractorEcu:
     def obeying(self) -> bool:
         """Whether the hitch follows the implement's command now."""
         return self._obeying
+
+
+def calibration_drive(
+    config: Config,
+    spec: SimSpec,
+    ecu: EcuSpec | None = None,
+    stops_pct: tuple[float, ...] = tuple(float(x) for x in range(95, 0, -5)),
+    settle_s: float = 4.0,
+    inclinometer_sd_deg: float = 0.1,
+) -> tuple[list[tuple[int, int, bytes]], list[float]]:
+    """The documented calibration drive, in the yard: the tractor standing, the
+    implement hanging clear of the ground, the hitch commanded (65090) to each
+    stop in turn and left ``settle_s`` to settle; at each stop an inclinometer
+    on a lower link reads its angle (the true angle plus its own noise).
+    Returns every frame the ECU broadcast (65093 every 100 ms) and the
+    inclinometer's reading at each stop's end (deg)."""
+    hitch = Hitch(config, spec)
+    te = TractorEcu(ecu or EcuSpec(), hitch, spec.seed)
+    rng = np.random.default_rng([spec.seed, 0x1C])
+    frames: list[tuple[int, int, bytes]] = []
+    readings: list[float] = []
+    t = 0
+    n = 100  # one broadcast period per step
+    cmd_id = j1939_id(PGN_HITCH_COMMAND, 0x80, 3)
+    for pct in stops_pct:
+        data = bytes([0xFF, min(max(round(pct / 0.4), 0), 250), 0xFF, 0xFF, 0xFF, 0xFF, 0xFF, 0xFF])
+        for _ in range(int(settle_s * 10)):
+            te.receive(t, cmd_id, data)
+            tt = t + np.arange(1, n + 1, dtype=np.int64) * 1_000_000
+            alpha, _active = hitch.move(tt, np.ones(n, dtype=bool))
+            t = int(tt[-1])
+            te._watch(t)
+            for cid, d in te._broadcast(float(alpha[-1]), 0.0, 0.0, 0.0):
+                frames.append((t, cid, d))
+        readings.append(float(hitch.alpha) + float(rng.normal(0.0, inclinometer_sd_deg)))
+    return frames, readings
