@@ -104,6 +104,14 @@ def record(
     stop_at: StopOption = None,
     lift: LiftOption = None,
     field_variation: FieldVariationOption = "moderate",
+    tractor_bus: Annotated[
+        Optional[str],
+        typer.Option(
+            "--tractor-bus",
+            help="Simulated tractor: its own ECU on an implement bus (isobus): 65093/65096/65097 recorded, "
+            "tlog's hitch command sent as 65090 where the tractor offers it (in this process).",
+        ),
+    ] = None,
     processes: Annotated[
         bool,
         typer.Option(
@@ -137,6 +145,10 @@ def record(
         typer.echo("the simulated tractor delivers every chain: it cannot be mixed with other sources", err=True)
         raise typer.Exit(EXIT_USAGE)
     spec = sim_spec(cfg, seed, passes, length, hitch, fault, stop_at, lift, field_variation)
+    if tractor_bus is not None and tractor_bus != "isobus":
+        raise typer.BadParameter(f"--tractor-bus {tractor_bus!r}: the simulated tractor offers isobus")
+    if tractor_bus is not None and (processes or names != ["sim"]):
+        raise typer.BadParameter("--tractor-bus: the simulated tractor in this process (no --processes)")
     if processes:
         from logger.cli.supervised import SupervisedRun, record_processes
 
@@ -180,9 +192,9 @@ def record(
     console = log_console()
     err = log_console(stderr=True)
     # the fleet's bus (credentials, a client of the appliance's router) keeps every node on this session
-    one_process = in_process or user is not None or bc.mode != "peer" or bool(bc.extra)
+    one_process = in_process or user is not None or bc.mode != "peer" or bool(bc.extra) or tractor_bus is not None
     live_cm: Any = (
-        LiveSim(cfg, spec, speed=speed, bus_config=bc, tractor=tractor_name)
+        LiveSim(cfg, spec, speed=speed, bus_config=bc, tractor=tractor_name, tractor_bus=tractor_bus)
         if one_process
         else SimProcesses(cfg, spec, tractor_name, speed=speed, duration_s=duration, bus_config=bc)
     )
@@ -204,6 +216,7 @@ def record(
                         "sim_speed": f"{speed:g}",
                         "sim_field": f"{passes} x {length:g} m",
                         "sim_hitch": hitch,
+                        **_isobus_metadata(live),
                     },
                 )
             except (RuntimeError, OSError) as exc:
@@ -242,6 +255,15 @@ def record(
     if summary.stop_reason:
         err.print(f"tlog record: {summary.stop_reason}")
         raise typer.Exit(EXIT_FAILED)
+
+
+def _isobus_metadata(live: Any) -> dict[str, str]:
+    """The tractor bus and the hitch map it commands through, for the file's metadata."""
+    import json
+
+    if getattr(live, "tractor_bus", None) is None:
+        return {}
+    return {"sim_tractor_bus": str(live.tractor_bus), "isobus_hitch_map": json.dumps(live.hitch_map.as_plain())}
 
 
 class Pace:

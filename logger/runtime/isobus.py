@@ -289,15 +289,21 @@ class HitchCommander:
         tractor_address: int = TRACTOR_ECU,
         period_ms: float = 100.0,
         timeout_ms: float = 200.0,
+        status_timeout_ms: float = 300.0,
         on_event: Callable[[str, str], None] | None = None,
+        clock: Callable[[], int] | None = None,
     ) -> None:
+        """``clock``: the time (ns) the stream's period and the guard's timeouts are
+        counted in (the simulated tractor's own time; default the monotonic clock)."""
         self.bus = bus
+        self._clock = clock
         self.pct_for_alpha = pct_for_alpha
         self.alpha_for_volts = alpha_for_volts or (lambda v: v)
         self.claim = AddressClaim(name or Name(), preferred_address)
         self.tractor = tractor_address
         self.period_ns = int(period_ms * 1e6)
-        self.guard = HitchGuard(int(timeout_ms * 1e6))
+        self.guard = HitchGuard(int(timeout_ms * 1e6), int(status_timeout_ms * 1e6))
+        self.guard.ack_timeout_ns = int(max(5 * period_ms, 50.0) * 1e6)
         self.on_event = on_event
         self._lock = threading.Lock()
         self._stop = threading.Event()
@@ -344,9 +350,12 @@ class HitchCommander:
 
     # -- the valve side's interface -----------------------------------------
 
+    def _now(self) -> int:
+        return self._clock() if self._clock is not None else time.monotonic_ns()
+
     def apply(self, volts: float, active: bool, t_ns: int = 0) -> None:
         """tlog's command (a valve voltage, as the valve takes it)."""
-        now = time.monotonic_ns()
+        now = self._now()
         with self._lock:
             if not active or volts != volts:
                 self._target_raw = 0xFF
@@ -364,7 +373,7 @@ class HitchCommander:
 
     def command_pct(self, pct: float) -> None:
         """A hitch position (%) directly (tests, the calibration drive)."""
-        now = time.monotonic_ns()
+        now = self._now()
         with self._lock:
             self._target_raw = min(max(round(pct / 0.4), 0), 250)
             self.guard.command(now)
@@ -430,7 +439,7 @@ class HitchCommander:
                     return
                 limit = (data[1] >> 3) & 0x7
                 code = data[5] & 0x3F
-                why = self.guard.status(time.monotonic_ns(), code, limit)
+                why = self.guard.status(self._now(), code, limit)
                 if why:
                     self._target_raw = 0xFF
             elif pgn == PGN_ACK and da == self.claim.address and len(data) >= 8:
@@ -443,17 +452,21 @@ class HitchCommander:
 
     def _stream(self) -> None:
         """65090 every ``period_ns`` on an absolute schedule while engaged."""
-        nxt = time.monotonic_ns()
+        nxt = self._now()
         while not self._stop.is_set():
             nxt += self.period_ns
-            now = time.monotonic_ns()
+            now = self._now()
             if nxt < now:  # fell behind (a paused process): start the schedule again, no burst
                 nxt = now + self.period_ns
-            self._stop.wait((nxt - now) / 1e9)
+            if self._clock is None:
+                self._stop.wait((nxt - now) / 1e9)
+            else:  # another clock: look at it every millisecond
+                while self._now() < nxt and not self._stop.wait(0.001):
+                    pass
             if self._stop.is_set():
                 return
             with self._lock:
-                why = self.guard.tick(time.monotonic_ns())
+                why = self.guard.tick(self._now())
                 go = self.guard.state == ENGAGED and self._target_raw != 0xFF and self.claim.address != NULL_ADDRESS
                 raw, sa = self._target_raw, self.claim.address
             if why:

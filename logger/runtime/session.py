@@ -15,6 +15,8 @@ from typing import Any
 
 import zenoh
 
+import numpy as np
+
 from fieldsim import SimSpec
 from logger.runtime import bus
 from logger.runtime.clock import Clock, FollowClock, WallClock
@@ -22,6 +24,7 @@ from logger.runtime.nodes import ControllerNode, SensorNode, ValveNode
 from logger.runtime.sources import Source, SourceError, open_source
 from logger.runtime.sources.sim import SimSource
 from processing.config import Config
+from processing.hitchmap import HitchMap
 
 
 def _sim_clock(src: Any) -> FollowClock:
@@ -101,6 +104,8 @@ class LiveSession:
         self.nodes: list[SensorNode] = []
         self.controller: ControllerNode | None = None
         self.valves: list[ValveNode] = []
+        #: in place of a source's own valve: (apply, handback) of another output (the tractor's hitch command)
+        self.valve_output: tuple[Any, Any] | None = None
 
     def __enter__(self) -> LiveSession:
         s = bus.open_session(self.bus_config)
@@ -115,12 +120,15 @@ class LiveSession:
             apply = getattr(src, "valve_command", None)  # the simulated tractor's linkage valve
             if apply is not None:
                 clock = _sim_clock(src) if getattr(src, "sim_t_ns", None) is not None else None
+                handback = getattr(src, "hand_back", None)
+                if self.valve_output is not None:
+                    apply, handback = self.valve_output
                 self.valves.append(
                     ValveNode(
                         s,
                         self.tractor,
                         apply,
-                        getattr(src, "hand_back", None),
+                        handback,
                         self.config.valve.watchdog_ms,
                         # in the simulated tractor's process: its time, so that a pause is not a dead controller
                         clock=clock,
@@ -153,6 +161,10 @@ class LiveSession:
 
     def __exit__(self, et: type[BaseException] | None, ev: BaseException | None, tb: TracebackType | None) -> None:
         self.stop_sources()
+        cmd = getattr(self, "commander", None)
+        if cmd is not None:
+            cmd.close()
+            cmd.bus.shutdown()
         for node in (self.controller, *self.valves):
             if node is not None:
                 node.close()
@@ -176,17 +188,107 @@ class LiveSim(LiveSession):
         tractor: str | None = None,
         clock: Clock | None = None,
         controller: bool = True,
+        tractor_bus: str | None = None,
+        hitch_map: HitchMap | None = None,
     ) -> None:
+        """``tractor_bus="isobus"``: the simulated tractor's own ECU on a python-can
+        bus across processes (``tlog_udp``), its frames recorded by a CAN source
+        beside it, and tlog's hitch command sent as 65090 through
+        :class:`logger.runtime.isobus.HitchCommander` where the ECU offers it
+        (the valve node's output; the tractor's own position control holds
+        the hitch otherwise). ``hitch_map``: the position-to-alpha map (fitted
+        on the simulated calibration drive when not given)."""
+        self.tractor_bus = tractor_bus
+        self.commander: Any = None
+        self.hitch_map = hitch_map
+        sources: list[Source] = []
+        if tractor_bus not in (None, "isobus"):
+            raise SourceError(f"tractor bus {tractor_bus!r}: the simulated tractor offers 'isobus'")
+        if tractor_bus == "isobus":
+            import random
+
+            from fieldsim import with_hitch
+
+            if spec.hitch.mode == "tlog":
+                spec = with_hitch(spec, "position", spec.hitch.dial)  # the tractor's own control until commanded
+            channel = f"239.74.163.27:{random.randrange(45000, 46000)}"
+            self.source = SimSource(
+                config, spec, speed=speed, clock=clock or WallClock(),
+                isobus_interface="tlog_udp", isobus_channel=channel,
+            )  # fmt: skip
+            sources = [self.source, open_source("can", config, interface="tlog_udp", channel=channel)]
+        else:
+            self.source = SimSource(config, spec, speed=speed, clock=clock or WallClock())
+            sources = [self.source]
         self.spec = spec
-        self.source = SimSource(config, spec, speed=speed, clock=clock or WallClock())
         super().__init__(
             config,
-            [self.source],
+            sources,
             bus_config=bus_config,
             controller_bus=controller_bus,
             tractor=tractor,
             controller=controller,
         )
+        if tractor_bus == "isobus":
+            self._isobus(channel)
+
+    def _isobus(self, channel: str) -> None:
+        import can
+
+        from logger.runtime.isobus import HANDED_BACK, HitchCommander
+        from trials.hitchmap import calibrate_on_sim
+
+        if self.hitch_map is None:
+            self.hitch_map = calibrate_on_sim(self.config, self.spec)
+        lower = self.config.valve.lower_v
+        grid = np.linspace(self.config.linkage.alpha_min_deg, self.config.linkage.alpha_max_deg, 4701)
+        volts = np.polynomial.polynomial.polyval(grid, np.asarray(lower))
+        order = np.argsort(volts)
+
+        def alpha_for_volts(v: float) -> float:
+            return float(np.interp(v, volts[order], grid[order]))
+
+        src = self.source
+        # the stream and its guard on the simulated tractor's own time: its ECU counts its timeout in it
+        self.commander = cmd = HitchCommander(
+            can.Bus(interface="tlog_udp", channel=channel),
+            pct_for_alpha=self.hitch_map.pct_for_alpha,
+            alpha_for_volts=alpha_for_volts,
+            timeout_ms=self.config.valve.watchdog_ms,
+            on_event=self._hitch_event,
+            clock=lambda: int(src.sim_t_ns),
+        )
+
+        def apply(volts_: float, active: bool, t_ns: int) -> None:
+            if cmd.state == HANDED_BACK:
+                cmd.enable()  # the valve node applies again only once the operator re-enabled
+            cmd.apply(volts_, active, t_ns)
+
+        self.valve_output = (apply, cmd.handback)
+
+    def _hitch_event(self, kind: str, text: str) -> None:
+        """The hitch command's events as the valve's (a hand-back waits for the operator's re-enable)."""
+        from logger.runtime.valve import FALLBACK
+        from schemas import pb
+
+        v = self.valve
+        if v is None:
+            return
+        t = v.last.t_ns if v.last is not None else 0
+        if kind == "handed_back":
+            with v._lock:
+                if v.guard.state != FALLBACK:
+                    v.guard.state, v.guard.since_fallback, v.guard.ignored = FALLBACK, 0, 0
+                    v.guard.fallbacks += 1
+            v._event(pb.VALVE_FALLBACK, t, f"hitch command (65090): {text}; the tractor's own hitch control has it")
+        elif kind == "engaged":
+            v._event(pb.VALVE_ENGAGED, t, f"hitch command (65090): {text}")
+        else:
+            v._event(pb.REJECTED_INPUT, t, f"hitch command (65090): {text}")
+
+    def finished(self) -> bool:
+        """The simulated tractor has ended (a CAN source beside it never does)."""
+        return self.nodes[0].finished.is_set() if self.nodes else True
 
     def __enter__(self) -> LiveSim:
         super().__enter__()
@@ -195,6 +297,8 @@ class LiveSim(LiveSession):
     def start(self) -> None:
         self.source.start_clock()
         super().start()
+        if self.commander is not None:
+            threading.Thread(target=self.commander.start, name="tlog-isobus-start", daemon=True).start()
 
     @property
     def sensors(self) -> SensorNode | None:
