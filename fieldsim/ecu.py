@@ -11,8 +11,9 @@ when tlog reads what the simulator sent.
 - 65093 Rear Hitch Status every 100 ms: the position of the tractor's own
   rockshaft sensor (not tlog's lower-link angle: a mildly curved map of it,
   :attr:`EcuSpec.position_curve`), in-work, limit status, the draft of the
-  tractor's own lower-link pins (their horizontal force, with their own gain
-  error and noise), and the exit/reason code of the last remote command.
+  tractor's own pins (by default its maker's estimate of the implement's
+  draught, the net horizontal force; :attr:`EcuSpec.draft_from`), with their
+  own gain error and noise, and the exit/reason code of the last remote command.
 - 65096 / 65097 wheel- and ground-based speed and distance every 100 ms: the
   rear wheels' speed times the radius the tractor's ECU assumes, and a radar
   on the true ground speed.
@@ -71,6 +72,9 @@ class EcuSpec:
     #: to fully up (alpha_min); assumed, so that tlog's fitted map has something to fit
     position_curve: float = 0.08
     position_noise_pct: float = 0.1
+    #: what the tractor's draft is: its maker's estimate of the implement's draught from its pins ("implement",
+    #: the net horizontal force on all three links) or its lower-link pins' horizontal force alone ("lower_links")
+    draft_from: str = "implement"
     #: the tractor's own pins: gain error and noise of their draft (assumed)
     draft_gain: float = 1.015
     draft_noise_n: float = 150.0
@@ -206,7 +210,8 @@ class TractorEcu:
             tk = int(t[k])
             self._distances(truth, k, tk)
             self._watch(tk)
-            row = (float(truth.alpha_deg[k]), float(truth.llp_kn[k] + truth.rlp_kn[k]))
+            pins = truth.llp_kn[k] + truth.rlp_kn[k] if self.spec.draft_from == "lower_links" else truth.fx_kn[k]
+            row = (float(truth.alpha_deg[k]), float(pins))
             speeds = (float(truth.omega_r_rad_s[k]), float(truth.speed_m_s[k]))
             out.extend((tk + self.t0_ns, cid, d) for cid, d in self._broadcast(*row, *speeds))
             self._next_ns += self._period_ns

@@ -194,16 +194,53 @@ def _show_value(r: dict[str, Any], key: str, f: str) -> str:
     return _fmt(r.get(key), f)
 
 
-def _show_table(rows: list[dict[str, Any]], title: str) -> Table:
+def _show_table(
+    rows: list[dict[str, Any]], title: str, more: list[tuple[str, list[tuple[str, str, str]]]] | None = None
+) -> Table:
     t = Table(title=title, title_justify="left")
     t.add_column("", no_wrap=True)
     for r in rows:
         t.add_column(f"pass {r['id']}", justify="right")
-    for heading, items in _SHOW:
+    for heading, items in [*_SHOW, *(more or [])]:
         t.add_row(f"[bold]{heading}[/bold]", *([""] * len(rows)))
         for label, key, f in items:
             t.add_row(label, *(_show_value(r, key, f) for r in rows))
     return t
+
+
+_DRAFT = (
+    "the tractor's own draft (65093) beside tlog's draught Fx, from the recording",
+    [
+        ("65093 samples", "draft_samples", "{}"), ("tractor's draft kN", "draft_tractor_kn", "{:.2f}"),
+        ("tlog's Fx kN", "draft_tlog_kn", "{:.2f}"), ("mean difference kN (tractor - tlog)", "draft_diff_kn", "{:.2f}"),
+        ("correlation r", "draft_r", "{:.3f}"),
+    ],
+)  # fmt: skip
+
+
+def _with_draft(db: str | None, row: dict[str, Any]) -> bool:
+    """Add the side-by-side draughts to a pass's row from its session's files; False when they hold no 65093."""
+    from sqlalchemy import text
+
+    from logger.offline.draftcheck import pass_draft_agreement
+
+    with open_engine(db).connect() as conn:
+        paths = [
+            r[0]
+            for r in conn.execute(
+                text("SELECT r.path FROM recording r JOIN pass p ON p.session_id = r.session_id "
+                     "WHERE p.id = :i ORDER BY r.file_index"),  # fmt: skip
+                {"i": row["id"]},
+            )
+        ]
+    a = pass_draft_agreement(paths, int(row["t_start_ns"]), int(row["t_end_ns"]))
+    if a is None:
+        return False
+    row.update(
+        draft_samples=a.samples, draft_tractor_kn=a.tractor_mean_kn, draft_tlog_kn=a.tlog_mean_kn,
+        draft_diff_kn=a.mean_difference_kn, draft_r=a.correlation,
+    )  # fmt: skip
+    return True
 
 
 @app.command("show")
@@ -212,13 +249,15 @@ def passes_show(
     db: DbOption = None,
     fmt: Annotated[str, typer.Option("--format", help="table, csv or json.")] = "table",
 ) -> None:
-    """One pass's full summary."""
+    """One pass's full summary; where its recording holds the tractor's own
+    draft (65093), its mean difference and correlation with tlog's draught."""
     _check_format(fmt)
     rows = _get(db, [pass_id])
+    draft = _with_draft(db, rows[0])
     if fmt != "table":
         _emit_rows(rows, fmt, Console(), "")
         return
-    console_out().print(_show_table(rows, f"pass {pass_id}"))
+    console_out().print(_show_table(rows, f"pass {pass_id}", [_DRAFT] if draft else []))
 
 
 @app.command("compare")

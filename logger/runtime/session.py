@@ -216,7 +216,10 @@ class LiveSim(LiveSession):
                 config, spec, speed=speed, clock=clock or WallClock(),
                 isobus_interface="tlog_udp", isobus_channel=channel,
             )  # fmt: skip
-            sources = [self.source, open_source("can", config, interface="tlog_udp", channel=channel)]
+            src = self.source
+            # the frames stamped on the simulated tractor's sample clock, as its chains are
+            can_clock = FollowClock(src.t0_ns, lambda: int(src.sim_t_ns))
+            sources = [self.source, open_source("can", config, interface="tlog_udp", channel=channel, clock=can_clock)]
         else:
             self.source = SimSource(config, spec, speed=speed, clock=clock or WallClock())
             sources = [self.source]

@@ -64,7 +64,7 @@ def test_the_broadcasts_read_back_through_tlogs_dbc_as_the_simulators_truth(pres
     frames, truths = _run(sim, ecu, 40.0)
     t_all = np.concatenate([tr.t_ns for tr in truths])
     alpha = np.concatenate([tr.alpha_deg for tr in truths])
-    pins = np.concatenate([tr.llp_kn + tr.rlp_kn for tr in truths])
+    pins = np.concatenate([tr.fx_kn for tr in truths])
     ground = np.concatenate([tr.speed_m_s for tr in truths])
     omega = np.concatenate([tr.omega_r_rad_s for tr in truths])
     seen: dict[str, list[tuple[int, dict[str, float]]]] = {}
