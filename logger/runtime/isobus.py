@@ -249,6 +249,11 @@ class HitchGuard:
     def handback(self, why: str) -> str | None:
         return self._back(why) if self.state == ENGAGED else None
 
+    def release(self) -> None:
+        """tlog lets go (the implement lifted at the headland): the stream stops, no hand-back."""
+        if self.state == ENGAGED:
+            self.state = IDLE
+
     def _back(self, why: str) -> str:
         self.state, self.reason = HANDED_BACK, why
         self.handbacks += 1
@@ -308,6 +313,7 @@ class HitchCommander:
         self._lock = threading.Lock()
         self._stop = threading.Event()
         self._target_raw = 0xFF
+        self._announced = False
         self.sent = 0  #: 65090 frames sent
         self.sent_ns: list[int] = []  #: their send times (monotonic ns), kept when ``keep_times``
         self.keep_times = False
@@ -357,19 +363,20 @@ class HitchCommander:
         """tlog's command (a valve voltage, as the valve takes it)."""
         now = self._now()
         with self._lock:
+            announce = False
             if not active or volts != volts:
                 self._target_raw = 0xFF
-                why = self.guard.handback("tlog released the hitch")
+                self.guard.release()
             else:
                 pct = self.pct_for_alpha(self.alpha_for_volts(volts))
                 self._target_raw = min(max(round(pct / 0.4), 0), 250)
                 was = self.guard.state
                 self.guard.command(now)
-                why = None
-                if was != ENGAGED and self.guard.state == ENGAGED:
-                    self._event("engaged", "tlog commands the tractor's rear hitch (65090)")
-        if why:
-            self._event("handed_back", why)
+                # said once, and again after a hand-back (not at every pass's start)
+                announce = was != ENGAGED and self.guard.state == ENGAGED and not self._announced
+                self._announced = self._announced or announce
+        if announce:
+            self._event("engaged", "tlog commands the tractor's rear hitch (65090)")
 
     def command_pct(self, pct: float) -> None:
         """A hitch position (%) directly (tests, the calibration drive)."""
@@ -386,7 +393,10 @@ class HitchCommander:
 
     def enable(self) -> bool:
         with self._lock:
-            return self.guard.enable()
+            ok = self.guard.enable()
+            if ok:
+                self._announced = False
+            return ok
 
     @property
     def state(self) -> str:

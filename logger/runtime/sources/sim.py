@@ -13,14 +13,18 @@ fast or slow the machine: what ``logger.offline.simfile`` records offline.
 
 from __future__ import annotations
 
+import dataclasses
 import threading
 import time
 from collections import deque
 from typing import Any
 
+import numpy as np
+
 from fieldsim import SimSpec
 from fieldsim.ecu import EcuSpec, TractorEcu
 from fieldsim.rig import SimRig, Tick
+from fieldsim.truth import Truth
 from logger.runtime.clock import Clock, WallClock
 from logger.runtime.sources import Source
 from processing.blocks import RawBlock
@@ -70,6 +74,9 @@ class SimSource(Source):
         self.ecu: TractorEcu | None = None
         self.isobus: Any = None
         self._ecu_out: deque[tuple[int, int, bytes]] = deque()
+        #: the chunk's truth the ECU broadcasts from, tick by tick as delivered (its timeouts on delivered time)
+        self._ecu_truth: Any = None
+        self._ecu_k = 0
         if isobus_interface:
             import can
 
@@ -119,7 +126,7 @@ class SimSource(Source):
             self.stats.add(truth)
             self.last_truth = truth
             if self.ecu is not None:
-                self._ecu_out.extend(self.ecu.frames(truth))
+                self._ecu_truth, self._ecu_k = truth, 0
             self._ticks.extend(ticks)
             self._fresh = [b for t in ticks for b in t.blocks]
         tick = self._ticks[0]
@@ -148,6 +155,14 @@ class SimSource(Source):
 
         assert self.ecu is not None
         bus = self.isobus
+        tr = self._ecu_truth
+        if tr is not None:
+            end = int(np.searchsorted(tr.t_ns, upto_ns - self.t0_ns, side="right"))
+            if end > self._ecu_k:
+                a = self._ecu_k
+                part = Truth(**{f.name: getattr(tr, f.name)[a:end] for f in dataclasses.fields(Truth)})
+                self._ecu_out.extend(self.ecu.frames(part))
+                self._ecu_k = end
         msg = bus.recv(0)
         while msg is not None:
             if msg.is_extended_id and not msg.is_error_frame:
