@@ -274,7 +274,7 @@ class TractorEcu:
 
     def receive(self, t_ns: int, can_id: int, data: bytes) -> list[tuple[int, int, bytes]]:
         """A frame from the bus at sim time ``t_ns`` (without ``t0_ns``); the frames it answers with."""
-        pgn, src, dst = pgn_of(can_id)
+        pgn, _src, dst = pgn_of(can_id)
         sa = self.spec.source_address
         if pgn == PGN_REQUEST and dst in (sa, 0xFF) and len(data) >= 3:
             asked = data[0] | data[1] << 8 | data[2] << 16
@@ -312,11 +312,15 @@ class TractorEcu:
         return self._obeying
 
 
+#: the calibration drive's stops, from the top down (%)
+CALIBRATION_STOPS_PCT = tuple(float(x) for x in range(95, 0, -5))
+
+
 def calibration_drive(
     config: Config,
     spec: SimSpec,
     ecu: EcuSpec | None = None,
-    stops_pct: tuple[float, ...] = tuple(float(x) for x in range(95, 0, -5)),
+    stops_pct: tuple[float, ...] = CALIBRATION_STOPS_PCT,
     settle_s: float = 4.0,
     inclinometer_sd_deg: float = 0.1,
 ) -> tuple[list[tuple[int, int, bytes]], list[float]]:

@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 
 from fieldsim import SimSpec
-from fieldsim.ecu import EcuSpec, calibration_drive
+from fieldsim.ecu import CALIBRATION_STOPS_PCT, EcuSpec, calibration_drive
 from processing.config import Config
 from processing.hitchmap import HitchMap, fit_hitch_map
 from schemas.codec import j1939_decoder
@@ -38,6 +38,6 @@ def stop_positions(frames: list[tuple[int, int, bytes]], stops: int, settle_s: f
 
 def calibrate_on_sim(config: Config, spec: SimSpec, ecu: EcuSpec | None = None, settle_s: float = 4.0) -> HitchMap:
     """Drive the simulated hitch through its range and fit tlog's position-to-alpha map."""
-    stops = tuple(float(x) for x in range(95, 0, -5))
+    stops = CALIBRATION_STOPS_PCT
     frames, readings = calibration_drive(config, spec, ecu, stops, settle_s)
     return fit_hitch_map(np.asarray(stop_positions(frames, len(stops), settle_s)), np.asarray(readings))

@@ -228,8 +228,10 @@ def _with_draft(db: str | None, row: dict[str, Any]) -> bool:
         paths = [
             r[0]
             for r in conn.execute(
-                text("SELECT r.path FROM recording r JOIN pass p ON p.session_id = r.session_id "
-                     "WHERE p.id = :i ORDER BY r.file_index"),  # fmt: skip
+                text(
+                    "SELECT r.path FROM recording r JOIN pass p ON p.session_id = r.session_id "
+                    "WHERE p.id = :i ORDER BY r.file_index"
+                ),
                 {"i": row["id"]},
             )
         ]

@@ -38,7 +38,7 @@ class LoopbackBus(can.BusABC):
     """CAN over UDP multicast on 127.0.0.1 (``interface="tlog_udp"``)."""
 
     def __init__(self, channel: str | int | None = None, receive_own_messages: bool = False, **kwargs: Any) -> None:
-        super().__init__(channel=channel, **kwargs)
+        super().__init__(channel=channel if channel is not None else DEFAULT_CHANNEL, **kwargs)
         self.channel_info = f"tlog_udp {channel or DEFAULT_CHANNEL}"
         self._group, self._port = _parse(channel)
         self._own = receive_own_messages

@@ -171,7 +171,9 @@ class AddressClaim:
         if destination not in (GLOBAL, self.address):
             return []
         if self.address == NULL_ADDRESS:
-            return [(make_id(6, PGN_ADDRESS_CLAIMED, NULL_ADDRESS, GLOBAL), self.name.data())] if self.cannot_claim else []
+            if not self.cannot_claim:
+                return []
+            return [(make_id(6, PGN_ADDRESS_CLAIMED, NULL_ADDRESS, GLOBAL), self.name.data())]
         return self._claim(self.address)
 
 
@@ -337,7 +339,8 @@ class HitchCommander:
                 return False
             time.sleep(0.01)
         sa = self.claim.address
-        self._send([(make_id(7, PGN_WORKING_SET_MASTER, sa, GLOBAL), bytes([1, 0xFF, 0xFF, 0xFF, 0xFF, 0xFF, 0xFF, 0xFF]))])
+        # a working set of one: itself, its own master
+        self._send([(make_id(7, PGN_WORKING_SET_MASTER, sa, GLOBAL), bytes([1, *([0xFF] * 7)]))])
         asked = 0.0
         while self.guard.offered is None and time.monotonic() < deadline:
             if time.monotonic() - asked > 0.5:
@@ -452,9 +455,14 @@ class HitchCommander:
                 why = self.guard.status(self._now(), code, limit)
                 if why:
                     self._target_raw = 0xFF
-            elif pgn == PGN_ACK and da == self.claim.address and len(data) >= 8:
-                if data[0] in (1, 2, 3) and int.from_bytes(data[5:8], "little") == PGN_HITCH_COMMAND:
-                    why = self.guard.nack()
+            elif (
+                pgn == PGN_ACK
+                and da == self.claim.address
+                and len(data) >= 8
+                and data[0] in (1, 2, 3)
+                and int.from_bytes(data[5:8], "little") == PGN_HITCH_COMMAND
+            ):
+                why = self.guard.nack()
         if out:
             self._send(out)
         if why:

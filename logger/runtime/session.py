@@ -13,9 +13,8 @@ from dataclasses import dataclass, field
 from types import TracebackType
 from typing import Any
 
-import zenoh
-
 import numpy as np
+import zenoh
 
 from fieldsim import SimSpec
 from logger.runtime import bus

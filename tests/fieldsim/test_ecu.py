@@ -171,6 +171,6 @@ def test_without_the_facility_the_command_is_ignored_and_65033_says_so(preset, d
     d = dec.decode(1, req[0][1], req[0][2])
     assert d is not None and d.signals["RearHitchPositionCommandSupported"].value == 0
     # a command with its rear field not commanded (0xFF) is never a position
-    sim2, ecu2 = _sim(preset)
+    _sim2, ecu2 = _sim(preset)
     ecu2.receive(1, j1939_id(PGN_HITCH_COMMAND, 0x80, 3, 0xF0), _command(None))
     assert ecu2.commands == 0 and not ecu2.obeying

@@ -9,9 +9,9 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import schemas
 from typer.testing import CliRunner
 
+import schemas
 from logger.cli import app
 from schemas import pb
 from storage.mcap_io import read_messages

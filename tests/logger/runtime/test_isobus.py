@@ -270,7 +270,8 @@ def test_the_loopback_bus_carries_frames_between_processes() -> None:
             "import can\n"
             f"b = can.Bus(interface='tlog_udp', channel='{ch}')\n"
             "m = b.recv(10)\n"
-            "b.send(can.Message(arbitration_id=m.arbitration_id + 1, data=bytes(reversed(m.data)), is_extended_id=True))\n"
+            "b.send(can.Message(arbitration_id=m.arbitration_id + 1, data=bytes(reversed(m.data)),\n"
+            "                   is_extended_id=True))\n"
             "b.shutdown()\n"
         )
         p = subprocess.Popen([sys.executable, "-c", code])
