@@ -140,3 +140,56 @@ def _import(
         if writer is not None:
             writer.close()
     return dict(dec.counts)
+
+
+@app.command("hitch-map")
+def can_hitch_map(
+    points: Annotated[Path, typer.Argument(help="CSV of the calibration drive: position_pct,alpha_deg per stop.")],
+    out: Annotated[Path, typer.Option(help="The fitted map (JSON), for --hitch-map.")],
+    degree: Annotated[int, typer.Option(help="The polynomial's degree.")] = 2,
+) -> None:
+    """Fit the position-to-alpha map of the tractor's hitch (65093's position,
+    %, to tlog's lower-link angle, deg) from a calibration drive's stops (see
+    docs/technician/isobus.md); judged on the stops it leaves out, then
+    refitted on all. Rows that are not two numbers are reported by line and
+    left out."""
+    import csv
+    import json
+
+    import numpy as np
+
+    from processing.hitchmap import HitchMapError, fit_hitch_map
+
+    if not points.exists():
+        typer.echo(f"{points}: no such file", err=True)
+        raise typer.Exit(EXIT_USAGE)
+    pct: list[float] = []
+    alpha: list[float] = []
+    bad: list[int] = []
+    with points.open(newline="", encoding="utf-8") as fh:
+        for n, row in enumerate(csv.reader(fh), start=1):
+            if not row or row[0].strip().startswith("#"):
+                continue
+            try:
+                p, a = float(row[0]), float(row[1])
+            except (ValueError, IndexError):
+                if n > 1:  # a first line that is not numbers is the header
+                    bad.append(n)
+                continue
+            if not (math.isfinite(p) and math.isfinite(a) and 0.0 <= p <= 100.0):
+                bad.append(n)
+                continue
+            pct.append(p)
+            alpha.append(a)
+    if bad:
+        typer.echo(f"{points}: {len(bad)} row(s) left out (lines {', '.join(map(str, bad[:20]))})", err=True)
+    try:
+        hm = fit_hitch_map(np.asarray(pct), np.asarray(alpha), degree)
+    except HitchMapError as exc:
+        typer.echo(f"{points}: {exc}", err=True)
+        raise typer.Exit(EXIT_FAILED) from None
+    out.write_text(json.dumps(hm.as_plain(), indent=2) + "\n", encoding="utf-8")
+    typer.echo(
+        f"wrote {out}: {hm.points} stops, {hm.pct_min:.1f}-{hm.pct_max:.1f} %, held-out error "
+        f"RMS {hm.holdout_rms_deg:.3f} deg, largest {hm.holdout_max_deg:.3f} deg"
+    )
