@@ -22,6 +22,7 @@ import typer
 
 from logger.cli.common import (
     EXIT_FAILED,
+    EXIT_USAGE,
     CellMOption,
     ConfigOption,
     ConnectOption,
@@ -173,6 +174,70 @@ def node_valve(
             wire.undeclare()
         session.close()
     typer.echo(describe(node))
+
+
+@app.command("hitch")
+def node_hitch(
+    hitch_map: Annotated[Path, typer.Option("--hitch-map", help="The fitted map (`tlog can hitch-map`).")],
+    interface: Annotated[str, typer.Option(help="python-can interface of the implement bus.")] = "socketcan",
+    channel: Annotated[str, typer.Option(help="python-can channel of the implement bus.")] = "can0",
+    address: Annotated[int, typer.Option(help="Preferred source address (128-247 when self-configurable).")] = 0x80,
+    identity: Annotated[int, typer.Option(help="The NAME's identity number (unique per unit, 21 bits).")] = 0x2701,
+    listen: ListenOption = None,
+    connect: ConnectOption = None,
+    tractor: TractorOption = None,
+    config: ConfigOption = None,
+    ready_file: ReadyOption = None,
+) -> None:
+    """The valve side on a stock tractor's implement bus: tlog's valve commands
+    as the rear hitch position command (65090, every 100 ms) where the tractor
+    offers it (65033), after claiming an address (ISO 11783-5); the operator's
+    lever, a NACK, the tractor's status or tlog's commands stopping hand the
+    hitch back with an event. Exits 1, saying why, where the tractor does not
+    offer the command: the hitch stays on the voltage valve."""
+    import can
+
+    from logger.runtime.bus import open_session
+    from logger.runtime.isobus import Name, open_hitch_node
+    from logger.runtime.session import tractor_id
+    from logger.runtime.valve import describe
+    from processing.hitchmap import HitchMap
+
+    cfg = load_config(config)
+    t = tractor or tractor_id(cfg)
+    try:
+        hm = HitchMap.from_plain(json.loads(hitch_map.read_text(encoding="utf-8")))
+    except (OSError, ValueError, KeyError, AssertionError) as exc:
+        typer.echo(f"--hitch-map {hitch_map}: {exc}", err=True)
+        raise typer.Exit(EXIT_USAGE) from None
+    try:
+        bus = can.Bus(interface=interface, channel=channel)
+    except (can.CanError, OSError, ValueError, ImportError) as exc:
+        typer.echo(f"CAN interface {interface!r} channel {channel!r} cannot be opened: {exc}", err=True)
+        raise typer.Exit(EXIT_FAILED) from None
+    stop = threading.Event()
+    _serve(stop)
+    session = open_session(tractor_bus_config(t, listen, connect, None, None, None))
+    try:
+        cmd, node = open_hitch_node(session, cfg, t, bus, hm.pct_for_alpha, Name(identity=identity), address)
+    except RuntimeError as exc:
+        typer.echo(f"tlog node hitch: {exc}", err=True)
+        bus.shutdown()
+        session.close()
+        raise typer.Exit(EXIT_FAILED) from None
+    _ready(ready_file)
+    try:
+        while not stop.wait(0.2):
+            pass
+    finally:
+        node.close()
+        cmd.close()
+        bus.shutdown()
+        session.close()
+    typer.echo(
+        f"{describe(node)}; 65090: {cmd.sent} sent at address {cmd.claim.address}, "
+        f"{cmd.guard.handbacks} hand-back(s)"
+    )
 
 
 def _drive_wire(session: Any, tractor: str, sim: Any, watchdog_ms: float, clock: Any) -> tuple[Any, threading.Event]:

@@ -32,6 +32,7 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import can
 
@@ -511,3 +512,94 @@ class HitchCommander:
         for t in self._threads:
             if t.is_alive() and t is not threading.current_thread():
                 t.join(1.0)
+
+
+# the valve side's node on the hitch command -------------------------------
+
+
+def alpha_for_volts_of(lower_v: tuple[float, ...], alpha_min: float, alpha_max: float) -> Callable[[float], float]:
+    """tlog's valve voltage back to its target angle (deg): the lowering
+    calibration inverted on a 0.01 deg grid (the angle the simulated valve holds too)."""
+    import numpy as np
+
+    grid = np.linspace(alpha_min, alpha_max, round((alpha_max - alpha_min) / 0.01) + 1)
+    volts = np.polynomial.polynomial.polyval(grid, np.asarray(lower_v))
+    order = np.argsort(volts)
+    vs, gs = volts[order], grid[order]
+
+    def f(v: float) -> float:
+        return float(np.interp(v, vs, gs))
+
+    return f
+
+
+def on_valve(
+    cmd: HitchCommander, valve: Callable[[], Any]
+) -> tuple[Callable[[float, bool, int], None], Callable[[], None]]:
+    """Bind the commander to a valve node (``valve()`` returns it once made):
+    the node's ``apply`` and ``handback`` for it, and the commander's events
+    as the valve's. A hand-back moves the valve's guard to fallback, so the
+    operator's re-enable (the node's) is what lets the commander engage again."""
+    from logger.runtime.valve import FALLBACK
+    from schemas import pb
+
+    def event(kind: str, text: str) -> None:
+        v = valve()
+        if v is None:
+            return
+        t = v.last.t_ns if v.last is not None else 0
+        if kind == "handed_back":
+            with v._lock:
+                if v.guard.state != FALLBACK:
+                    v.guard.state, v.guard.since_fallback, v.guard.ignored = FALLBACK, 0, 0
+                    v.guard.fallbacks += 1
+            v._event(pb.VALVE_FALLBACK, t, f"hitch command (65090): {text}; the tractor's own hitch control has it")
+        elif kind == "engaged":
+            v._event(pb.VALVE_ENGAGED, t, f"hitch command (65090): {text}")
+        else:
+            v._event(pb.REJECTED_INPUT, t, f"hitch command (65090): {text}")
+
+    cmd.on_event = event
+
+    def apply(volts: float, active: bool, t_ns: int) -> None:
+        if cmd.state == HANDED_BACK:
+            cmd.enable()  # the valve node applies again only once the operator re-enabled
+        cmd.apply(volts, active, t_ns)
+
+    return apply, cmd.handback
+
+
+def open_hitch_node(
+    session: Any,
+    config: Any,
+    tractor: str,
+    bus: can.BusABC,
+    pct_for_alpha: Callable[[float], float],
+    name: Name | None = None,
+    preferred_address: int = 0x80,
+    facilities_timeout_s: float = 2.0,
+) -> tuple[HitchCommander, Any]:
+    """The valve side on a real tractor's implement bus: the commander
+    started (address claimed, 65033 read) and a valve node on tlog's valve
+    commands driving it. Raises RuntimeError, with the reason, when the
+    tractor does not offer the command (the hitch stays on the voltage valve)
+    or no address could be claimed; the commander is closed then."""
+    from logger.runtime.valve import ValveNode
+
+    lk = config.linkage
+    cmd = HitchCommander(
+        bus,
+        pct_for_alpha=pct_for_alpha,
+        alpha_for_volts=alpha_for_volts_of(config.valve.lower_v, lk.alpha_min_deg, lk.alpha_max_deg),
+        name=name,
+        preferred_address=preferred_address,
+        timeout_ms=config.valve.watchdog_ms,
+    )
+    if not cmd.start(facilities_timeout_s):
+        cmd.close()
+        raise RuntimeError(cmd.events[-1][1] if cmd.events else "the hitch command could not start")
+    holder: list[Any] = []
+    apply, handback = on_valve(cmd, lambda: holder[0] if holder else None)
+    node = ValveNode(session, tractor, apply, handback, config.valve.watchdog_ms)
+    holder.append(node)
+    return cmd, node

@@ -13,7 +13,6 @@ from dataclasses import dataclass, field
 from types import TracebackType
 from typing import Any
 
-import numpy as np
 import zenoh
 
 from fieldsim import SimSpec
@@ -237,56 +236,22 @@ class LiveSim(LiveSession):
     def _isobus(self, channel: str) -> None:
         import can
 
-        from logger.runtime.isobus import HANDED_BACK, HitchCommander
+        from logger.runtime.isobus import HitchCommander, alpha_for_volts_of, on_valve
         from trials.hitchmap import calibrate_on_sim
 
         if self.hitch_map is None:
             self.hitch_map = calibrate_on_sim(self.config, self.spec)
-        lower = self.config.valve.lower_v
-        grid = np.linspace(self.config.linkage.alpha_min_deg, self.config.linkage.alpha_max_deg, 4701)
-        volts = np.polynomial.polynomial.polyval(grid, np.asarray(lower))
-        order = np.argsort(volts)
-
-        def alpha_for_volts(v: float) -> float:
-            return float(np.interp(v, volts[order], grid[order]))
-
+        lk = self.config.linkage
         src = self.source
         # the stream and its guard on the simulated tractor's own time: its ECU counts its timeout in it
         self.commander = cmd = HitchCommander(
             can.Bus(interface="tlog_udp", channel=channel),
             pct_for_alpha=self.hitch_map.pct_for_alpha,
-            alpha_for_volts=alpha_for_volts,
+            alpha_for_volts=alpha_for_volts_of(self.config.valve.lower_v, lk.alpha_min_deg, lk.alpha_max_deg),
             timeout_ms=self.config.valve.watchdog_ms,
-            on_event=self._hitch_event,
             clock=lambda: int(src.sim_t_ns),
         )
-
-        def apply(volts_: float, active: bool, t_ns: int) -> None:
-            if cmd.state == HANDED_BACK:
-                cmd.enable()  # the valve node applies again only once the operator re-enabled
-            cmd.apply(volts_, active, t_ns)
-
-        self.valve_output = (apply, cmd.handback)
-
-    def _hitch_event(self, kind: str, text: str) -> None:
-        """The hitch command's events as the valve's (a hand-back waits for the operator's re-enable)."""
-        from logger.runtime.valve import FALLBACK
-        from schemas import pb
-
-        v = self.valve
-        if v is None:
-            return
-        t = v.last.t_ns if v.last is not None else 0
-        if kind == "handed_back":
-            with v._lock:
-                if v.guard.state != FALLBACK:
-                    v.guard.state, v.guard.since_fallback, v.guard.ignored = FALLBACK, 0, 0
-                    v.guard.fallbacks += 1
-            v._event(pb.VALVE_FALLBACK, t, f"hitch command (65090): {text}; the tractor's own hitch control has it")
-        elif kind == "engaged":
-            v._event(pb.VALVE_ENGAGED, t, f"hitch command (65090): {text}")
-        else:
-            v._event(pb.REJECTED_INPUT, t, f"hitch command (65090): {text}")
+        self.valve_output = on_valve(cmd, lambda: self.valve)
 
     def finished(self) -> bool:
         """The simulated tractor has ended (a CAN source beside it never does)."""

@@ -42,3 +42,18 @@ def test_too_few_stops_fail_with_the_reason(tmp_path: Path) -> None:
     csv.write_text("10,20\n50,2\n90,-18\n")
     r = runner.invoke(app, ["can", "hitch-map", str(csv), "--out", str(tmp_path / "m.json")])
     assert r.exit_code == 1 and "at least 6" in r.output and not (tmp_path / "m.json").exists()
+
+
+def test_the_hitch_node_on_a_bus_without_the_facility_stays_off_and_says_why(tmp_path: Path) -> None:
+    import uuid
+
+    hm = HitchMap((25.0, -0.47), 5.0, 95.0)
+    m = tmp_path / "map.json"
+    m.write_text(json.dumps(hm.as_plain()))
+    ch = f"239.74.163.27:{46000 + uuid.uuid4().int % 900}"
+    r = runner.invoke(app, ["node", "hitch", "--hitch-map", str(m), "--interface", "tlog_udp", "--channel", ch])
+    assert r.exit_code == 1 and "does not offer the rear hitch position command" in r.output
+    bad = tmp_path / "bad.json"
+    bad.write_text("{}")
+    r = runner.invoke(app, ["node", "hitch", "--hitch-map", str(bad), "--interface", "tlog_udp", "--channel", ch])
+    assert r.exit_code == 2 and "--hitch-map" in r.output

@@ -13,6 +13,7 @@ import time
 import uuid
 
 import can
+import numpy as np
 import pytest
 
 from logger.runtime.isobus import (
@@ -286,3 +287,63 @@ def test_the_loopback_bus_carries_frames_between_processes() -> None:
         assert got.is_extended_id
     finally:
         bus.shutdown()
+
+
+def test_the_valve_node_drives_the_hitch_command_and_its_hand_back_waits_for_the_operator(preset) -> None:  # type: ignore[no-untyped-def]
+    """The valve side on a real tractor's bus (``tlog node hitch``): tlog's valve
+    commands on Zenoh become 65090's position through the hitch map; the
+    operator's lever raises VALVE_FALLBACK; the re-enable brings the stream back."""
+    import schemas
+    from logger.runtime import bus as zbus
+    from logger.runtime.nodes import put_request
+    from logger.runtime.isobus import open_hitch_node
+    from schemas import pb
+
+    ch = f"node-{uuid.uuid4().hex}"
+    tb, mine = _bus(ch), _bus(ch)
+    stop = threading.Event()
+    state: dict = {"exit": 0, "limit": 0, "commands": []}
+    tt = threading.Thread(target=_tractor, args=(tb, stop, True, state), daemon=True)
+    tt.start()
+    s = zbus.open_session(zbus.BusConfig())
+    events: list[pb.Event] = []
+    sub = s.declare_subscriber(zbus.event_key("ht", "valve"), lambda x: events.append(
+        schemas.decode(pb.Event, x.payload.to_bytes())))  # fmt: skip
+    cmd, node = open_hitch_node(s, preset, "ht", mine, pct_for_alpha=lambda a: 50.0 - a)
+    pub = zbus.control_publisher(s, zbus.valve_key("ht"))
+    volts = float(np.polynomial.polynomial.polyval(10.0, np.asarray(preset.valve.lower_v)))
+    go = threading.Event()
+
+    def controller() -> None:
+        i = 0
+        while not go.is_set():
+            pub.put(schemas.encode(pb.ValveCommand(seq=i, t_ns=i * 10 * MS, command_v=volts, active=True)))
+            i += 1
+            go.wait(0.01)
+
+    feeder = threading.Thread(target=controller, daemon=True)
+    feeder.start()
+    try:
+        assert _wait(lambda: len(state["commands"]) >= 3, 3.0)
+        assert state["commands"][-1][1][1] == round(40.0 / 0.4)  # alpha 10 deg -> 40 % -> 100
+        state["set_at"] = (3, 1)  # the operator's lever
+        assert _wait(lambda: any(e.kind == pb.VALVE_FALLBACK for e in events), 2.0)
+        assert "operator" in next(e.text for e in events if e.kind == pb.VALVE_FALLBACK)
+        n = len(state["commands"])
+        time.sleep(0.4)
+        assert len(state["commands"]) <= n + 1  # the stream stopped
+        state["exit"], state["limit"] = 0, 0  # the operator let go of the lever
+        put_request(s, "ht", enabled=True, origin="operator")
+        assert _wait(lambda: len(state["commands"]) > n + 2, 3.0)  # engaged again
+        assert cmd.state == ENGAGED
+    finally:
+        go.set()
+        feeder.join(2)
+        node.close()
+        cmd.close()
+        sub.undeclare()
+        s.close()
+        stop.set()
+        tt.join(2)
+        tb.shutdown()
+        mine.shutdown()
