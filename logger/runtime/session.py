@@ -209,7 +209,8 @@ class LiveSim(LiveSession):
 
             if spec.hitch.mode == "tlog":
                 spec = with_hitch(spec, "position", spec.hitch.dial)  # the tractor's own control until commanded
-            channel = f"239.74.163.27:{random.randrange(45000, 46000)}"
+            # a group and port of its own: another session on the machine never hears this tractor
+            channel = f"239.74.{random.randrange(256)}.{random.randrange(1, 255)}:{random.randrange(45000, 46000)}"
             self.source = SimSource(
                 config, spec, speed=speed, clock=clock or WallClock(),
                 isobus_interface="tlog_udp", isobus_channel=channel,

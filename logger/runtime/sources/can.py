@@ -1,6 +1,7 @@
 """ISOBUS / J1939 on a CAN bus through python-can: any python-can interface
-by name (``socketcan`` on a tractor, ``virtual`` or ``udp_multicast`` in
-tests). Every frame is published raw on ``tlog/<t>/can/frames`` and every
+by name (``socketcan`` on a tractor; ``virtual`` in one process, tlog's own
+``tlog_udp`` across processes, in tests and the simulated tractor's bus).
+Every frame is published raw on ``tlog/<t>/can/frames`` and every
 parameter group tlog's DBC decodes on ``tlog/<t>/can/<NAME>`` (hitch status,
 wheel- and ground-based speed, machine selected speed, tractor facilities,
 hitch and PTO commands, engine speed, fuel rate), values flagged where the
@@ -187,4 +188,5 @@ class CanSource(Source):
             if os.path.isdir("/sys/class/net")
             else []
         )
-        return True, f"CAN interfaces here: {', '.join(nets) or 'none (virtual and udp_multicast always work)'}"
+        none = "none (virtual, and tlog_udp across processes, always work)"
+        return True, f"CAN interfaces here: {', '.join(nets) or none}"

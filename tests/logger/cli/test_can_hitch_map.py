@@ -22,7 +22,8 @@ runner = CliRunner()
 def test_the_stops_of_a_drive_fit_the_simulators_map(tmp_path: Path, preset) -> None:  # type: ignore[no-untyped-def]
     frames, readings = calibration_drive(preset, SimSpec(seed=43))
     pos = stop_positions(frames, len(CALIBRATION_STOPS_PCT), 4.0)
-    lines = ["position_pct,alpha_deg", *(f"{p:.2f},{a:.2f}" for p, a in zip(pos, readings)), "55,oops", "130,1"]
+    rows = [f"{p:.2f},{a:.2f}" for p, a in zip(pos, readings, strict=True)]
+    lines = ["position_pct,alpha_deg", *rows, "55,oops", "130,1"]
     csv = tmp_path / "drive.csv"
     csv.write_text("\n".join(lines) + "\n")
     out = tmp_path / "map.json"

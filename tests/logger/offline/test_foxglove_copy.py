@@ -7,9 +7,9 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import schemas
 from typer.testing import CliRunner
 
+import schemas
 from logger.cli import app
 from schemas import pb
 from storage.mcap_io import read_messages
@@ -31,7 +31,7 @@ def test_an_old_recording_gets_its_track(tmp_path: Path) -> None:
     located = [m for m in after if m.topic.endswith("gnss/location")]
     with_pos = [f for f in fixes if f.fix_quality and not f.flag_bits]
     assert fixes and len(located) == len(with_pos)
-    for f, m in zip(with_pos, located):
+    for f, m in zip(with_pos, located, strict=True):
         j = json.loads(m.data)
         assert j["latitude"] == f.lat_deg and j["longitude"] == f.lon_deg
         assert j["timestamp"]["sec"] * 10**9 + j["timestamp"]["nsec"] == f.header.t0_ns

@@ -295,8 +295,8 @@ def test_the_valve_node_drives_the_hitch_command_and_its_hand_back_waits_for_the
     operator's lever raises VALVE_FALLBACK; the re-enable brings the stream back."""
     import schemas
     from logger.runtime import bus as zbus
-    from logger.runtime.nodes import put_request
     from logger.runtime.isobus import open_hitch_node
+    from logger.runtime.nodes import put_request
     from schemas import pb
 
     ch = f"node-{uuid.uuid4().hex}"
