@@ -12,6 +12,8 @@ the issue's target is for an hour: --seconds 3600).
 Figures (intervals between successive 65090 frames at the receiver, ms):
 - period_mean_ms, period_p01_ms, period_p99_ms, period_min_ms, period_max_ms
 - within_10ms_share: the share of intervals within 100 +- 10 ms. Target 1.
+- sent_*: the same intervals as the commander sent them (before the bus and
+  the receiving process's own scheduling).
 - frames, seconds.
 """
 
@@ -73,6 +75,7 @@ def main() -> None:
     p.stdout.readline()
     bus = can.Bus(interface="tlog_udp", channel=ch)
     cmd = HitchCommander(bus, pct_for_alpha=lambda a: a)
+    cmd.keep_times = True
     stop = threading.Event()
     try:
         if not cmd.start():
@@ -96,6 +99,7 @@ def main() -> None:
     d = np.diff(stamps) / 1e6
     d = d[1:]  # the first interval includes the start
     within = float(np.mean(np.abs(d - 100.0) <= 10.0))
+    ds = np.diff(np.array(cmd.sent_ns, dtype=np.int64))[1:] / 1e6  # as sent, before the bus and the receiver
     fig = {
         "seconds": seconds,
         "frames": int(stamps.size),
@@ -105,6 +109,10 @@ def main() -> None:
         "period_min_ms": float(d.min()),
         "period_max_ms": float(d.max()),
         "within_10ms_share": within,
+        "sent_within_10ms_share": float(np.mean(np.abs(ds - 100.0) <= 10.0)),
+        "sent_p01_ms": float(np.percentile(ds, 1)),
+        "sent_p99_ms": float(np.percentile(ds, 99)),
+        "sent_max_ms": float(ds.max()),
         "handbacks": cmd.guard.handbacks,
     }
     if args.json:
@@ -112,7 +120,7 @@ def main() -> None:
         return
     print(f"65090 stream, {seconds:.0f} s, received in another process over tlog_udp")
     for k, v in fig.items():
-        target = {"within_10ms_share": "1 (100 +- 10 ms)", "handbacks": "0"}.get(k, "")
+        target = {"within_10ms_share": "1 (100 +- 10 ms)", "sent_within_10ms_share": "1", "handbacks": "0"}.get(k, "")
         print(f"  {k:<20} {v:>12.3f}  {target}")
 
 
