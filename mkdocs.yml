@@ -41,7 +41,7 @@ nav:
       - Configuring a tractor: technician/configuring.md
       # - The rolling radius: technician/rolling-radius.md          (issue 26: uncomment at merge)
       - Real tractor inputs: technician/inputs.md
-      # - A stock ISOBUS tractor: technician/isobus.md              (issue 27: uncomment at merge)
+      - A stock ISOBUS tractor: technician/isobus.md
       - Recording: technician/recording.md
       - The display: technician/display.md
       - Faults and what to do: technician/faults.md
@@ -67,7 +67,7 @@ nav:
       - Inside a recording: engineer/recording-file.md
       - Replay, verify and view: engineer/replay-verify.md
       - Messages: engineer/messages.md
-      # - ISOBUS and J1939: engineer/isobus.md                      (issue 27: uncomment at merge)
+      - ISOBUS and J1939: engineer/isobus.md
       - The codec: engineer/codec.md
       - The web app's internals: engineer/web-app.md
       - Libraries: engineer/libraries.md
