@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -167,3 +168,195 @@ def _running_mean(a: FloatArray, k: int) -> FloatArray:
     hi = np.clip(np.arange(a.size) + k // 2 + 1, 0, a.size)
     with np.errstate(invalid="ignore", divide="ignore"):
         return np.asarray((c[hi] - c[lo]) / (n[hi] - n[lo]), dtype=np.float64)
+
+
+# --- the calibration applied live -------------------------------------------------------------
+
+#: the implement counts as raised where tlog's predicted depth is above the ground by this much (mm)
+RAISED_MM = -30.0
+#: encoder samples the calibrator takes at a time (its steadiness check looks over a second)
+_CHUNK = 1000
+BASES = ("configured", "stored", "calibrated")
+
+
+@dataclass(frozen=True)
+class RadiusState:
+    """The rolling radii (at static load, mm) slip uses now, and where they come from.
+
+    ``basis``: "configured" (the configuration's), "stored" (the summary
+    database's latest calibration for this tractor) or "calibrated" (this
+    run's headlands); ``ground_speed``: the ground speed's source by
+    :func:`best_ground_speed` ("ground": tlog's radar or ground-speed wheel)."""
+
+    rear_mm: float
+    front_mm: float
+    basis: str
+    headlands: int = 0
+    rel_std: float = math.inf
+    confidence: float = 0.0
+    ground_speed: str = "ground"
+    t_ns: int = 0
+
+    def text(self) -> str:
+        """One line of ``key=value`` (an event's text; :meth:`parse` reads it back)."""
+        return (
+            f"rear_mm={self.rear_mm:.2f} front_mm={self.front_mm:.2f} basis={self.basis} headlands={self.headlands} "
+            f"rel_std={self.rel_std:.6g} confidence={self.confidence:.3f} ground_speed={self.ground_speed}"
+        )
+
+    @classmethod
+    def parse(cls, text: str, t_ns: int = 0) -> RadiusState | None:
+        """The state from :meth:`text`; None where the text is not one."""
+        try:
+            kv = dict(p.split("=", 1) for p in text.split())
+            return cls(float(kv["rear_mm"]), float(kv["front_mm"]), kv["basis"], int(kv["headlands"]),
+                       float(kv["rel_std"]), float(kv["confidence"]), kv["ground_speed"], t_ns)  # fmt: skip
+        except (KeyError, ValueError):
+            return None
+
+    def describe(self) -> str:
+        """For the operator: which radius, from what, and the ground speed's source."""
+        how = {"configured": "configured", "stored": "stored calibration"}.get(
+            self.basis, f"calibrated, {self.headlands} headland(s), confidence {self.confidence:.2f}"
+        )
+        return f"r {self.rear_mm:.0f}/{self.front_mm:.0f} mm ({how}); ground speed: {GROUND_NAMES[self.ground_speed]}"
+
+
+GROUND_NAMES = {
+    "isobus": "tractor's ISOBUS ground speed",
+    "ground": "radar/ground wheel",
+    "gnss": "GNSS Doppler",
+    "none": "none",
+}
+
+
+class RadiusTracker:
+    """The zero-slip calibration on the live stream: chain blocks in (in the
+    controller's order), a new :class:`RadiusState` out when a headland has
+    changed the estimate.
+
+    Each encoders block is marked raised (tlog's predicted depth above
+    :data:`RAISED_MM`) with the axles' load change, from one evaluation of the
+    models at its last sample with the latest pins, links and pots blocks;
+    the encoder samples go to each axle's :class:`RadiusCalibration` a second
+    (``_CHUNK`` samples) at a time, so the outcome does not depend on how the
+    blocks were grouped. The estimate is applied from the first headland on
+    (one headland's is within 0.1 % in the simulator), whether the run
+    started from the configured radius or a stored calibration (the
+    configuration the controller was given carries that one)."""
+
+    def __init__(self, config: Any, basis: str = "configured") -> None:
+        from processing.chain import ModelParams
+
+        if basis not in BASES:
+            raise ValueError(f"unknown radius basis {basis!r} (one of {', '.join(BASES)})")
+        t = config.tractor
+        self.params = ModelParams.from_config(config)
+        self.enabled = bool(getattr(t, "rolling_radius_calibration", True))
+        window_ns = round(config.chains["encoders"].window_ms * 1e6)
+        self.rear = RadiusCalibration(t.rear_static_radius_mm, t.rolling_radius_factor,
+                                      self.params.k_rear_axle_kn_mm, window_ns=window_ns)  # fmt: skip
+        self.front = RadiusCalibration(t.front_static_radius_mm, t.rolling_radius_factor,
+                                       self.params.k_front_axle_kn_mm, window_ns=window_ns)  # fmt: skip
+        self.state = RadiusState(t.rear_static_radius_mm, t.front_static_radius_mm, basis)
+        self._latest: dict[str, Any] = {}
+        self._buf: list[tuple[np.ndarray, dict[str, np.ndarray], bool, float, float]] = []
+        self._n = 0
+
+    def take(self, block: Any) -> RadiusState | None:
+        """One chain block; the new state when this block changed it."""
+        if not self.enabled or block.chain not in ("pins", "links", "pots", "encoders") or not block.n:
+            return None
+        if block.chain != "encoders":
+            self._latest[block.chain] = block
+            return None
+        names = ("FOS", "FNS", "ROS", "RNS", "SOG")
+        if any(n not in block.channels for n in names):
+            return None
+        raised, dzf, dzr = self._at(block)
+        self._buf.append((block.times_ns(), {n: block.channels[n].value for n in names}, raised, dzf, dzr))
+        self._n += block.n
+        if self._n < _CHUNK:
+            return None
+        return self._flush()
+
+    def _at(self, enc: Any) -> tuple[bool, float, float]:
+        """(raised, front and rear axles' load change kN) from the latest other chains' last samples."""
+        from processing.chain import Channels, evaluate
+
+        def last(chain: str, name: str) -> float:
+            b = self._latest.get(chain)
+            if b is None or name not in b.channels:
+                return math.nan
+            return float(b.channels[name].value[-1])
+
+        ch = Channels(
+            llp_kn=last("pins", "LLP"), rlp_kn=last("pins", "RLP"), ftl_kn=last("links", "FTL"),
+            llr_kn=last("links", "LLR"), rlr_kn=last("links", "RLR"), alpha_deg=last("pots", "ELP"),
+            fah_mm=last("pots", "FAH"), rah_mm=last("pots", "RAH"), aid_mm=last("pots", "AID"),
+            fos_rad_s=math.nan, fns_rad_s=math.nan, ros_rad_s=math.nan, rns_rad_s=math.nan, sog_m_s=math.nan,
+            fuel_l_h=math.nan,
+        )  # fmt: skip
+        d = evaluate(ch, self.params)
+        raised = bool(d.iid_pred_mm < RAISED_MM)
+        return raised, float(d.dzf_kn) if raised else 0.0, float(d.dzr_kn) if raised else 0.0
+
+    def _flush(self) -> RadiusState | None:
+        t = np.concatenate([b[0] for b in self._buf])
+        v = {n: np.concatenate([b[1][n] for b in self._buf]) for n in self._buf[0][1]}
+        raised = np.concatenate([np.full(b[0].size, b[2]) for b in self._buf])
+        dzf = np.concatenate([np.full(b[0].size, b[3]) for b in self._buf])
+        dzr = np.concatenate([np.full(b[0].size, b[4]) for b in self._buf])
+        self._buf, self._n = [], 0
+        nan = np.full(t.size, np.nan)
+        gs, src = best_ground_speed(nan, v["SOG"], nan, np.zeros(t.size, dtype=bool))
+        before = len(self.rear.runs), len(self.front.runs)
+        self.rear.feed(t, v["ROS"], v["RNS"], gs, src, raised, np.nan_to_num(dzr))
+        self.front.feed(t, v["FOS"], v["FNS"], gs, src, raised, np.nan_to_num(dzf))
+        if (len(self.rear.runs), len(self.front.runs)) == before or not self.rear.runs:
+            return None
+        r, f = self.rear.estimate(), self.front.estimate()
+        front_mm = f.radius_mm if f.headlands else self.state.front_mm
+        self.state = RadiusState(r.radius_mm, front_mm, "calibrated", r.headlands, r.rel_std, r.confidence,
+                                 r.source, int(t[-1]))  # fmt: skip
+        return self.state
+
+    def estimates(self) -> tuple[RadiusEstimate, RadiusEstimate]:
+        """(rear, front) estimates so far."""
+        return self.rear.estimate(), self.front.estimate()
+
+
+def with_radius_tracker(core: Any) -> Any:
+    """The controller core with a :class:`RadiusTracker` of its configuration
+    (``core.radius_tracker``; off where the configuration turns it off)."""
+    core.radius_tracker = RadiusTracker(core.config)
+    return core
+
+
+def feed_calibrated(core: Any, blocks: Any) -> list[Any]:
+    """``core.feed_many(blocks)`` with the rolling radii applied live: where a
+    block changes the tracker's state the blocks so far go through with the
+    radii before it, then the core's model takes the new ones and a
+    ``settings_changed`` event on channel ``rolling_radius`` says which (its
+    text :meth:`RadiusState.text`). The same however the blocks are grouped;
+    a core without a tracker (:func:`with_radius_tracker`) is fed as it is."""
+    tracker = getattr(core, "radius_tracker", None)
+    if tracker is None or not tracker.enabled:
+        return list(core.feed_many(blocks))
+    import dataclasses
+
+    from processing.controller import EventOut
+
+    outs: list[Any] = []
+    start = 0
+    for i, b in enumerate(blocks):
+        st = tracker.take(b)
+        if st is None:
+            continue
+        outs.extend(core.feed_many(blocks[start : i + 1]))
+        start = i + 1
+        core.params = dataclasses.replace(core.params, r_rear=st.rear_mm, r_front=st.front_mm)
+        outs[-1].events.append(EventOut(b.t_end_ns, "settings_changed", channel="rolling_radius", text=st.text()))
+    if start < len(blocks):
+        outs.extend(core.feed_many(blocks[start:]))
+    return outs

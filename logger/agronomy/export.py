@@ -37,7 +37,8 @@ class ExportReport:
 
 
 def params_from_config(config: object | None, base: MapParams) -> MapParams:
-    """The implement's width, tines and lever arm and the antenna's height from a recording's configuration."""
+    """The implement's width, tines, lever arm and D497 speed term (its type) and the antenna's height from a
+    recording's configuration."""
     imp = getattr(config, "implement", None)
     tractor = getattr(config, "tractor", None)
     if imp is None or tractor is None:
@@ -49,6 +50,7 @@ def params_from_config(config: object | None, base: MapParams) -> MapParams:
         tine_behind_m=float(imp.tine_behind_antenna_m),
         tine_right_m=float(imp.tine_right_of_antenna_m),
         antenna_height_m=float(tractor.antenna_height_m),
+        speed_term=imp.speed_term,
     )
 
 

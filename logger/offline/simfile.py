@@ -38,6 +38,7 @@ from logger.runtime.sources.sim import sim_chunk
 from processing.blocks import ChainBlock, ChainCalibrator, RawBlock
 from processing.config import Config
 from processing.controller import ControllerCore
+from processing.rolling import feed_calibrated, with_radius_tracker
 from schemas import pb
 from schemas.codec import command_to_msg, decode_values, derived_to_msg, encode_block, event_to_msg
 
@@ -60,7 +61,7 @@ def simulated_messages(config: Config, spec: SimSpec, duration_s: float, tractor
     simulator's UTC clock."""
     rig = SimRig(config, spec, chunk=sim_chunk(config, spec))
     cals = {c: ChainCalibrator(config, c, tractor, SOURCE) for c in config.chains if c != "gnss"}
-    core = ControllerCore(config, tractor)
+    core = with_radius_tracker(ControllerCore(config, tractor))
     keys = {c: bus.chain_key(tractor, c) for c in config.chains}
     vk, dk, ek = bus.valve_key(tractor), bus.derived_key(tractor), bus.event_key(tractor, "controller")
     seq = {"valve": 0, "derived": 0, "event": 0}
@@ -97,7 +98,7 @@ def simulated_messages(config: Config, spec: SimSpec, duration_s: float, tractor
             decode_values(b.chain, p) for _t, b, p in sent
         ]
         commands: list[pb.ValveCommand] = []
-        for (log_ns, block, payload), out in zip(sent, core.feed_many(got), strict=True):
+        for (log_ns, block, payload), out in zip(sent, feed_calibrated(core, got), strict=True):
             yield SimMessage(keys[block.chain], payload, log_ns, block.n * len(block.channels))
             for c in out.commands:
                 data = schemas.encode(command_to_msg(c, tractor, seq["valve"]))

@@ -36,6 +36,7 @@ from processing.config import Config, ConfigError, as_plain, config_from_plain
 from processing.control import band_mm, band_target_mm
 from processing.controller import ControllerCore, Outputs
 from processing.errors import TlogError
+from processing.rolling import feed_calibrated, with_radius_tracker
 from schemas import pb
 from schemas.codec import command_to_msg, decode_values, derived_to_msg, engine_signals
 from storage.mcap_io import CONFIG_JSON_ATTACHMENT, META_RECORDING
@@ -194,8 +195,10 @@ _CHAIN, _REQUEST, _VALVE, _DERIVED, _ENGINE = 1, 2, 3, 4, 5
 
 def feed(core: ControllerCore, blocks: list[ChainBlock]) -> list[Outputs]:
     """Feed chain blocks to the controller in order: what each produced
-    (``ControllerCore.feed_many``: the same as one block at a time)."""
-    return core.feed_many(blocks)
+    (``ControllerCore.feed_many``: the same as one block at a time), the
+    rolling radii calibrated on the headlands applied as live
+    (:func:`processing.rolling.feed_calibrated`)."""
+    return feed_calibrated(core, blocks)
 
 
 def _kind(topic: str) -> tuple[int, str, str]:
@@ -268,7 +271,7 @@ def _recompute(paths: Paths, config: Config) -> Run:
             kind, chain, tractor = kinds[cid]
             if state["core"] is None:
                 state["tractor"] = tractor
-                state["core"] = ControllerCore(config, tractor)
+                state["core"] = with_radius_tracker(ControllerCore(config, tractor))
             core = state["core"]
             try:
                 if kind == _CHAIN:

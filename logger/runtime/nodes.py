@@ -21,6 +21,7 @@ from logger.runtime.valve import ValveNode
 from processing.blocks import ChainBlock, ChainCalibrator, RawBlock
 from processing.config import Config
 from processing.controller import CommandOut, ControllerCore, EventOut, Outputs
+from processing.rolling import feed_calibrated, with_radius_tracker
 from schemas import pb
 from schemas.codec import (
     command_to_msg,
@@ -192,7 +193,7 @@ class ControllerNode:
     def __init__(
         self, session: zenoh.Session, config: Config, tractor: str, runs: bool = False, capacity: int = 4096
     ) -> None:
-        self.core = ControllerCore(config, tractor)
+        self.core = with_radius_tracker(ControllerCore(config, tractor))
         self.core.on_command = self._send_command
         self.tractor = tractor
         self.valve_pub = bus.control_publisher(session, bus.valve_key(tractor))
@@ -296,7 +297,7 @@ class ControllerNode:
         if not blocks or self._closed:
             return
         with self._lock:
-            for out in self.core.feed_many(blocks):
+            for out in feed_calibrated(self.core, blocks):
                 self._publish(out)
 
     def engine(self, payload: bytes, key: str = "") -> Outputs:
@@ -319,7 +320,9 @@ class ControllerNode:
         except schemas.DecodeError as exc:
             return self._reject(key or bus.chain_key(self.tractor, chain), str(exc))
         with self._lock:
-            out = self.core.feed(block)
+            out = Outputs()
+            for o in feed_calibrated(self.core, [block]):
+                out.extend(o)
             self._publish(out)
         return out
 

@@ -41,6 +41,7 @@ from processing.config.model import (
     TractorConfig,
     ValveConfig,
 )
+from processing.d497 import IMPLEMENT_TYPES, SPEED_TERMS
 
 _TOP_LEVEL = ("tractor", "linkage", "implement", "chains", "sensors", "valve", "control")
 _OPTIONAL = ("inputs",)
@@ -79,6 +80,14 @@ def build_config(data: dict[str, Any], source: str = "<dict>", text: str = "") -
         "valve": ValveConfig,
         "control": ControlConfig,
     }
+    imp = data.get("implement")
+    if isinstance(imp, dict):
+        for k in _LEGACY_SPEED:
+            if k in imp:
+                errors.append(f"implement.{k}: no longer set by number; the implement's type picks ASABE D497's "
+                              f"speed term: type = {' or '.join(map(repr, IMPLEMENT_TYPES))}")  # fmt: skip
+        imp = {k: v for k, v in imp.items() if k not in _LEGACY_SPEED}
+        data = {**data, "implement": imp}
     for key, cls in simple.items():
         if key in data:
             parts[key] = _build(cls, data[key], key, errors)
@@ -124,7 +133,29 @@ def config_from_plain(data: dict[str, Any], source: str = "<json>") -> Config:
             return [drop(x) for x in v]
         return v
 
-    return build_config(drop(data), source=source)
+    data = _legacy_speed_term(drop(data))
+    tr = data.get("tractor")
+    if isinstance(tr, dict) and "rolling_radius_calibration" not in tr:
+        # made before the live calibration: its slip used the configured radius throughout
+        data = {**data, "tractor": {**tr, "rolling_radius_calibration": False}}
+    return build_config(data, source=source)
+
+
+_LEGACY_SPEED = ("draught_speed_a", "draught_speed_c")
+
+
+def _legacy_speed_term(data: dict[str, Any]) -> dict[str, Any]:
+    """A recording made before ``[implement] type``: its D497 A and C named
+    the implement's type (226/1.8 narrow, 294/2.4 winged); other values are
+    left for the validator to report."""
+    imp = data.get("implement")
+    if not isinstance(imp, dict) or "type" in imp or not all(k in imp for k in _LEGACY_SPEED):
+        return data
+    for kind, term in SPEED_TERMS.items():
+        if (imp[_LEGACY_SPEED[0]], imp[_LEGACY_SPEED[1]]) == (term.a, term.c):
+            rest = {k: v for k, v in imp.items() if k not in _LEGACY_SPEED}
+            return {**data, "implement": {**rest, "type": kind}}
+    return data
 
 
 # --- the validator ---------------------------------------------------------

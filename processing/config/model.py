@@ -15,11 +15,14 @@ from typing import Any, Literal
 from processing.calibration import (
     Calibration,
 )
+from processing.d497 import SpeedTerm, speed_term
 from processing.errors import TlogError
 from processing.forces import TractorGeometry, WeightTransfer
 from processing.kinematics import LinkageFit
 
 WorkMode = Literal["work-rate", "fuel", "depth"]
+#: the implement's type: picks its ASABE D497 speed term (processing.d497)
+ImplementType = Literal["narrow", "winged"]
 WORK_MODES: tuple[str, ...] = ("work-rate", "fuel", "depth")
 
 CHAINS: tuple[str, ...] = ("pins", "links", "pots", "encoders", "fuel", "gnss")
@@ -99,6 +102,8 @@ class TractorConfig:
     weight_transfer: WeightTransfer = "free-body"
     #: a loaded tyre's rolling radius changes by this fraction of its extra deflection (radial: about 1/3)
     rolling_radius_factor: float = num(0.0, 1.0, "", default=1.0 / 3.0)
+    #: calibrate the driven wheels' rolling radii at zero slip on the headlands and apply them (processing.rolling)
+    rolling_radius_calibration: bool = True
     #: rolling resistance of the tractor and its vertical load, per kN of weight (advice)
     motion_resistance: float = num(0.0, 0.3, "", default=0.05)
 
@@ -159,9 +164,23 @@ class ImplementConfig:
     tine_options: tuple[float, ...] = ()
     #: the implement's maximum working speed (advice never goes beyond it)
     max_speed_km_h: float = num(1.0, 40.0, "km/h", default=8.0)
-    #: ASABE D497 speed term A + C S^2 (S km/h) of the implement's draught (narrow-point sub-soiler)
-    draught_speed_a: float = num(0.0, 10000.0, "", default=226.0)
-    draught_speed_c: float = num(0.0, 1000.0, "", default=1.8)
+    #: the implement's type ("narrow" or "winged" point): its ASABE D497 speed term, the one tlog uses everywhere
+    type: ImplementType = "narrow"
+
+    @property
+    def speed_term(self) -> SpeedTerm:
+        """ASABE D497's speed term of this implement's type."""
+        return speed_term(self.type)
+
+    @property
+    def draught_speed_a(self) -> float:
+        """D497's A of the implement's type."""
+        return self.speed_term.a
+
+    @property
+    def draught_speed_c(self) -> float:
+        """D497's C of the implement's type (per (km/h)^2)."""
+        return self.speed_term.c
 
     @property
     def tine_counts(self) -> tuple[int, ...]:

@@ -9,9 +9,9 @@ under mixed control (cone index roughly doubling with depth, a pan at
 
 Speed (ASABE D497 form, the draught of a tillage tool per unit width and
 depth): D = F_i (A + B S + C S^2) W T with S in km/h. Only the speed factor
-g(S) = A + B S + C S^2 matters here; the defaults are D497's winged
-sub-soiler point (A = 294, B = 0, C = 2.4), so a draught at speed S is
-brought to the reference speed by g(S_ref) / g(S).
+g(S) = A + B S + C S^2 matters here, the configured implement type's
+(:mod:`processing.d497`: narrow point 226/1.8, winged 294/2.4), so a draught
+at speed S is brought to the reference speed by g(S_ref) / g(S).
 
 The index at the reference depth d_ref and speed S_ref:
 
@@ -38,25 +38,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from processing._num import FloatArray, Num
+from processing.d497 import SPEED_TERMS
+from processing.d497 import SpeedTerm as SpeedTerm  # the implement type's term, re-exported
+
+_NARROW = SPEED_TERMS["narrow"]
 
 #: the study's exponents, by the tractor's hitch control
 STUDY_EXPONENT = {"draught": 2.86, "mixed": 2.66}
-
-
-@dataclass(frozen=True)
-class SpeedTerm:
-    """ASABE D497's speed factor A + B S + C S^2 (S in km/h); defaults: winged sub-soiler point."""
-
-    a: float = 294.0
-    b: float = 0.0
-    c: float = 2.4
-
-    def factor(self, speed_km_h: Num) -> Num:
-        """g(S), in D497's units (N per tool per cm of depth)."""
-        return self.a + self.b * speed_km_h + self.c * speed_km_h * speed_km_h
-
-    def describe(self) -> str:
-        return f"ASABE D497 speed factor A + B*S + C*S^2 (S km/h), A={self.a:g}, B={self.b:g}, C={self.c:g}"
 
 
 @dataclass(frozen=True)
@@ -104,7 +92,7 @@ class ExponentFit:
 
 
 def speed_normalised(
-    draught_kn: Num, speed_m_s: Num, reference_speed_m_s: float, term: SpeedTerm = SpeedTerm()
+    draught_kn: Num, speed_m_s: Num, reference_speed_m_s: float, term: SpeedTerm = _NARROW
 ) -> Num:
     """Draught brought to the reference speed by the D497 speed factor (kN)."""
     return draught_kn * (term.factor(reference_speed_m_s * 3.6) / term.factor(speed_m_s * 3.6))
@@ -117,7 +105,7 @@ def resistance_index_kn(
     exponent: float,
     reference_depth_mm: float = 400.0,
     reference_speed_m_s: float = 5.0 / 3.6,
-    term: SpeedTerm = SpeedTerm(),
+    term: SpeedTerm = _NARROW,
     min_depth_mm: float = 50.0,
 ) -> Num:
     """The soil-resistance index (kN, whole implement at the reference depth
@@ -159,7 +147,7 @@ def fit_depth_exponent(
     block: np.ndarray | None = None,
     control: str = "draught",
     reference_speed_m_s: float = 5.0 / 3.6,
-    term: SpeedTerm = SpeedTerm(),
+    term: SpeedTerm = _NARROW,
     rules: FitRules = FIT_RULES,
 ) -> ExponentFit:
     """The field's depth exponent from its cleaned work samples (in time order).

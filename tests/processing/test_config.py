@@ -80,6 +80,10 @@ def test_preset_marks_its_assumptions() -> None:
         (r"^\[chains.gnss\]\nrate_hz = 10.0", "[chains.gnss]\nrate_hz = 0.0", "chains.gnss.rate_hz: 0 Hz is outside"),
         (r"^v_max = 9.5", "v_max = 0.1", "valve: v_min must be below v_max"),
         (r"^h1_mm = 1224.0", "h1_mm = 1224.0,", "not valid TOML"),
+        (r'^type = "narrow".*$', 'type = "chisel"', "implement.type: must be one of 'narrow', 'winged', got 'chisel'"),
+        (r'^type = "narrow".*$', "type = 3", "implement.type: must be one of"),
+        (r'^type = "narrow".*$', 'type = "narrow"\ndraught_speed_a = 226.0',
+         "implement.draught_speed_a: no longer set"),
     ],
 )
 def test_each_error_names_its_key(pattern: str, repl: str, message: str) -> None:
@@ -92,6 +96,34 @@ def test_all_errors_at_once() -> None:
     text = re.sub(r"^tines = .*$", "tines = 0", text, flags=re.M)
     err = _error(text)
     assert len(err.errors) == 2
+
+
+def test_the_implement_type_picks_one_d497_speed_term() -> None:
+    from processing.d497 import speed_term
+
+    narrow = parse_config(preset_text("mf8480"))
+    winged = parse_config(re.sub(r'^type = "narrow"', 'type = "winged"', preset_text("mf8480"), flags=re.M))
+    assert narrow.implement.type == "narrow" and winged.implement.type == "winged"
+    assert (narrow.implement.draught_speed_a, narrow.implement.draught_speed_c) == (226.0, 1.8)
+    assert winged.implement.speed_term == speed_term("winged") and winged.implement.draught_speed_a == 294.0
+    assert narrow.identity() != winged.identity()  # the type is physics: the digest tells them apart
+
+
+def test_a_recording_from_before_the_type_reads_its_terms_as_the_type() -> None:
+    import dataclasses
+
+    from processing.config import as_plain, config_from_plain
+
+    plain = as_plain(load_preset("mf8480"))
+    for (a, c), kind in (((226.0, 1.8), "narrow"), ((294.0, 2.4), "winged")):
+        old = dict(plain, implement={**{k: v for k, v in plain["implement"].items() if k != "type"},
+                                     "draught_speed_a": a, "draught_speed_c": c})  # fmt: skip
+        assert config_from_plain(old).implement.type == kind
+    odd = dict(plain, implement={**plain["implement"], "draught_speed_a": 250.0, "draught_speed_c": 2.0})
+    odd["implement"].pop("type")
+    with pytest.raises(ConfigError, match="draught_speed_a: no longer set"):
+        config_from_plain(odd)
+    assert dataclasses.is_dataclass(config_from_plain(plain))
 
 
 def test_optional_depth_wheel() -> None:

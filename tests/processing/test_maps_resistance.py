@@ -9,6 +9,7 @@ import math
 import numpy as np
 import pytest
 
+from processing.d497 import speed_term
 from processing.maps.resistance import (
     SpeedTerm,
     cross_section_kpa,
@@ -39,11 +40,13 @@ def test_the_index_in_its_four_units() -> None:
 
 
 def test_speed_normalisation_is_the_d497_factor() -> None:
-    term = SpeedTerm()
+    term = speed_term("winged")
     # 7.2 km/h against 5 km/h: (294 + 2.4 x 7.2^2) / (294 + 2.4 x 5^2) = 418.4 / 354
     assert speed_normalised(41.84, 2.0, 5 / 3.6, term) == pytest.approx(41.84 * 354 / 418.416, rel=1e-9)
     assert speed_normalised(30.0, 5 / 3.6, 5 / 3.6) == pytest.approx(30.0)
     assert term.factor(0.0) == 294.0
+    # the default is the narrow point's, the preset's type
+    assert SpeedTerm() == speed_term("narrow") and SpeedTerm().factor(10.0) == pytest.approx(226.0 + 180.0)
 
 
 def test_shallow_work_has_no_index() -> None:
