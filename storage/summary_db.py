@@ -53,7 +53,7 @@ from processing.errors import TlogError
 from processing.passes import Cell, PassResult, PassSummary
 
 DEFAULT_DB_NAME = "tlog.sqlite"
-HEAD = "0004"
+HEAD = "0005_rolling_radius"
 
 metadata = MetaData()
 
@@ -143,6 +143,25 @@ cells_t = Table(
     Column("pass_id", Integer, ForeignKey("pass.id", ondelete="CASCADE"), nullable=False),
     *_cell_columns(),
     Index("ix_cell_pass", "pass_id", "cell_index"),
+)
+
+rolling_radius_t = Table(
+    "rolling_radius",
+    metadata,
+    Column("id", Integer, primary_key=True),
+    Column("tractor", String(100), nullable=False),
+    Column("session_id", String(64), nullable=False),
+    Column("t_ns", BigInteger, nullable=False),
+    Column("basis", String(16), nullable=False),
+    Column("rear_mm", Float, nullable=False),
+    Column("front_mm", Float, nullable=False),
+    Column("headlands", Integer, nullable=False),
+    Column("rel_std", Float, nullable=True),
+    Column("confidence", Float, nullable=False),
+    Column("ground_speed", String(16), nullable=False),
+    Column("written_utc", String(32), nullable=False),
+    Index("ix_rolling_radius_tractor", "tractor", "id"),
+    Index("ix_rolling_radius_session", "session_id", "t_ns"),
 )
 
 SUMMARY_COLUMNS = tuple(PassSummary.__dataclass_fields__)
@@ -484,3 +503,62 @@ def dump(engine: Engine) -> dict[str, list[tuple[Any, ...]]]:
         for t in (fields_t, recordings_t, passes_t, cells_t):
             out[t.name] = [tuple(r) for r in conn.execute(select(t).order_by(t.c.id))]
     return out
+
+
+# --- the rolling radius --------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class RadiusRow:
+    """A rolling radius slip used from ``t_ns`` (sample clock) of a session on (mm, at static load)."""
+
+    tractor: str
+    session_id: str
+    t_ns: int
+    basis: str  #: configured, stored or calibrated
+    rear_mm: float
+    front_mm: float
+    headlands: int
+    rel_std: float
+    confidence: float
+    ground_speed: str
+    written_utc: str = ""
+
+
+def write_radius(conn: Connection, row: RadiusRow) -> None:
+    """One change of the radius slip uses (the time written is now, UTC)."""
+    import datetime
+
+    d = {k: _clean(v) for k, v in asdict(row).items()}
+    d["written_utc"] = row.written_utc or datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
+    conn.execute(rolling_radius_t.insert().values(**d))
+
+
+def _radius(r: Any) -> RadiusRow:
+    m = dict(r._mapping)
+    m.pop("id", None)
+    m["rel_std"] = math.inf if m["rel_std"] is None else m["rel_std"]
+    return RadiusRow(**m)
+
+
+def latest_calibrated_radius(engine: Engine, tractor: str) -> RadiusRow | None:
+    """The tractor's latest calibration (None: never calibrated here)."""
+    t = rolling_radius_t
+    q = select(t).where((t.c.tractor == tractor) & (t.c.basis == "calibrated")).order_by(t.c.id.desc()).limit(1)
+    with engine.connect() as conn:
+        r = conn.execute(q).first()
+    return None if r is None else _radius(r)
+
+
+def radius_at(engine: Engine, session_id: str, t_ns: int) -> RadiusRow | None:
+    """The radius a session's slip used at sample time ``t_ns`` (None: not recorded)."""
+    t = rolling_radius_t
+    q = (
+        select(t)
+        .where((t.c.session_id == session_id) & (t.c.t_ns <= t_ns))
+        .order_by(t.c.t_ns.desc(), t.c.id.desc())
+        .limit(1)
+    )
+    with engine.connect() as conn:
+        r = conn.execute(q).first()
+    return None if r is None else _radius(r)

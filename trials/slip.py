@@ -1,26 +1,26 @@
 """tlog's slip against the simulator's own: the simulated chains through
-tlog's calibrators (edge-timed wheel speeds) and model chain, the rear
-wheels' rolling radius calibrated on the headlands (:mod:`processing.rolling`)
-and applied from then on, each pass's mean slip and the displayed slip
+tlog's calibrators (edge-timed wheel speeds) and model chain, the driven
+wheels' rolling radii calibrated on the headlands by the live tracker
+(:class:`processing.rolling.RadiusTracker`, the controller's) and applied
+from the block it changes on, each pass's mean slip and the displayed slip
 compared with the truth."""
 
 from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
 from fieldsim import SimSpec
 from fieldsim.rig import SimRig
 from processing.blocks import ChainCalibrator
-from processing.chain import Channels, ModelParams, evaluate
+from processing.chain import Channels, Derived, ModelParams, evaluate
 from processing.config import Config
-from processing.rolling import RadiusCalibration, best_ground_speed
+from processing.rolling import RadiusTracker
 
 _NAMES = ("LLP", "RLP", "FTL", "LLR", "RLR", "ELP", "FAH", "RAH", "AID", "FOS", "FNS", "ROS", "RNS", "SOG")
-#: the implement counts as raised where tlog's predicted depth is above the ground by this much (mm)
-RAISED_MM = -30.0
 
 
 @dataclass
@@ -53,18 +53,14 @@ def run_slip(config: Config, spec: SimSpec, calibrate: bool = True, chunk: int =
     cals = {c: ChainCalibrator(config, c) for c in ("pins", "links", "pots", "encoders")}
     params = ModelParams.from_config(config)
     t = config.tractor
-    est = RadiusCalibration(
-        t.rear_static_radius_mm, t.rolling_radius_factor, t.tyres_per_axle * t.rear_tyre_stiffness_n_mm / 1000.0,
-        window_ns=round(config.chains["encoders"].window_ms * 1e6),
-    )  # fmt: skip
+    tracker = RadiusTracker(config)
     out = SlipRun()
     win_n = round(config.chains["encoders"].window_ms)  # 1 kHz samples in the M/T window
     hist_v = np.zeros(0)
     hist_vt = np.zeros(0)
     cur_pass = -1
     cur: dict[str, list[np.ndarray]] = {"s": [], "vr": [], "v": []}
-    radius = t.rear_static_radius_mm
-    runs_seen = 0
+    radius, radius_f = t.rear_static_radius_mm, t.front_static_radius_mm
 
     def close_pass() -> None:
         if cur_pass >= 0 and cur["s"]:
@@ -79,12 +75,20 @@ def run_slip(config: Config, spec: SimSpec, calibrate: bool = True, chunk: int =
         tr, raws = rig.advance()
         by: dict[str, list[np.ndarray]] = {}
         t0: dict[str, int] = {}
+        before = (radius, radius_f)
+        radius_at: list[tuple[int, float, float]] = []  #: (encoder sample from which on, rear, front)
         for r in raws:
             if r.chain in cals:
                 b = cals[r.chain].calibrate(r.t0_ns, r.counts, r.supply_v, r.excitation_v)
                 t0.setdefault(r.chain, r.t0_ns)
                 for name, data in b.channels.items():
                     by.setdefault(name, []).append(data.value)
+                st = tracker.take(b) if calibrate else None
+                if st is not None:
+                    radius_at.append((sum(a.size for a in by["ROS"]), st.rear_mm, st.front_mm))
+                    out.radius_after_mm.append(st.rear_mm)
+                    out.source = st.ground_speed
+                    radius, radius_f = st.rear_mm, st.front_mm
         if not all(ch in by for ch in _NAMES) or len({len(np.concatenate(by[c])) for c in _NAMES}) != 1:
             continue
         v = {c: np.concatenate(by[c]) for c in _NAMES}
@@ -96,16 +100,9 @@ def run_slip(config: Config, spec: SimSpec, calibrate: bool = True, chunk: int =
             fah_mm=v["FAH"], rah_mm=v["RAH"], aid_mm=v["AID"], fos_rad_s=v["FOS"], fns_rad_s=v["FNS"],
             ros_rad_s=v["ROS"], rns_rad_s=v["RNS"], sog_m_s=v["SOG"], fuel_l_h=np.zeros(n),
         )  # fmt: skip
-        d = evaluate(ch, dataclasses.replace(params, r_rear=radius))
-        gs, src = best_ground_speed(np.full(n, np.nan), v["SOG"], np.full(n, np.nan), np.zeros(n, dtype=bool))
-        raised = np.asarray(d.iid_pred_mm < RAISED_MM)
-        if calibrate:
-            est.feed(tt, v["ROS"], v["RNS"], gs, src, raised, d.dzr_kn)
-            if len(est.runs) > runs_seen:
-                runs_seen = len(est.runs)
-                e = est.estimate()
-                out.radius_after_mm.append(e.radius_mm)
-                out.source = e.source
+        # the radii in use at each sample: as the controller applies them, from the block that changed them
+        d = _evaluate_pieces(ch, params, before, radius_at, n)
+        r_r0 = before[0] if not radius_at or radius_at[0][0] > 0 else radius_at[0][1]
         # the truth at these samples: the pass, slip over the M/T window by distance
         vg, sr = tr.speed_m_s[ti], tr.slip_rear[ti]
         vt = vg / (1.0 - sr)
@@ -120,7 +117,7 @@ def run_slip(config: Config, spec: SimSpec, calibrate: bool = True, chunk: int =
         if p >= 0 and p != cur_pass:
             close_pass()
             cur_pass = p
-            out.pass_radius_mm.append(radius)
+            out.pass_radius_mm.append(float(r_r0))
         # in work with the whole M/T window in work (the pass's first metres are the window's lag)
         steady = work & (tr.along_m[ti] > 6.0)
         if steady.any():
@@ -128,7 +125,22 @@ def run_slip(config: Config, spec: SimSpec, calibrate: bool = True, chunk: int =
             cur["v"].append(vg[steady])
             cur["vr"].append(vt[steady])
             out.display_err.append((d.slip_rear - true_win)[steady])
-        if calibrate and est.runs and not (pidx >= 0).any():
-            radius = est.estimate().radius_mm  # applied from the next pass on
     close_pass()
     return out
+
+
+def _evaluate_pieces(
+    ch: Channels[Any], params: ModelParams, start: tuple[float, float],
+    changes: list[tuple[int, float, float]], n: int,
+) -> Derived[Any]:
+    """The models over the samples, each stretch with the radii in use in it (rear, front mm)."""
+    bounds = [(0, *start)] + [(min(k, n), r, f) for k, r, f in changes]
+    parts = []
+    for i, (lo, r, f) in enumerate(bounds):
+        hi = bounds[i + 1][0] if i + 1 < len(bounds) else n
+        if hi > lo:
+            sub = Channels(**{k: getattr(ch, k)[lo:hi] for k in ch.__dataclass_fields__})
+            parts.append(evaluate(sub, dataclasses.replace(params, r_rear=r, r_front=f)))
+    if len(parts) == 1:
+        return parts[0]
+    return Derived(*(np.concatenate([getattr(p, k) for p in parts]) for k in parts[0].__dataclass_fields__))

@@ -30,6 +30,7 @@ from logger.runtime import bus
 from logger.runtime.record import RecordOptions
 from processing.config import Config
 from processing.passes import DERIVED_FIELDS, PassParams, PassResult, PassTracker
+from processing.rolling import RadiusState
 from schemas import pb
 from storage import summary_db as db
 
@@ -238,6 +239,10 @@ class PassLog:
         self.metadata = dict(metadata)
         self.on_pass = on_pass
         self.stats = PassLogStats()
+        self._controller_events = f"tlog/{tractor}/event/controller"
+        self._radius_started = False
+        #: the rolling radius slip uses now (None before the first message)
+        self.radius: RadiusState | None = None
         self._spans: list[FileSpan] = []
         self._q: queue.Queue[Callable[[], None] | None] = queue.Queue(maxsize=256)
         self._thread: threading.Thread | None = None
@@ -279,6 +284,17 @@ class PassLog:
         """One message the recorder wrote (``msg`` decoded, or None for undecoded keys)."""
         if self._spans and self._spans[-1].first_log_ns is None:
             self._spans[-1].first_log_ns = log_ns
+        if not self._radius_started:
+            self._radius_started = True
+            start = RadiusState.parse(self.metadata.get("rolling_radius", ""), log_ns)
+            if start is not None:
+                self._radius(start)
+        if key == self._controller_events:
+            ev = msg if msg is not None else pb.Event.FromString(payload)
+            if ev.channel == "rolling_radius":
+                st = RadiusState.parse(ev.text, log_ns)  # on the recorder's clock, the passes' own
+                if st is not None:
+                    self._radius(st)
         f = self.feed
         rt = self._routes.get(key)
         if rt is None:
@@ -298,6 +314,18 @@ class PassLog:
             started.clear()
         for r in results:
             self._pass(r)
+
+    def _radius(self, st: RadiusState) -> None:
+        """A change of the rolling radius slip uses, into the database (its own transaction)."""
+        row = db.RadiusRow(self.tractor, self.metadata.get("session_id", ""), st.t_ns, st.basis, st.rear_mm,
+                           st.front_mm, st.headlands, st.rel_std, st.confidence, st.ground_speed)  # fmt: skip
+        self.radius = st
+
+        def job() -> None:
+            with db.transaction(self.engine) as conn:
+                db.write_radius(conn, row)
+
+        self._submit(job)
 
     def _event(self, kind: int, t_ns: int, number: int, text: str) -> None:
         if self.publish is None:
@@ -390,3 +418,28 @@ def open_summary_log(
         {n: c.block_samples for n, c in config.chains.items()},
         background=background,
     )
+
+
+def start_radius(config: Config, db_path: str | None, tractor: str) -> tuple[Config, RadiusState]:
+    """The configuration a recording starts from, with the tractor's latest
+    stored rolling-radius calibration in place of the configured radii (when
+    the database holds one and the configuration calibrates), and that start
+    (its ``text()`` goes into the recording's metadata as ``rolling_radius``)."""
+    import dataclasses
+
+    from storage.summary_db import latest_calibrated_radius, open_db
+
+    t = config.tractor
+    configured = RadiusState(t.rear_static_radius_mm, t.front_static_radius_mm, "configured")
+    if not db_path or not t.rolling_radius_calibration:
+        return config, configured
+    try:
+        row = latest_calibrated_radius(open_db(db_path), tractor)
+    except Exception as exc:  # the recording goes on from the configured radius; the pass log reports the database
+        log.warning("no stored rolling radius read from %s: %s", db_path, exc)
+        return config, configured
+    if row is None:
+        return config, configured
+    tr = dataclasses.replace(t, rear_static_radius_mm=row.rear_mm, front_static_radius_mm=row.front_mm)
+    st = RadiusState(row.rear_mm, row.front_mm, "stored", row.headlands, row.rel_std, row.confidence, row.ground_speed)
+    return dataclasses.replace(config, tractor=tr), st

@@ -142,7 +142,28 @@ def _get(db: str | None, ids: list[int]) -> list[dict[str, Any]]:
         known = db_target(db)
         typer.echo(f"no pass {', '.join(map(str, absent))} in {known} (`tlog passes list` shows the ids)", err=True)
         raise typer.Exit(EXIT_FAILED)
-    return [rows[i] for i in ids]
+    out = [rows[i] for i in ids]
+    _slip_basis(db, out)
+    return out
+
+
+def _slip_basis(db: str | None, rows: list[dict[str, Any]]) -> None:
+    """Each pass's rolling radius and ground-speed source as slip used them in it (``slip_basis``; at its
+    middle: the radius changes on headlands only)."""
+    from processing.rolling import GROUND_NAMES
+    from storage.summary_db import radius_at
+
+    engine = open_engine(db)
+    for r in rows:
+        rad = radius_at(engine, str(r.get("session_id", "")), (int(r["t_start_ns"]) + int(r["t_end_ns"])) // 2)
+        if rad is None:
+            r["slip_basis"] = "not recorded (before the rolling-radius calibration: the configured radius)"
+            continue
+        how = {"configured": "configured", "stored": "stored calibration"}.get(
+            rad.basis, f"calibrated on {rad.headlands} headland(s), confidence {rad.confidence:.2f}"
+        )
+        r["slip_basis"] = (f"rear {rad.rear_mm:.1f} mm, front {rad.front_mm:.1f} mm ({how}); "
+                           f"ground speed: {GROUND_NAMES.get(rad.ground_speed, rad.ground_speed)}")  # fmt: skip
 
 
 #: the full summary's sections: (heading, [(label, key, format)])
@@ -174,6 +195,7 @@ _SHOW: list[tuple[str, list[tuple[str, str, str]]]] = [
         ("work mode", "work_mode", "{}"), ("set depth mm", "set_depth_mm", "{:.0f}"),
         ("depth (controller) mm", "depth_mm_mean", "{:.1f}"), ("inside the band %", "in_band_share", "pct"),
         ("front slip %", "slip_front_mean", "pct"), ("rear slip %", "slip_rear_mean", "pct"),
+        ("slip uses", "slip_basis", "{}"),
         ("fuel L", "fuel_l", "{:.2f}"), ("fuel L/ha", "fuel_l_ha", "{:.1f}"),
         ("drawbar energy kWh", "drawbar_energy_kwh", "{:.2f}"), ("drawbar kWh/L", "drawbar_kwh_l", "{:.2f}"),
         ("mean drawbar power kW", "dbp_kw_mean", "{:.1f}"), ("PDE %", "pde_mean", "pct"),

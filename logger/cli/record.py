@@ -160,6 +160,10 @@ def record(
         out, split_size, split_duration, min_free, flush_interval, fsync, field, operator, db, write_summary, cell_m,
         pass_break,
     )  # fmt: skip
+    from logger.agronomy.feed import start_radius
+
+    # the tractor's latest stored rolling-radius calibration, where the database holds one: slip starts from it
+    cfg, radius = start_radius(cfg, opts.db, tractor_name)
     if names != ["sim"]:
         _record_hardware(
             cfg,
@@ -204,6 +208,7 @@ def record(
                         "sim_speed": f"{speed:g}",
                         "sim_field": f"{passes} x {length:g} m",
                         "sim_hitch": hitch,
+                        "rolling_radius": radius.text(),
                     },
                 )
             except (RuntimeError, OSError) as exc:

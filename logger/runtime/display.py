@@ -26,6 +26,7 @@ from rich.text import Text
 from logger.runtime.recorder import Recorder, RecorderNode
 from processing.config import WORK_MODES
 from processing.control import band_mm
+from processing.rolling import RadiusState
 from schemas import pb
 
 KEYS_HELP = "[m] work mode  [+/-] set depth ±10 mm  [c] controller on/off (re-enables the valve)  [q] stop recording"
@@ -144,6 +145,18 @@ def key_request(key: str, recorder: Recorder) -> dict[str, Any] | None:
     return None
 
 
+def slip_basis(recorder: Recorder) -> str:
+    """Which rolling radius and ground-speed source slip uses: the controller's
+    latest ``rolling_radius`` event, else the session's start (its metadata)."""
+    for _key, e in reversed(list(recorder.events)):
+        if e.channel == "rolling_radius":
+            st = RadiusState.parse(e.text)
+            if st is not None:
+                return st.describe()
+    st = RadiusState.parse(recorder.metadata.get("rolling_radius", ""))
+    return st.describe() if st is not None else "r as configured"
+
+
 def render(recorder: Recorder, health: Health, title: str) -> Group:
     """The whole screen as a rich renderable."""
     d = _latest(recorder, pb.DerivedState)
@@ -180,6 +193,7 @@ def render(recorder: Recorder, health: Health, title: str) -> Group:
             "speed",
             _f(d.speed_m_s * 3.6, "{:.1f}", "km/h"),
         )
+        ctl.add_row("slip uses", slip_basis(recorder), "", "")
         ctl.add_row("draught", _f(d.fx_kn, "{:.1f}", "kN"), "drawbar power", _f(d.dbp_kw, "{:.1f}", "kW"))
         # PDE over the engine's own power where EEC1 gives it, else over the configured engine point
         pde_label = "PDE (engine)" if d.pde_engine else "PDE (fixed pt)"
@@ -249,6 +263,7 @@ def status_line(recorder: Recorder, health: Health) -> str:
         parts.append(
             f"{d.work_mode} set {d.set_depth_mm:.0f} mm depth {_f(d.depth_mm, '{:.0f}')} mm "
             f"draught {_f(d.fx_kn)} kN slip {_f(100 * d.slip_front)}/{_f(100 * d.slip_rear)} % "
+            f"[{slip_basis(recorder)}] "
             f"DBP {_f(d.dbp_kw)} kW fuel {_f(d.fuel_l_h)} L/h faults {','.join(d.active_faults) or 'none'}"
         )
     parts.append(f"msgs {sum(health.rates_hz.values()):.0f}/s gaps {health.gaps} rejected {health.rejected}")

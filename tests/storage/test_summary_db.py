@@ -163,3 +163,42 @@ def test_a_database_that_cannot_be_opened_says_which_and_why(tmp_path: Path) -> 
     bad.write_bytes(b"this is not sqlite at all" * 100)
     with pytest.raises(db.DatabaseError, match=r"not-a-db\.sqlite"):
         db.open_db(bad)
+
+
+def test_the_rolling_radius_is_kept_per_tractor_with_its_time_and_confidence(url: str) -> None:
+    engine = db.open_db(url)
+    rows = [
+        db.RadiusRow("t1", "s1", 100, "configured", 1046.5, 740.0, 0, math.inf, 0.0, "ground"),
+        db.RadiusRow("t1", "s1", 200, "calibrated", 969.2, 738.1, 1, math.inf, 0.0, "ground"),
+        db.RadiusRow("t1", "s1", 300, "calibrated", 969.0, 738.0, 2, 0.0007, 0.93, "ground"),
+        db.RadiusRow("t2", "s2", 150, "calibrated", 930.0, 700.0, 3, 0.0004, 0.96, "gnss"),
+    ]
+    with db.transaction(engine) as c:
+        for r in rows:
+            db.write_radius(c, r)
+    latest = db.latest_calibrated_radius(engine, "t1")
+    assert latest is not None and (latest.rear_mm, latest.headlands, latest.confidence) == (969.0, 2, 0.93)
+    assert latest.written_utc.endswith("Z") and len(latest.written_utc) == 20
+    assert db.latest_calibrated_radius(engine, "t3") is None
+    at = db.radius_at(engine, "s1", 250)
+    assert at is not None and at.rear_mm == 969.2 and math.isinf(at.rel_std)  # the one in use then
+    first = db.radius_at(engine, "s1", 100)
+    assert first is not None and first.basis == "configured"
+    assert db.radius_at(engine, "s1", 99) is None and db.radius_at(engine, "s9", 10**12) is None
+
+
+def test_a_recording_starts_from_the_stored_calibration(tmp_path: Path) -> None:
+    from logger.agronomy.feed import start_radius
+    from processing.config import load_preset
+
+    cfg = load_preset("mf8480")
+    path = str(tmp_path / "r.sqlite")
+    same, st = start_radius(cfg, path, "t1")
+    assert same is cfg and st.basis == "configured" and st.rear_mm == cfg.tractor.rear_static_radius_mm
+    with db.transaction(db.open_db(path)) as c:
+        db.write_radius(c, db.RadiusRow("t1", "s1", 300, "calibrated", 969.0, 738.0, 3, 0.0004, 0.96, "ground"))
+    started, st = start_radius(cfg, path, "t1")
+    assert (started.tractor.rear_static_radius_mm, started.tractor.front_static_radius_mm) == (969.0, 738.0)
+    assert st.basis == "stored" and st.confidence == 0.96 and "stored calibration" in st.describe()
+    other, st2 = start_radius(cfg, path, "t2")  # another tractor's calibration is not this one's
+    assert other is cfg and st2.basis == "configured"
