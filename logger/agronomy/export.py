@@ -21,6 +21,7 @@ from typing import Any
 from logger.agronomy.exports import write_geopackage, write_geotiffs, write_taskdata, write_variogram_png
 from logger.agronomy.samples import read_recordings, recording_files
 from processing.maps import FieldMaps, MapParams, map_field
+from processing.maps.resistance import CONTROLS
 
 FORMATS = ("gpkg", "tif", "png", "isoxml")
 
@@ -51,7 +52,22 @@ def params_from_config(config: object | None, base: MapParams) -> MapParams:
         tine_right_m=float(imp.tine_right_of_antenna_m),
         antenna_height_m=float(tractor.antenna_height_m),
         speed_term=imp.speed_term,
+        tine_compliance_mm_kn=float(getattr(imp, "tine_compliance_mm_kn", base.tine_compliance_mm_kn)),
     )
+
+
+def control_of(metadata: dict[str, str], config: object | None) -> tuple[str, str]:
+    """(who set the depth of a recording's passes, how that is known): the
+    simulated tractor's hitch where the recording says it; else tlog's
+    controller where the recording's configuration started it enabled; else
+    the tractor's own draught control (where the exponent is not fitted)."""
+    hitch = metadata.get("sim_hitch", "")
+    if hitch in CONTROLS:
+        return hitch, "the simulated tractor's hitch (the recording's sim_hitch)"
+    control = getattr(config, "control", None)
+    if control is not None and bool(getattr(control, "enabled", False)):
+        return "tlog", "tlog's controller was enabled (the recording's configuration)"
+    return "draught", "assumed: the tractor's own draught control (tlog's controller was not enabled)"
 
 
 def export_field(
@@ -71,6 +87,10 @@ def export_field(
     base = params or MapParams()
     rf = read_recordings(recording_files(paths), base.cell_m)
     p = replace(params_from_config(rf.config, base), **(overrides or {}))
+    if p.control == "auto":
+        control, how = control_of(rf.metadata, rf.config)
+        p = replace(p, control=control)
+        rf.warnings.append(f"hitch control: {control} ({how})")
     maps = map_field(rf.samples, p)
     field_name = name or rf.metadata.get("field", "") or "field"
     out = Path(out_dir)

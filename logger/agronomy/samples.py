@@ -240,6 +240,8 @@ def _samples(col: _Collect, windows: list[tuple[int, int, int]]) -> WorkSamples:
         draught_kn=d[:, 1],
         depth_mm=np.where(wheel, aid, iid),
         depth_from_wheel=wheel,
+        iid_mm=iid,
+        aid_mm=np.where(wheel, aid, np.nan),
         faulted=d[:, 7] > 0,
         pitch_deg=d[:, 5],
         fah_mm=fah,

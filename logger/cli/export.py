@@ -23,8 +23,12 @@ def export_cmd(
     field: Annotated[Optional[str], typer.Option(help="The field's name (default: the recording's).")] = None,
     zones: Annotated[int, typer.Option(help="Management zones (k-means); 0 for none.")] = 3,
     control: Annotated[
-        str, typer.Option(help="The tractor's hitch control, for the study's exponent: draught or mixed.")
-    ] = "draught",
+        str,
+        typer.Option(
+            help="Who set the depth: auto (the recording's), tlog, position, draught or mixed. The depth exponent "
+            "is fitted under tlog's or position control only (under draught or mixed the depth answers the soil)."
+        ),
+    ] = "auto",
     rtk_only: Annotated[bool, typer.Option("--rtk-only", help="Drop samples without an RTK fixed position.")] = False,
     global_trim: Annotated[
         bool, typer.Option("--global-trim", help="Trim at +-3 SD of the field's mean (not of each 5 m stretch).")
@@ -50,8 +54,8 @@ def export_cmd(
     bad = [f for f in fmts if f not in FORMATS]
     if bad:
         raise typer.BadParameter(f"{', '.join(bad)}: formats are {', '.join(FORMATS)}", param_hint="--format")
-    if control not in ("draught", "mixed"):
-        raise typer.BadParameter(f"{control!r}: draught or mixed", param_hint="--control")
+    if control not in ("auto", "tlog", "position", "draught", "mixed"):
+        raise typer.BadParameter(f"{control!r}: auto, tlog, position, draught or mixed", param_hint="--control")
     if method not in ("auto", "idw"):
         raise typer.BadParameter(f"{method!r}: auto or idw", param_hint="--method")
     params = MapParams(

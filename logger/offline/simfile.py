@@ -125,7 +125,8 @@ def write_simulated_recording(
     messages: Callable[[SimMessage], None] | None = None,
 ) -> RecordSummary:
     """Record a simulated session through the recorder into ``options.out_dir``."""
-    meta = recording_metadata(config, tractor, options, "sim-offline", UTC_EPOCH_NS, {"sim_seed": str(spec.seed)})
+    extra = {"sim_seed": str(spec.seed), "sim_hitch": spec.hitch.mode}
+    meta = recording_metadata(config, tractor, options, "sim-offline", UTC_EPOCH_NS, extra)
     sink = open_sink(config, tractor, options)
     # the pass log writes as it goes, in this thread: the file and the rows come out deterministic
     passlog = open_passlog(config, tractor, options, meta, background=False)

@@ -15,6 +15,7 @@ method and variogram, the zones) is in :meth:`FieldMaps.provenance`.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
@@ -26,6 +27,7 @@ from processing._num import FloatArray
 from processing.errors import TlogError
 from processing.maps.cells import CellInputs, ConfidenceRules, make_cells, segments
 from processing.maps.cleaning import CODE, CleaningReport, CleaningRules, clean, report, trim
+from processing.maps.depth import Compliance, fit_compliance, index_depth
 from processing.maps.lever import heading_from_track, tine_position, yaw_rate_deg_s
 from processing.maps.projection import to_utm, utm_epsg
 from processing.maps.resistance import (
@@ -87,6 +89,10 @@ class WorkSamples:
     fuel_l_h: FloatArray | None = None
     hdop: FloatArray | None = None
     satellites: np.ndarray | None = None
+    #: the predicted IID and the depth wheel (NaN where absent), mm: with them the index's depth is
+    #: :func:`processing.maps.depth.index_depth`'s (the wheel, else IID less the tine's compliance), not ``depth_mm``
+    iid_mm: FloatArray | None = None
+    aid_mm: FloatArray | None = None
 
     def __len__(self) -> int:
         return int(np.asarray(self.t_ns).size)
@@ -104,7 +110,9 @@ class MapParams:
     tines: int = 5
     reference_depth_mm: float = 400.0
     reference_speed_m_s: float = 5.0 / 3.6
-    control: str = "draught"  #: the tractor's hitch control, for the study's fallback exponent
+    #: who set the passes' depth (processing.maps.resistance.CONTROLS): the exponent is fitted under tlog's or
+    #: the tractor's position control only; "auto" in the export: the recording's own (control_of)
+    control: str = "tlog"
     cell_m: float = 5.0
     grid_m: float = 2.0
     exponent_block_m: float = 10.0
@@ -119,6 +127,8 @@ class MapParams:
     cleaning: CleaningRules = field(default_factory=CleaningRules)
     fit_rules: FitRules = FIT_RULES
     speed_term: SpeedTerm = field(default_factory=SpeedTerm)
+    #: the tine's compliance where the field has no depth wheel to fit it on (mm per kN of draught)
+    tine_compliance_mm_kn: float = 0.85
     confidence: ConfidenceRules = field(default_factory=ConfidenceRules)
     krige: KrigeParams = field(default_factory=KrigeParams)
     variogram: VariogramRules = field(default_factory=VariogramRules)
@@ -145,6 +155,8 @@ class FieldMaps:
     tine_e_m: FloatArray = field(default_factory=lambda: np.zeros(0))
     tine_n_m: FloatArray = field(default_factory=lambda: np.zeros(0))
     ground_z_m: FloatArray = field(default_factory=lambda: np.zeros(0))
+    #: the tine's compliance taken off the predicted IID where the depth wheel is not trusted (None: depth as given)
+    compliance: Compliance | None = None
 
     def provenance(self) -> dict[str, str]:
         """What every export must say about how its numbers were made."""
@@ -163,6 +175,10 @@ class FieldMaps:
             "tlog_position": (
                 f"soil values at the tine: {p.tine_behind_m:g} m behind, {p.tine_right_m:g} m right of the antenna;"
                 f" elevation and roughness at the tractor (antenna {p.antenna_height_m:g} m high, tilt corrected)"
+            ),
+            "tlog_depth": (
+                "depth as given (depth wheel, else predicted IID)" if self.compliance is None
+                else "depth wheel where trusted; " + self.compliance.describe()
             ),
             "tlog_confidence_rules": p.confidence.describe(),
             "tlog_crs": f"EPSG:{self.epsg}",
@@ -208,6 +224,13 @@ def map_field(s: WorkSamples, p: MapParams = MapParams(), surfaces: bool = True)
     yaw = yaw_rate_deg_s(heading, t_s, max(1, round(p.yaw_window_s / 2.0 / max(dt_s, 1e-6))))
     pitch, roll = _opt(s.pitch_deg, n, 0.0), _opt(s.roll_deg, n, 0.0)
     faulted = np.asarray(s.faulted, dtype=bool)
+    compliance = None
+    if s.iid_mm is not None:
+        aid = _opt(s.aid_mm, n, math.nan)
+        wheel_ok = np.asarray(s.depth_from_wheel, dtype=bool)
+        compliance = fit_compliance(s.iid_mm, aid, s.draught_kn, wheel_ok & (pid >= 0), p.tine_compliance_mm_kn)
+        depth, _src = index_depth(s.iid_mm, aid, wheel_ok, s.draught_kn, compliance)
+        s = dataclasses.replace(s, depth_mm=depth)
     code = clean(pid, s.depth_mm, faulted, yaw, s.speed_m_s, np.asarray(s.fix_quality), p.cleaning)
     code[~placed & (code == 0)] = CODE["no_value"]  # no position: no value on a map
     kept = code == 0
@@ -259,6 +282,9 @@ def map_field(s: WorkSamples, p: MapParams = MapParams(), surfaces: bool = True)
         ),
         p.cell_m, p.width_m, p.tines, p.reference_depth_mm, p.confidence,
     )  # fmt: skip
+    if compliance is not None:
+        # the depth of the cells the wheel did not measure is IID less the compliance: never raw IID
+        cells["depth_source"] = np.where(cells["depth_source"] == "predicted", "iid-compliance", cells["depth_source"])
     plane: Plane | None = None
     ref_alt = math.nan
     elev = cells["elevation_m"]
@@ -278,7 +304,7 @@ def map_field(s: WorkSamples, p: MapParams = MapParams(), surfaces: bool = True)
     ys = np.concatenate((cells["n_m"], cells["ground_n_m"]))
     grid = grid_for(xs, ys, epsg, p.grid_m, pad_m=p.krige.max_dist_m)
     maps = FieldMaps(epsg, p, fit, rep, cells, grid, plane, reference_alt_m=ref_alt, sample_code=code,
-                     tine_e_m=np.asarray(te), tine_n_m=np.asarray(tn), ground_z_m=z)  # fmt: skip
+                     tine_e_m=np.asarray(te), tine_n_m=np.asarray(tn), ground_z_m=z, compliance=compliance)  # fmt: skip
     if surfaces:
         add_surfaces(maps)
     return maps

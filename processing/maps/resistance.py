@@ -26,8 +26,10 @@ per spatial block when blocks are given (the soil differs from block to
 block; within one, the depth varies over the same soil), and its standard
 error inflated for the samples' serial correlation (lag-1 autocorrelation
 rho of the residuals in sample order: n_eff = n (1 - rho) / (1 + rho)).
-It is used when the field's depth varies enough to say something
-(:data:`FIT_RULES`); otherwise the study's value stands in, labelled as such.
+It is fitted only where depth does not answer the soil (tlog's control or the
+tractor's position control, :data:`FITTED_UNDER`) and used when the field's
+depth varies enough to say something (:data:`FIT_RULES`); otherwise the
+study's value stands in, labelled with why.
 """
 
 from __future__ import annotations
@@ -45,6 +47,10 @@ _NARROW = SPEED_TERMS["narrow"]
 
 #: the study's exponents, by the tractor's hitch control
 STUDY_EXPONENT = {"draught": 2.86, "mixed": 2.66}
+#: who set the depth of a field's passes: tlog's controller, or the tractor's own position, draught or mixed control
+CONTROLS = ("tlog", "position", "draught", "mixed")
+#: the controls under which depth does not answer the soil, so a field's own exponent can be fitted
+FITTED_UNDER = ("tlog", "position")
 
 
 @dataclass(frozen=True)
@@ -145,7 +151,7 @@ def fit_depth_exponent(
     depth_mm: FloatArray,
     speed_m_s: FloatArray | None = None,
     block: np.ndarray | None = None,
-    control: str = "draught",
+    control: str = "tlog",
     reference_speed_m_s: float = 5.0 / 3.6,
     term: SpeedTerm = _NARROW,
     rules: FitRules = FIT_RULES,
@@ -153,10 +159,17 @@ def fit_depth_exponent(
     """The field's depth exponent from its cleaned work samples (in time order).
 
     ``block`` (any integer label per sample, e.g. a 10 m square of the tine
-    position) gives each block its own intercept; ``control`` ("draught" or
-    "mixed", the tractor's hitch control) picks the study's fallback."""
-    if control not in STUDY_EXPONENT:
-        raise ValueError(f"unknown hitch control {control!r} (one of {', '.join(STUDY_EXPONENT)})")
+    position) gives each block its own intercept; ``control`` (who set the
+    depth: :data:`CONTROLS`) decides whether it may be fitted at all. Under
+    the tractor's draught or mixed control the hitch moves the depth with the
+    draught, so depth answers the soil: harder soil, shallower tine, and the
+    regression of ln F on ln d is biased low. There the study's value for that
+    control is used and the fit says why; under tlog's control or the
+    tractor's position control depth does not answer the soil and the field's
+    own exponent is fitted (the study's draught-control value where the depth
+    varies too little)."""
+    if control not in CONTROLS:
+        raise ValueError(f"unknown hitch control {control!r} (one of {', '.join(CONTROLS)})")
     f = np.asarray(draught_kn, dtype=np.float64)
     d = np.asarray(depth_mm, dtype=np.float64)
     if speed_m_s is not None:
@@ -187,10 +200,17 @@ def fit_depth_exponent(
                 n_eff = n * (1.0 - rho) / (1.0 + rho)
                 s2 = float(np.sum(r * r)) / (n - groups - 1)
                 se = math.sqrt(s2 / sxx) * math.sqrt((1.0 + rho) / (1.0 - rho))
+    study = control if control in STUDY_EXPONENT else "draught"
+    if control not in FITTED_UNDER:
+        why = (
+            f"not fitted: under the tractor's {control} control the depth answers the soil (harder soil, "
+            "shallower tine), which biases the fit low"
+        )
+        return ExponentFit(STUDY_EXPONENT[study], math.nan, f"study-{study}-control", why, n, n_eff, sd_x, slope, se)
     why = _why_not(slope, se, sd_x, n_eff, rules)
     if not why:
-        return ExponentFit(slope, se, "fitted", "depth varies enough", n, n_eff, sd_x, slope, se)
-    return ExponentFit(STUDY_EXPONENT[control], math.nan, f"study-{control}-control", why, n, n_eff, sd_x, slope, se)
+        return ExponentFit(slope, se, "fitted", f"depth varies enough, {control} control", n, n_eff, sd_x, slope, se)
+    return ExponentFit(STUDY_EXPONENT[study], math.nan, f"study-{study}-control", why, n, n_eff, sd_x, slope, se)
 
 
 def _why_not(slope: float, se: float, sd_x: float, n_eff: float, rules: FitRules) -> str:

@@ -98,17 +98,29 @@ def test_soil_that_differs_between_blocks_would_bias_a_fit_without_blocks(cone_i
     assert abs(pooled.fitted_exponent - truth) > 0.3
 
 
-@pytest.mark.parametrize(("control", "value"), [("draught", 2.86), ("mixed", 2.66)])
-def test_too_little_depth_variation_falls_back_to_the_study(cone_index_draught, control: str, value: float) -> None:  # type: ignore[no-untyped-def]
+def test_too_little_depth_variation_falls_back_to_the_study(cone_index_draught) -> None:  # type: ignore[no-untyped-def]
     depth, draught, block = _field(cone_index_draught, (400.0,))
-    fit = fit_depth_exponent(draught, depth, block=block, control=control)
-    assert fit.source == f"study-{control}-control"
-    assert fit.exponent == value
+    fit = fit_depth_exponent(draught, depth, block=block, control="position")
+    assert fit.source == "study-draught-control"
+    assert fit.exponent == 2.86
     assert math.isnan(fit.stderr)
     assert "depth varies too little" in fit.reason and "study's value" in fit.label
     assert math.isfinite(fit.fitted_exponent)  # the regression is still reported
 
 
+@pytest.mark.parametrize(("control", "value"), [("draught", 2.86), ("mixed", 2.66)])
+def test_under_the_tractors_draught_control_the_exponent_is_not_fitted(cone_index_draught, control: str,
+                                                                        value: float) -> None:  # type: ignore[no-untyped-def]  # fmt: skip
+    # depth varies enough to fit under position or tlog's control, and there it is fitted
+    depth, draught, block = _field(cone_index_draught, (250.0, 330.0, 400.0))
+    assert fit_depth_exponent(draught, depth, block=block, control="position").source == "fitted"
+    assert fit_depth_exponent(draught, depth, block=block, control="tlog").source == "fitted"
+    fit = fit_depth_exponent(draught, depth, block=block, control=control)
+    assert fit.source == f"study-{control}-control" and fit.exponent == value and math.isnan(fit.stderr)
+    assert "depth answers the soil" in fit.reason and f"tractor's {control} control" in fit.label
+    assert math.isfinite(fit.fitted_exponent)
+
+
 def test_an_unknown_control_is_refused() -> None:
     with pytest.raises(ValueError, match="hitch control"):
-        fit_depth_exponent(np.ones(3), np.ones(3), control="position")
+        fit_depth_exponent(np.ones(3), np.ones(3), control="guessed")

@@ -120,14 +120,17 @@ class FieldMapsCache:
 
 
 def _make(paths: Sequence[Path], field_name: str) -> Made:
-    from logger.agronomy.export import params_from_config
+    from dataclasses import replace
+
+    from logger.agronomy.export import control_of, params_from_config
     from logger.agronomy.samples import read_recordings
     from processing.errors import TlogError
     from processing.maps import MapParams, map_field
 
     try:
         rf = read_recordings(list(paths), MapParams().cell_m)
-        maps = map_field(rf.samples, params_from_config(rf.config, MapParams()))
+        control, _how = control_of(rf.metadata, rf.config)
+        maps = map_field(rf.samples, replace(params_from_config(rf.config, MapParams()), control=control))
     except TlogError as exc:  # no sample in work, no position, no readable file: said by the maps
         raise Unavailable(f"the field's maps cannot be made from its recordings: {exc}") from None
     return Made(maps, rf.samples, field_name or rf.metadata.get("field", "") or "field", [p.name for p in paths],
