@@ -6,7 +6,10 @@ radius calibrated on the headlands) against the simulator's own truth.
 Held-out seeds (31, 32: not used in writing or tuning), 4 passes of 60 m
 (--quick: one seed, 3 passes of 20 m), the tractor's own position hitch.
 The simulator's tyres are its own (a 710/70R42 rolling at 969 mm); tlog is
-configured with that radius ("right") or 8 % above it ("wrong").
+configured with that radius ("right") or 8 % above it ("wrong"). The radius
+is calibrated by the controller's own live tracker
+(processing.rolling.RadiusTracker) and applied from the block it changes on,
+as in ``tlog record``.
 
 Figures (rear slip, slip points = percent):
 - pass_mean_err_right_pts: the largest |tlog - truth| of a pass's mean slip
