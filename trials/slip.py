@@ -61,6 +61,7 @@ def run_slip(config: Config, spec: SimSpec, calibrate: bool = True, chunk: int =
     cur_pass = -1
     cur: dict[str, list[np.ndarray]] = {"s": [], "vr": [], "v": []}
     radius, radius_f = t.rear_static_radius_mm, t.front_static_radius_mm
+    need_radius = False
 
     def close_pass() -> None:
         if cur_pass >= 0 and cur["s"]:
@@ -102,7 +103,6 @@ def run_slip(config: Config, spec: SimSpec, calibrate: bool = True, chunk: int =
         )  # fmt: skip
         # the radii in use at each sample: as the controller applies them, from the block that changed them
         d = _evaluate_pieces(ch, params, before, radius_at, n)
-        r_r0 = before[0] if not radius_at or radius_at[0][0] > 0 else radius_at[0][1]
         # the truth at these samples: the pass, slip over the M/T window by distance
         vg, sr = tr.speed_m_s[ti], tr.slip_rear[ti]
         vt = vg / (1.0 - sr)
@@ -117,9 +117,14 @@ def run_slip(config: Config, spec: SimSpec, calibrate: bool = True, chunk: int =
         if p >= 0 and p != cur_pass:
             close_pass()
             cur_pass = p
-            out.pass_radius_mm.append(float(r_r0))
+            need_radius = True
         # in work with the whole M/T window in work (the pass's first metres are the window's lag)
         steady = work & (tr.along_m[ti] > 6.0)
+        if steady.any() and need_radius:
+            # the rear radius in use at the pass's first sample of steady work (the first its mean takes)
+            k0 = int(np.flatnonzero(steady)[0])
+            out.pass_radius_mm.append(next((r for k, r, _f in reversed(radius_at) if k <= k0), before[0]))
+            need_radius = False
         if steady.any():
             cur["s"].append(d.slip_rear[steady])
             cur["v"].append(vg[steady])
