@@ -168,6 +168,10 @@ def test_a_live_recording_is_the_offline_simulated_one_message_for_message(tmp_p
     from schemas import decode, pb
 
     events = [decode(pb.Event, d) for d in live["tlog/mf8480/event/controller"]]
+    # the lead-in is the first headland: the rolling radius calibrated there, alike live and offline
+    radius = [e for e in events if e.channel == "rolling_radius"]
+    assert radius and radius[0].kind == pb.SETTINGS_CHANGED and "basis=calibrated" in radius[0].text
+    events = [e for e in events if e.channel != "rolling_radius"]
     kinds = [e.kind for e in events]
     assert kinds[0] == pb.PASS_STARTED and pb.PASS_ENDED not in kinds  # in work: tlog's valve commands drove the hitch
     # issue 13's simulator: entering work the depth wheel lags the prediction for a moment (AID_PLAUSIBILITY
