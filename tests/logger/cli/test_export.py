@@ -175,3 +175,18 @@ def test_opposite_passes_agree_with_no_shift(exported: Path, sim_season: Any) ->
         shifts.append(float(lags[int(np.argmax(score))] * 0.25))
     # passes driven in opposite directions, 3.3 m apart: no systematic shift between them
     assert abs(float(np.mean(shifts))) <= 1.0, shifts
+
+
+def test_who_set_the_depth_is_read_from_the_recording_or_given(tmp_path: Path) -> None:
+    import dataclasses
+
+    from logger.agronomy.export import control_of
+    from processing.config import load_preset
+
+    cfg = load_preset("mf8480")
+    assert control_of({"sim_hitch": "position"}, cfg)[0] == "position"
+    assert control_of({}, cfg) == ("tlog", "tlog's controller was enabled (the recording's configuration)")
+    off = dataclasses.replace(cfg, control=dataclasses.replace(cfg.control, enabled=False))
+    assert control_of({}, off)[0] == "draught" and "assumed" in control_of({}, off)[1]
+    r = runner.invoke(app, ["export", str(tmp_path), "--out", str(tmp_path / "o"), "--control", "guessed"])
+    assert r.exit_code == 2 and "guessed" in r.output and "--control" in r.output

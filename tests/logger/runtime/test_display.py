@@ -94,3 +94,25 @@ def test_keys_ask_for_the_next_mode_depth_and_on_off(tmp_path: Path) -> None:
     assert key_request("-", rec) == {"set_depth_mm": 390.0}
     assert key_request("c", rec) == {"enabled": False}
     assert key_request("x", rec) is None
+
+
+def test_the_screen_says_which_radius_and_ground_speed_slip_uses(tmp_path: Path) -> None:
+    from processing.rolling import RadiusState
+
+    sink = SplitMcapSink(tmp_path, "r", WriterOptions(fsync=False, schema_for=schemas.schema_for))
+    sink.open(0)
+    start = RadiusState(968.6, 737.5, "stored", 3, 0.001, 0.9, "ground")
+    rec = Recorder("t", sink, {"rolling_radius": start.text()})
+    rec.ingest("tlog/t/derived/state", schemas.encode(pb.DerivedState(seq=1, t_ns=5, slip_rear=0.1)), 10)
+
+    def screen() -> str:
+        c = Console(record=True, width=160)
+        c.print(render(rec, Health(), "tlog"))
+        return c.export_text()
+
+    assert "slip uses" in screen() and "r 969/738 mm (stored calibration); ground speed: radar/ground wheel" in screen()
+    st = RadiusState(969.2, 738.0, "calibrated", 2, 0.0007, 0.93, "ground")
+    ev = pb.Event(seq=0, t_ns=8, kind=pb.SETTINGS_CHANGED, channel="rolling_radius", text=st.text())
+    rec.ingest("tlog/t/event/controller", schemas.encode(ev), 12)
+    assert "r 969/738 mm (calibrated, 2 headland(s), confidence 0.93)" in screen()
+    assert "[r 969/738 mm (calibrated" in status_line(rec, Health())
