@@ -15,8 +15,9 @@ import fieldsim as simpkg
 from fieldsim import FieldSpec, HitchSpec, SimSpec, SoilSpec, TractorSim
 from fieldsim import physics as ph
 from fieldsim.hydraulics import Hitch
-from processing import forces, passes, traction
+from processing import d497, forces, passes, rolling, traction
 from processing.forces import resolve_forces, weight_transfer_kn
+from processing.maps import resistance
 
 #: what the simulator may import from tlog: numbers helpers, the configuration, and the instruments' own formats
 #: (the board's codes and channel order, NMEA's sentences, the not-available marker): instrument facts, no model
@@ -52,6 +53,11 @@ def test_the_simulator_runs_with_tlogs_models_broken(preset, monkeypatch) -> Non
         (forces, ("resolve_forces", "weight_transfer_kn", "free_body_weight_transfer_kn", "link_moment_kn_mm")),
         (traction, ("draught_at_depth_kn", "wheel_slip")),
         (passes, ("soil_resistance_kn",)),
+        (d497, ("speed_term",)),
+        (d497.SpeedTerm, ("factor",)),
+        (rolling, ("best_ground_speed", "feed_calibrated")),
+        (rolling.RadiusCalibration, ("feed", "estimate")),
+        (resistance, ("fit_depth_exponent", "resistance_index_kn", "speed_normalised")),
     ):
         for n in names:
             monkeypatch.setattr(mod, n, broken)
@@ -61,6 +67,30 @@ def test_the_simulator_runs_with_tlogs_models_broken(preset, monkeypatch) -> Non
         tr = sim.advance(250)
         fx.append(tr.fx_kn[tr.lowered_cmd])
     assert np.concatenate(fx).mean() > 5.0  # it worked the soil
+
+
+def test_the_simulator_reads_none_of_tlogs_implement_type_radius_or_compliance(preset) -> None:  # type: ignore[no-untyped-def]
+    """Its draught, depth and slip are its own: the configured implement type (tlog's D497 term), rolling
+    radii and tine compliance changed, the simulated field is the same sample for sample."""
+    import dataclasses
+
+    other = dataclasses.replace(
+        preset,
+        implement=dataclasses.replace(preset.implement, type="winged", tine_compliance_mm_kn=5.0),
+        tractor=dataclasses.replace(preset.tractor, rear_static_radius_mm=850.0, front_static_radius_mm=650.0),
+    )
+
+    def run(cfg):  # type: ignore[no-untyped-def]
+        sim = TractorSim(cfg, SimSpec(seed=4, field=FieldSpec(passes=1, length_m=30), hitch=HitchSpec("draught", 60.0)))
+        out = []
+        while sim.t_ns < 20e9:
+            tr = sim.advance(250)
+            out.append(np.c_[tr.fx_kn, tr.depth_mm, tr.slip_rear, tr.speed_m_s])
+        return np.concatenate(out)
+
+    a, b = run(preset), run(other)
+    assert a.shape == b.shape and np.array_equal(a, b)
+    assert a[:, 0].max() > 5.0  # in work
 
 
 @pytest.fixture(scope="module")
