@@ -82,7 +82,8 @@ def test_sim_truth_is_the_simulators_field(truth: dict[str, Any], sim_season: An
 # issue 26), the joint fit is ill-conditioned: patches 1 and 2 lie 20 m apart along the same pass at the
 # strip's edge, and a patch's width trades against the cubic background, so it landed 3.2 m off (size
 # 9.6 m) from one start and 7.2 m off (size 14) from another, and 7.0-7.5 m off (size 15) on the pixels
-# inside the field alone. On the grid points: 1.5 m along at worst, 1.9 m in all, from every start.
+# inside the field alone. On the grid points: 1.6 m along at worst, 2.0 m in all (patch 2: 1.6 along, 1.3
+# across, where the passes are 3.3 m apart), from every start.
 # The sizes are held to the truth's own fit (its random soil widens patch 2 to 9.95 m), not to the
 # simulator's 8 m, which the truth's grid does not show either.
 @pytest.mark.parametrize("part", ["surface", "patches"])
