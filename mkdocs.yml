@@ -39,7 +39,7 @@ nav:
       - Quick start: technician/quick-start.md
       - Installing on the appliance: technician/installing.md
       - Configuring a tractor: technician/configuring.md
-      # - The rolling radius: technician/rolling-radius.md          (issue 26: uncomment at merge)
+      - The rolling radius: technician/rolling-radius.md
       - Real tractor inputs: technician/inputs.md
       - A stock ISOBUS tractor: technician/isobus.md
       - Recording: technician/recording.md
@@ -54,7 +54,7 @@ nav:
       - Passes and quick maps: agronomist/passes.md
       - Exports into farm software: agronomist/exports.md
       - What each layer means: agronomist/layers.md
-      # - Slip and soil resistance: agronomist/slip-and-soil-resistance.md   (issue 26: uncomment at merge)
+      - Slip and soil resistance: agronomist/slip-and-soil-resistance.md
   - Engineer:
       - engineer/index.md
       - Layout: engineer/layout.md
