@@ -115,6 +115,17 @@ def test_isoxml_holes_are_left_out_of_the_area(tmp_path: Path) -> None:
     assert area_ha(got.wkt) * 10_000 == pytest.approx(5000.0 - 200.0, rel=0.005)
 
 
+def _copy_db(src: Path, dst: Path) -> None:
+    """A copy of a SQLite database through SQLite's backup: a plain file copy misses what is still in its
+    write-ahead log while a connection to it is open."""
+    import sqlite3
+
+    with sqlite3.connect(src) as a, sqlite3.connect(dst) as b:
+        a.backup(b)
+    b.close()
+    a.close()
+
+
 @pytest.fixture(scope="module")
 def two_seasons(tmp_path_factory: pytest.TempPathFactory, preset):  # type: ignore[no-untyped-def]
     """One simulated field (seed 5, four 80 m passes) worked twice into one summary database: in 2026 by
@@ -149,8 +160,6 @@ def test_passes_go_to_the_field_they_ran_in_and_layers_are_clipped(two_seasons, 
     """A boundary around the two southern passes only: those of both seasons are placed in it (whatever
     name was typed), the northern ones are outside every boundary; `tlog field list` gives the boundary's
     area, the worked area and both seasons; the field's layer holds only cells inside the boundary."""
-    import shutil
-
     from starlette.testclient import TestClient
 
     from logger.agronomy.web.app import ServeOptions, create_app
@@ -158,7 +167,7 @@ def test_passes_go_to_the_field_they_ran_in_and_layers_are_clipped(two_seasons, 
     from storage import summary_db as sdb
 
     db = tmp_path / "tlog.sqlite"
-    shutil.copy(two_seasons.db, db)
+    _copy_db(two_seasons.db, db)
     lat, lon = _ring(-20.0, LENGTH_M + 20.0, -SPACING_M / 2, 1.5 * SPACING_M)
     gj = tmp_path / "south.geojson"
     gj.write_text(json.dumps({"type": "Feature", "properties": {}, "geometry": {
@@ -192,14 +201,12 @@ def test_the_season_difference_finds_the_change_put_in(two_seasons, tmp_path: Pa
     """The page's difference map of 2027 − 2026 against the simulator's truth of both seasons: its
     coloured squares (|B − A| larger than the combined kriging error) lie where the truth changed, the
     disc's middle is coloured, and there the map's difference is the truth's within 30 %."""
-    import shutil
-
     from starlette.testclient import TestClient
 
     from logger.agronomy.web.app import ServeOptions, create_app
 
     db = tmp_path / "tlog.sqlite"
-    shutil.copy(two_seasons.db, db)
+    _copy_db(two_seasons.db, db)
     lat, lon = _ring(-20.0, LENGTH_M + 20.0, -10.0, PASSES * SPACING_M + 10.0)
     gj = tmp_path / "all.geojson"
     gj.write_text(json.dumps({"type": "Polygon", "coordinates": [
