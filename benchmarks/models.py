@@ -20,6 +20,9 @@ Figures:
 - controller_msamples_per_s: the whole controller on that path (every chain's
   blocks: fault checks, models, smoothing, the law, derived state), pots
   samples over wall time. Its multiple of real time is controller_x_real_time.
+- step_<law>_p50_us, step_<law>_p99_us: one control step's own cost (the
+  estimator, preview and law of ``tracking``; the law of ``study``), one
+  block at a time as the live node feeds it. Budget p99 <= 1 ms.
 - live_block_us: one potentiometer block (10 samples) through
   ``ControllerCore.feed``, one block at a time as the live controller node
   takes them (mean); live_other_block_us: the other chains' blocks.
@@ -30,6 +33,7 @@ Figures:
 
 from __future__ import annotations
 
+import gc
 import sys
 import time
 from pathlib import Path
@@ -38,7 +42,7 @@ from typing import Any
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import parse, report
 
-import processing.controller.core as core_mod
+import processing.controller.batch as core_mod
 import schemas
 from fieldsim import FieldSpec, SimSpec
 from logger.offline import verify as verify_mod
@@ -118,6 +122,51 @@ def live_costs(stream: list[ChainBlock]) -> tuple[float, float, float]:
     return pots / n_pots * 1e6, other / n_other * 1e6, pots + other
 
 
+def step_costs(stream: list[ChainBlock], law: str) -> tuple[float, float]:
+    """(p50, p99) of one control step's own cost (us) under ``law``: the
+    estimator and preview (tracking) and the law's step, fed one block at a
+    time as the live node feeds it (the models, smoothing and derived state
+    are the other figures)."""
+    from dataclasses import replace
+
+    import processing.controller.core as core_py
+
+    cfg = load_preset("mf8480")
+    cfg = replace(cfg, control=replace(cfg.control, law=law))  # type: ignore[arg-type]
+    core = ControllerCore(cfg, "mf8480")
+    costs: list[float] = []
+    est_s = [0.0]
+    orig_est, orig_step = core._estimate, core_py.control_step
+
+    def estimate(*a: Any) -> Any:
+        t = time.perf_counter()
+        r = orig_est(*a)
+        est_s[0] = time.perf_counter() - t
+        return r
+
+    def step(*a: Any) -> Any:
+        t = time.perf_counter()
+        r = orig_step(*a)
+        costs.append((time.perf_counter() - t + est_s[0]) * 1e6)
+        est_s[0] = 0.0
+        return r
+
+    core._estimate = estimate  # type: ignore[method-assign]
+    core_py.control_step = step  # type: ignore[assignment]
+    # the session's blocks held in memory are not the live node's heap: a full collection over them
+    # would be timed as a step
+    gc.collect()
+    gc.freeze()
+    try:
+        for b in stream:
+            core.feed(b)
+    finally:
+        core_py.control_step = orig_step
+        gc.unfreeze()
+    a = sorted(costs)
+    return a[len(a) // 2], a[min(len(a) - 1, int(0.99 * len(a)))]
+
+
 def main() -> None:
     args = parse(__doc__ or "")
     seconds = 20.0 if args.quick else 120.0
@@ -132,8 +181,14 @@ def main() -> None:
     pots_us = min(x[0] for x in live)
     other_us = min(x[1] for x in live)
     share = 100.0 * min(x[2] for x in live) / span_s
+    steps = {law: min((step_costs(stream, law) for _ in range(2)), key=lambda x: x[1]) for law in ("tracking", "study")}
+    p99 = steps["tracking"][1]
     rows = [
         ("session_simulated_s", span_s, "", ""),
+        ("step_tracking_p50_us", steps["tracking"][0], "", ""),
+        ("step_tracking_p99_us", p99, "<= 1000", "PASS" if p99 <= 1000 else "MISS"),
+        ("step_study_p50_us", steps["study"][0], "", ""),
+        ("step_study_p99_us", steps["study"][1], "", ""),
         ("chain_msamples_per_s", chain / 1e6, ">= 5", "PASS" if chain >= 5e6 else "MISS"),
         ("chain_model_calls", float(rates[0][2]), "", ""),
         ("chain_live_msamples_per_s", chain_live / 1e6, "", ""),

@@ -1,4 +1,6 @@
-"""The linkage depth control law as a pure step, and the work-mode bands.
+"""The study's linkage depth control law (``[control] law = "study"``) as a
+pure step, and the work-mode bands. The default law, ``tracking``, is in
+:mod:`processing.controller.law`.
 
 The published law: the set depth becomes a lower-link angle (inverse of
 IID(alpha)) and that a valve voltage through the lowering calibration; the
@@ -132,6 +134,11 @@ class ControlInputs:
     new_value: bool = True
     dt_s: float = 0.01
     feedforward_mm: float = 0.0
+    #: the tracking law's inputs (the study law reads none of them): the estimator's spread of
+    #: ``depth_mm`` (mm), the linkage's own position IID(alpha) (mm) and the preview's correction (mm)
+    depth_std_mm: float = math.nan
+    linkage_mm: float = math.nan
+    preview_mm: float = 0.0
 
 
 @dataclass(slots=True)

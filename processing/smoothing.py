@@ -1,5 +1,5 @@
 """Smoothing: how many samples a span of milliseconds holds. The controller's
-moving mean over its control steps is ``processing.controller.core._Window``."""
+moving mean over its control steps is ``processing.controller.window._Window``."""
 
 from __future__ import annotations
 

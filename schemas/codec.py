@@ -358,6 +358,8 @@ def derived_to_msg(d: DerivedOut, tractor: str, seq: int) -> pb.DerivedState:
         lowered=d.lowered,
         engine_kw=_f(v.get("engine_kw", float("nan"))),
         pde_engine=bool(v.get("pde_engine", 0.0)),
+        depth_std_mm=_f(v.get("depth_std_mm", float("nan"))),
+        no_depth_wheel=bool(v.get("no_depth_wheel", 0.0)),
     )
     m.active_faults.extend(d.active_faults)
     m.advice.extend(d.advice)

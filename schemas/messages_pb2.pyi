@@ -169,7 +169,7 @@ class GnssFix(_message.Message):
     def __init__(self, header: _Optional[_Union[BlockHeader, _Mapping]] = ..., time_utc_ns: _Optional[int] = ..., lat_deg: _Optional[float] = ..., lon_deg: _Optional[float] = ..., alt_m: _Optional[float] = ..., fix_quality: _Optional[int] = ..., satellites: _Optional[int] = ..., hdop: _Optional[float] = ..., speed_m_s: _Optional[float] = ..., track_deg: _Optional[float] = ..., flag_bits: _Optional[int] = ..., nmea: _Optional[_Iterable[str]] = ...) -> None: ...
 
 class DerivedState(_message.Message):
-    __slots__ = ("tractor", "seq", "t_ns", "fx_kn", "fy_kn", "dzf_kn", "dzr_kn", "pitch_deg", "sinkage_mm", "aid_mm", "iid_mm", "depth_mm", "slip_front", "slip_rear", "dbp_kw", "pde", "fuel_l_h", "work_rate_ha_h", "fuel_l_ha", "speed_m_s", "alpha_deg", "active_faults", "advice", "work_mode", "set_depth_mm", "enabled", "lowered", "engine_kw", "pde_engine")
+    __slots__ = ("tractor", "seq", "t_ns", "fx_kn", "fy_kn", "dzf_kn", "dzr_kn", "pitch_deg", "sinkage_mm", "aid_mm", "iid_mm", "depth_mm", "slip_front", "slip_rear", "dbp_kw", "pde", "fuel_l_h", "work_rate_ha_h", "fuel_l_ha", "speed_m_s", "alpha_deg", "active_faults", "advice", "work_mode", "set_depth_mm", "enabled", "lowered", "engine_kw", "pde_engine", "depth_std_mm", "no_depth_wheel")
     TRACTOR_FIELD_NUMBER: _ClassVar[int]
     SEQ_FIELD_NUMBER: _ClassVar[int]
     T_NS_FIELD_NUMBER: _ClassVar[int]
@@ -199,6 +199,8 @@ class DerivedState(_message.Message):
     LOWERED_FIELD_NUMBER: _ClassVar[int]
     ENGINE_KW_FIELD_NUMBER: _ClassVar[int]
     PDE_ENGINE_FIELD_NUMBER: _ClassVar[int]
+    DEPTH_STD_MM_FIELD_NUMBER: _ClassVar[int]
+    NO_DEPTH_WHEEL_FIELD_NUMBER: _ClassVar[int]
     tractor: str
     seq: int
     t_ns: int
@@ -228,7 +230,9 @@ class DerivedState(_message.Message):
     lowered: bool
     engine_kw: float
     pde_engine: bool
-    def __init__(self, tractor: _Optional[str] = ..., seq: _Optional[int] = ..., t_ns: _Optional[int] = ..., fx_kn: _Optional[float] = ..., fy_kn: _Optional[float] = ..., dzf_kn: _Optional[float] = ..., dzr_kn: _Optional[float] = ..., pitch_deg: _Optional[float] = ..., sinkage_mm: _Optional[float] = ..., aid_mm: _Optional[float] = ..., iid_mm: _Optional[float] = ..., depth_mm: _Optional[float] = ..., slip_front: _Optional[float] = ..., slip_rear: _Optional[float] = ..., dbp_kw: _Optional[float] = ..., pde: _Optional[float] = ..., fuel_l_h: _Optional[float] = ..., work_rate_ha_h: _Optional[float] = ..., fuel_l_ha: _Optional[float] = ..., speed_m_s: _Optional[float] = ..., alpha_deg: _Optional[float] = ..., active_faults: _Optional[_Iterable[str]] = ..., advice: _Optional[_Iterable[str]] = ..., work_mode: _Optional[str] = ..., set_depth_mm: _Optional[float] = ..., enabled: _Optional[bool] = ..., lowered: _Optional[bool] = ..., engine_kw: _Optional[float] = ..., pde_engine: _Optional[bool] = ...) -> None: ...
+    depth_std_mm: float
+    no_depth_wheel: bool
+    def __init__(self, tractor: _Optional[str] = ..., seq: _Optional[int] = ..., t_ns: _Optional[int] = ..., fx_kn: _Optional[float] = ..., fy_kn: _Optional[float] = ..., dzf_kn: _Optional[float] = ..., dzr_kn: _Optional[float] = ..., pitch_deg: _Optional[float] = ..., sinkage_mm: _Optional[float] = ..., aid_mm: _Optional[float] = ..., iid_mm: _Optional[float] = ..., depth_mm: _Optional[float] = ..., slip_front: _Optional[float] = ..., slip_rear: _Optional[float] = ..., dbp_kw: _Optional[float] = ..., pde: _Optional[float] = ..., fuel_l_h: _Optional[float] = ..., work_rate_ha_h: _Optional[float] = ..., fuel_l_ha: _Optional[float] = ..., speed_m_s: _Optional[float] = ..., alpha_deg: _Optional[float] = ..., active_faults: _Optional[_Iterable[str]] = ..., advice: _Optional[_Iterable[str]] = ..., work_mode: _Optional[str] = ..., set_depth_mm: _Optional[float] = ..., enabled: _Optional[bool] = ..., lowered: _Optional[bool] = ..., engine_kw: _Optional[float] = ..., pde_engine: _Optional[bool] = ..., depth_std_mm: _Optional[float] = ..., no_depth_wheel: _Optional[bool] = ...) -> None: ...
 
 class ValveCommand(_message.Message):
     __slots__ = ("tractor", "seq", "t_ns", "command_v", "active", "holding", "correcting", "depth_mm", "set_depth_mm", "work_mode", "band_lo_mm", "band_hi_mm", "feedforward_mm", "input_t_ns")

@@ -179,9 +179,11 @@ def recording_config(path: str | os.PathLike[str]) -> Config:
             f"{path}: no {CONFIG_JSON_ATTACHMENT} attached: not a tlog recording, nothing to verify against"
         )
     try:
-        return config_from_plain(
-            json.loads(atts[CONFIG_JSON_ATTACHMENT].data), source=f"{path}:{CONFIG_JSON_ATTACHMENT}"
-        )
+        plain = json.loads(atts[CONFIG_JSON_ATTACHMENT].data)
+        ctl = plain.get("control") if isinstance(plain, dict) else None
+        if isinstance(ctl, dict) and "law" not in ctl:
+            ctl["law"] = "study"  # recorded before ``[control] law`` existed (issue 25): the study's law ran
+        return config_from_plain(plain, source=f"{path}:{CONFIG_JSON_ATTACHMENT}")
     except (ValueError, ConfigError) as exc:
         raise VerifyError(f"{path}: the attached configuration does not load: {exc}") from None
 

@@ -173,6 +173,8 @@ def render(recorder: Recorder, health: Health, title: str) -> Group:
             "measured / predicted",
             f"{_f(d.aid_mm, '{:.0f}')} / {_f(d.iid_mm, '{:.0f}')} mm",
         )
+        if d.no_depth_wheel:
+            ctl.add_row("depth wheel", Text("none: depth from IID and the last compliance", style="yellow"), "", "")
         ctl.add_row("pitch", _f(d.pitch_deg, "{:+.2f}", "°"), "sinkage", _f(d.sinkage_mm, "{:.0f}", "mm"))
         ctl.add_row(
             "slip front / rear",

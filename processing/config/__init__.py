@@ -15,6 +15,7 @@ from processing.config.load import (
 from processing.config.model import (
     CHAINS,
     CHANNELS,
+    CONTROL_LAWS,
     OPTIONAL_CHANNELS,
     WORK_MODES,
     ChainConfig,
@@ -35,6 +36,7 @@ from processing.config.model import (
 __all__ = [
     "CHAINS",
     "CHANNELS",
+    "CONTROL_LAWS",
     "OPTIONAL_CHANNELS",
     "WORK_MODES",
     "ChainConfig",

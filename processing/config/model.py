@@ -21,6 +21,9 @@ from processing.kinematics import LinkageFit
 
 WorkMode = Literal["work-rate", "fuel", "depth"]
 WORK_MODES: tuple[str, ...] = ("work-rate", "fuel", "depth")
+#: the controller's laws: ``tracking`` (integral trim of the estimated depth), ``study`` (the published law)
+ControlLawName = Literal["tracking", "study"]
+CONTROL_LAWS: tuple[str, ...] = ("tracking", "study")
 
 CHAINS: tuple[str, ...] = ("pins", "links", "pots", "encoders", "fuel", "gnss")
 #: tlog's channels and the chain each belongs to.
@@ -233,6 +236,16 @@ class ControlConfig:
     feedforward: bool = True
     feedforward_window_ms: float = num(1, 10000, "ms", default=1000.0)
     derived_rate_hz: float = num(1, 1000, "Hz", default=50.0)
+    #: ``tracking`` (the default) or ``study`` (the published law with its waits, to reproduce the study)
+    law: ControlLawName = "tracking"
+    #: the tracking law's integral time: the trim corrects the estimated depth's error over this long
+    trim_tau_s: float = num(0.5, 120.0, "s", default=4.0)
+    #: tracking: the pitch and sinkage feed-forward on top of the trim (``feedforward`` is the study law's)
+    trim_feedforward: bool = False
+    #: the depth's spread around its mean the fuel and work-rate modes plan their working depth for
+    depth_spread_mm: float = num(0.0, 200.0, "mm", default=15.0)
+    #: tracking: the weight of the preview from the front axle's path (0 switches it off)
+    preview_gain: float = num(0.0, 1.0, "", default=0.0)
 
 
 @dataclass(frozen=True)

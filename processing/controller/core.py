@@ -1,10 +1,10 @@
 """The linkage controller's core: chain blocks in; valve commands, derived
-state and events out. One module on purpose, past 400 lines: ControllerCore is
-a single state machine (fault windows, the hold, the law's step and the
-smoothing window it reads), and its fault-clearing logic (``_control``,
-``_step``, ``_clear_due``, ``law_fault``, ``_Window``) stays together so that
-changes to it read and merge as one; ``_Batch`` is the numpy half of one
-pass over a run of blocks, and must stay in step with it.
+state and events out. ControllerCore is a single state machine (fault
+windows, the hold, the law's step and the smoothing windows it reads); its
+fault-clearing logic (``_control``, ``_step``, ``_clear_due``, ``law_fault``)
+stays together so that changes to it read and merge as one. The numpy half of
+a pass over a run of blocks is :mod:`processing.controller.batch`, the
+windows :mod:`processing.controller.window`.
 
 Blocks come one at a time (``feed``, the live node) or as a run
 (``feed_many``, verification and offline recordings): a run's depth inputs,
@@ -40,24 +40,24 @@ linkage because the GNSS lost its fix would be the wrong call.
 from __future__ import annotations
 
 import math
-from bisect import bisect_left
 from collections import deque
 from collections.abc import Callable, Sequence
-from typing import Any
 
 import numpy as np
 
 from processing.advice import AdviceParams, advise
 from processing.blocks import ChainBlock
-from processing.chain import Channels, Derived, ModelParams, depth_inputs, evaluate
+from processing.chain import ModelParams
 from processing.config import CHANNELS, WORK_MODES, Config
-from processing.control import ControlInputs, ControlLaw, ControlOutput, ControlState, control_step
+from processing.control import ControlInputs, ControlOutput
+from processing.controller.batch import _Batch
+from processing.controller.estimator import DepthEstimator, Estimate
+from processing.controller.law import LawState, control_step, make_law, new_state, settle_s
 from processing.controller.outputs import (
     CLEAR_NS,
     IMPLAUSIBLE,
     LAW_CHAINS,
     LIFT_RATE_MM_S,
-    PLAUSIBLE_MM,
     STALE_NS,
     CommandOut,
     DerivedOut,
@@ -65,6 +65,8 @@ from processing.controller.outputs import (
     Outputs,
     _Fault,
 )
+from processing.controller.preview import Preview
+from processing.controller.window import _Window
 from processing.smoothing import samples_for_ms
 from processing.stats import RunningStats
 from processing.traction import eec1_engine_power_kw
@@ -79,12 +81,6 @@ LIFT_BASE_NS = 250_000_000
 #: the controller's time at the derived rate
 ADVICE_EVERY_NS = 1_000_000_000
 
-_DISPLAY_FIELDS = (
-    "fx_kn", "fy_kn", "dzf_kn", "dzr_kn", "pitch_deg", "sinkage_mm", "aid_corr_mm", "iid_pred_mm",
-    "slip_front", "slip_rear", "dbp_kw", "pde", "fuel_l_h", "work_rate_ha_h",
-)  # fmt: skip
-
-
 class ControllerCore:
     """Chains in, commands/derived/events out; see the module docstring."""
 
@@ -95,7 +91,8 @@ class ControllerCore:
         self.publish_derived = derived
         self.tractor = tractor
         self.params = ModelParams.from_config(config)
-        self.law = ControlLaw.from_config(config)
+        self.law = make_law(config)
+        self.tracking = config.control.law == "tracking"
         c = config.control
         self.work_mode: str = c.work_mode
         self.set_depth_mm: float = c.set_depth_mm
@@ -106,7 +103,17 @@ class ControllerCore:
         self.window = samples_for_ms(c.smoothing_window_ms, pots.rate_hz)
         self.ff_window = samples_for_ms(c.feedforward_window_ms, pots.rate_hz)
         self.derived_every = max(1, round(pots.rate_hz / c.derived_rate_hz / self.step))
-        self.state = ControlState()
+        self.state: LawState = new_state(self.law)
+        dt_s = self.step / self.rate_hz
+        #: the tracking law's estimator and preview, stepped once per control step
+        self.estimator = DepthEstimator(dt_s=dt_s)
+        self.preview = Preview(dt_s=dt_s)
+        self.preview_gain = c.preview_gain
+        self.estimate: Estimate | None = None
+        self._linkage1_mm = math.nan
+        self._held_cache: dict[str, tuple[int, int, float]] = {}
+        # one-step means (the estimator's inputs): depth wheel, predicted IID, IID(alpha), FAH, RAH
+        self._win1 = tuple(_Window(1) for _ in range(5))
         self.latest: dict[str, ChainBlock] = {}
         self.has_aid = config.has("AID")
         # windows are whole control steps (the published law: a value every 10 ms)
@@ -323,7 +330,7 @@ class ControllerCore:
         o, n = batch.off[j], pots.n
         t0, period = pots.t0_ns, pots.period_ns
         self._stale(out, t0)
-        if self.has_aid and self.lowered and batch.bad_any[j]:
+        if self.has_aid and self.lowered and not self.tracking and batch.bad_any[j]:
             # a depth wheel far from the prediction is not measuring the tine's depth (lifted, broken arm)
             idx = np.flatnonzero(batch.bad[o : o + n])
             aid_corr, iid_pred = batch.aid_corr, batch.iid_pred
@@ -346,10 +353,59 @@ class ControllerCore:
                 self._win_q.push_pieces(batch.sum_q, batch.cnt_q, ends),
                 self._win_f.push_pieces(batch.sum_f, batch.cnt_f, ends),
             )
+        if self.tracking and batch.steps1 is None:
+            ends = batch.piece_ends
+            batch.steps1 = tuple(
+                w.push_pieces(sm, cn, ends)
+                for w, (sm, cn) in zip(self._win1, batch.sums1(), strict=True)
+            )
         d_s, p_s, q_s, f_s = batch.smoothed
         k = batch.step_off[j]
         for i, e in enumerate(batch.emits[j], k):
-            self._step(t0 + e * period, d_s[i], f_s[i], p_s[i], q_s[i], batch, j, e, out)
+            self._step(t0 + e * period, d_s[i], f_s[i], p_s[i], q_s[i], batch, j, e, out, i)
+
+    def _held_mean(self, chain: str, names: tuple[str, ...]) -> float:
+        """The sum of ``names``' means over ``chain``'s latest block (held; NaN without one)."""
+        b = self.latest.get(chain)
+        if b is None or not b.n:
+            return math.nan
+        hit = self._held_cache.get(chain)
+        if hit is not None and hit[0] == b.seq and hit[1] == b.t0_ns:
+            return hit[2]
+        v = 0.0
+        for name in names:
+            ch = b.channels.get(name)
+            v += float(ch.value.mean()) if ch is not None and ch.value.size else math.nan
+        self._held_cache[chain] = (b.seq, b.t0_ns, v)
+        return v
+
+    def _estimate(self, t_ns: int, batch: _Batch, i: int, out: Outputs) -> tuple[float, float, float]:
+        """The tracking law's step of the estimator and the preview: (depth, its
+        standard deviation, the preview's correction), mm; a depth wheel outside
+        the estimator's gate for ``trip_steps`` steps is implausible (a fault)."""
+        assert batch.steps1 is not None
+        a1, p1, q1, fah1, rah1 = (w[i] for w in batch.steps1)
+        p = self.params
+        if not self.lowered:
+            # out of work: each pass starts afresh (the compliance learned is kept)
+            self.estimator.restart()
+            self.preview.reset()
+        # the wheel is always tested against the estimate (while it is out of the gate it is not used, and
+        # the fault is held open; back inside it, the fault clears after CLEAR_NS as any other)
+        pins = self._held_mean("pins", ("LLP", "RLP"))
+        est = self.estimator.step(q1, p1, a1 if self.has_aid else math.nan, pins, learn=self.lowered)
+        self.estimate = est
+        self._linkage1_mm = q1
+        if self.has_aid and self.lowered and est.implausible:
+            # the depth wheel is not measuring the tine's depth (lifted, broken arm)
+            self._raise(out, "AID_PLAUSIBILITY", IMPLAUSIBLE, t_ns, t_ns,
+                        f"depth wheel {a1:.0f} mm against estimated {est.depth_mm:.0f} +- {est.depth_std_mm:.0f} mm")
+        prev = 0.0
+        if self.preview_gain:
+            sin_p = ((p.rah_static - rah1) - (p.fah_static - fah1)) / p.wheelbase
+            pitch = math.degrees(math.asin(sin_p)) if -1.0 < sin_p < 1.0 else math.nan
+            prev = -self.preview_gain * self.preview.step(self._held_mean("encoders", ("SOG",)), pitch)
+        return est.depth_mm, est.depth_std_mm, prev
 
     def _step(
         self,
@@ -362,11 +418,15 @@ class ControllerCore:
         j: int,
         e: int,
         out: Outputs,
+        i: int = 0,
     ) -> None:
         self._steps += 1
         self._last_step_ns = t_ns
         self._update_lowered(t_ns, pred_s, out, iid_s)
         self._clear_due(out, t_ns)
+        sd, prev = math.nan, 0.0
+        if self.tracking:
+            depth_s, sd, prev = self._estimate(t_ns, batch, i, out)
         # a window still holding samples from before a law fault cleared is not yet a measurement
         fault = self.law_fault(t_ns) or t_ns < self._law_ready_ns
         inp = ControlInputs(
@@ -379,6 +439,9 @@ class ControllerCore:
             new_value=True,
             dt_s=self.step / self.rate_hz,
             feedforward_mm=ff_s if math.isfinite(ff_s) else 0.0,
+            depth_std_mm=sd,
+            linkage_mm=self._linkage1_mm if self.tracking else iid_s,
+            preview_mm=prev,
         )
         res: ControlOutput
         res, self.state = control_step(self.law, self.state, inp)
@@ -413,6 +476,10 @@ class ControllerCore:
 
     def _derived(self, t_ns: int, depth_s: float, means: dict[str, float]) -> DerivedOut:
         means["depth_mm"] = depth_s
+        est = self.estimate if self.tracking else None
+        means["depth_std_mm"] = est.depth_std_mm if est is not None else math.nan
+        # running on IID and the last compliance: no depth wheel configured, or it is faulted
+        means["no_depth_wheel"] = 1.0 if not self.has_aid or (est is not None and not est.aid_used) else 0.0
         wr = means["work_rate_ha_h"]
         means["fuel_l_ha"] = means["fuel_l_h"] / wr if wr and wr > 1e-6 else math.nan
         # PDE from the engine's own power where EEC1 tells it; else the fixed engine point (the chain's)
@@ -501,7 +568,7 @@ class ControllerCore:
                     self.pass_id += 1
                     self._pass_stats = {}
                     # each pass starts from the set depth: no correction carried over the headland
-                    self.state = ControlState(wait_s=self.law.settle_s)
+                    self.state = new_state(self.law, settle_s(self.law))
                     out.events.append(self._pass_event(t_ns, "pass_started"))
             else:
                 self._lowered_since = None
@@ -513,347 +580,3 @@ class ControllerCore:
     def _pass_event(self, t_ns: int, kind: str) -> EventOut:
         return EventOut(t_ns, kind, pass_id=self.pass_id, work_mode=self.work_mode, set_depth_mm=self.set_depth_mm,
                         enabled=self.enabled)
-
-
-def _mean(a: np.ndarray) -> float:
-    """Mean of the finite values; NaN when there are none."""
-    if not a.size:
-        return math.nan
-    s = float(a.sum())
-    if math.isfinite(s):
-        return s / a.size
-    f = a[np.isfinite(a)]
-    return float(f.mean()) if f.size else math.nan
-
-
-def _sums(a: np.ndarray, starts: list[int], stops: list[int]) -> list[float]:
-    """``float(a[s:e].sum())`` for each (start, stop), bit for bit: slices of
-    one length are summed as the rows of one array, which numpy adds exactly
-    as it adds each slice alone (pairwise, from the first element)."""
-    if len(starts) <= 4:
-        return [float(a[s:e].sum()) for s, e in zip(starts, stops, strict=True)]
-    st = np.asarray(starts, dtype=np.int64)
-    ln = np.asarray(stops, dtype=np.int64) - st
-    out = np.empty(st.size)
-    for length in np.unique(ln).tolist():
-        m = ln == length
-        if length == 0:
-            out[m] = 0.0
-            continue
-        out[m] = a[st[m][:, None] + np.arange(length)].sum(axis=1)
-    return out.tolist()
-
-
-def _piece_sums(a: np.ndarray, starts: list[int], stops: list[int]) -> tuple[list[float], list[int]]:
-    """(sum, count) of the finite values of each slice: the plain sum where it
-    is finite, else the sum of the finite values alone (as ``_Window.push``)."""
-    sums = _sums(a, starts, stops)
-    counts = [e - s for s, e in zip(starts, stops, strict=True)]
-    for i, v in enumerate(sums):
-        if not math.isfinite(v):
-            seg = a[starts[i] : stops[i]]
-            fin = seg[np.isfinite(seg)]
-            sums[i], counts[i] = float(fin.sum()), int(fin.size)
-    return sums, counts
-
-
-def _means(a: np.ndarray, starts: list[int], stops: list[int]) -> list[float]:
-    """``_mean(a[s:e])`` for each (start, stop)."""
-    out = _sums(a, starts, stops)
-    for i, v in enumerate(out):
-        n = stops[i] - starts[i]
-        out[i] = v / n if math.isfinite(v) and n else _mean(a[starts[i] : stops[i]])
-    return out
-
-
-#: from this many pieces at once a window works in numpy (a long run of blocks: verification)
-_VECTOR_PIECES = 16
-
-
-class _Window:
-    """Moving mean of the finite values over the last ``steps`` control steps,
-    taken at the end of each step. Keeps one (sum, count) per step, so a block
-    costs a few operations per step, whatever the window's length."""
-
-    def __init__(self, steps: int) -> None:
-        self.steps = max(1, steps)
-        self._parts: deque[tuple[float, int]] = deque()
-        self._sum = 0.0
-        self._count = 0
-        self._carry = (0.0, 0)  # the current step's samples from earlier blocks
-
-    def push(self, a: np.ndarray, at: np.ndarray) -> list[float]:
-        """Add a block; ``at`` are the block indices where steps end."""
-        starts, stops, ends = [], [], []
-        start = 0
-        for e in at.tolist():
-            starts.append(start)
-            stops.append(e + 1)
-            ends.append(True)
-            start = e + 1
-        if start < a.size:
-            starts.append(start)
-            stops.append(a.size)
-            ends.append(False)
-        sums, counts = _piece_sums(a, starts, stops)
-        return self.push_pieces(sums, counts, ends)
-
-    def push_pieces(self, sums: list[float], counts: list[int], ends: list[bool]) -> list[float]:
-        """Add a block as its pieces in order: each piece's (sum, count) of its
-        finite samples, and whether a step ends with it."""
-        if len(sums) >= _VECTOR_PIECES and self._carry == (0.0, 0) and all(ends):
-            return self._push_steps(sums, counts)
-        out: list[float] = []
-        cs, cc = self._carry
-        for tot, k, end in zip(sums, counts, ends, strict=True):
-            cs, cc = cs + tot, cc + k
-            if not end:
-                continue
-            self._parts.append((cs, cc))
-            self._sum += cs
-            self._count += cc
-            if len(self._parts) > self.steps:
-                old_s, old_c = self._parts.popleft()
-                self._sum -= old_s
-                self._count -= old_c
-            out.append(self._sum / self._count if self._count else math.nan)
-            cs, cc = 0.0, 0
-        self._carry = (cs, cc)
-        return out
-
-    def _push_steps(self, sums: list[float], counts: list[int]) -> list[float]:
-        """``push_pieces`` for pieces that are each a whole step (a run of
-        blocks, each one step), in numpy with the same floating-point
-        operations in the same order: the running sum gains each step's sum
-        (0.0 + its piece's, as the loop adds it to the empty carry) and, once
-        the window is full, loses the oldest's; ``np.add.accumulate`` adds in
-        sequence, and s - x is s + (-x) exactly."""
-        k = len(sums)
-        new = np.add(0.0, np.asarray(sums, dtype=np.float64))
-        cnt = np.asarray(counts, dtype=np.int64)
-        old_s = np.array([p[0] for p in self._parts] + new.tolist())
-        old_c = np.array([p[1] for p in self._parts] + counts, dtype=np.int64)
-        held = len(self._parts)
-        # the i-th new step is the (held + i)-th kept: the oldest leaves when more than `steps` are kept
-        g = held + np.arange(k)
-        leaves = g + 1 > self.steps
-        gone = np.where(leaves, g - self.steps, 0)
-        ops = np.empty(2 * k + 1)
-        ops[0] = self._sum
-        ops[1::2] = new
-        ops[2::2] = np.where(leaves, -old_s[gone], 0.0)  # + 0.0 leaves the sum as it is (never -0.0)
-        run = np.add.accumulate(ops)[2::2]
-        cops = np.empty(2 * k + 1, dtype=np.int64)
-        cops[0] = self._count
-        cops[1::2] = cnt
-        cops[2::2] = np.where(leaves, -old_c[gone], 0)
-        runc = np.cumsum(cops)[2::2]
-        with np.errstate(invalid="ignore", divide="ignore"):
-            means = np.where(runc > 0, run / np.maximum(runc, 1), np.nan)
-        self._sum, self._count = float(run[-1]), int(runc[-1])
-        keep = min(self.steps, held + k)
-        self._parts = deque(zip(old_s[-keep:].tolist(), old_c[-keep:].tolist(), strict=True))
-        out: list[float] = means.tolist()
-        return out
-
-
-_CHAINS_HELD = (
-    ("pins", ("LLP", "RLP")),
-    ("links", ("FTL", "LLR", "RLR")),
-    ("encoders", ("FOS", "FNS", "ROS", "RNS", "SOG")),
-    ("fuel", ("FUEL",)),
-)
-
-
-class _Batch:
-    """What a run of blocks needs computed before the controller steps through
-    it block by block: the potentiometer blocks' depth inputs and the
-    smoothing's sums per piece (a piece: the samples of one block within one
-    control step), all before any command; and, when the first derived state
-    is due (after that step's command has gone out), every model over the
-    blocks a derived state comes from, with the other chains' samples held as
-    the controller held them then, and the means the derived states show."""
-
-    def __init__(self, core: ControllerCore, blocks: Sequence[ChainBlock]) -> None:
-        self.core = core
-        self.blocks = blocks
-        self.latest0 = dict(core.latest)  # the other chains' blocks from before this run
-        self.pos = [i for i, b in enumerate(blocks) if b.chain == "pots" and b.n]
-        self.pots = [blocks[i] for i in self.pos]
-        self.off = [0]
-        for b in self.pots:
-            self.off.append(self.off[-1] + b.n)
-        self._next = 0
-        pv = {name: self._cat(name) for name in ("ELP", "FAH", "RAH", "AID")}
-        self.pv = pv
-        iid, iid_pred, aid_corr = depth_inputs(pv["ELP"], pv["FAH"], pv["RAH"], pv["AID"], core.params)
-        self.iid_pred, self.aid_corr = iid_pred, aid_corr
-        depth = aid_corr if core.has_aid else iid_pred
-        ff = iid_pred - iid
-        depth = np.where(np.isfinite(depth), depth, np.nan)
-        if core.has_aid:
-            self.bad = np.abs(aid_corr - iid_pred) > PLAUSIBLE_MM
-            if len(self.pots) == 1:
-                self.bad_any = [bool(self.bad.any())]
-            else:
-                self.bad_any = np.logical_or.reduceat(self.bad, self.off[:-1]).tolist()
-        else:
-            self.bad, self.bad_any = np.zeros(0, dtype=bool), [False] * len(self.pots)
-        # the control steps: where each ends (block index), which ones make a derived state
-        step, seen, steps = core.step, core._n_seen, core._steps
-        self.emits: list[list[int]] = []
-        self.due: dict[tuple[int, int], int] = {}
-        starts: list[int] = []
-        stops: list[int] = []
-        ends: list[bool] = []
-        #: per pots block: how many control steps end before it in the run
-        self.step_off: list[int] = []
-        n_steps = 0
-        for j, b in enumerate(self.pots):
-            o = self.off[j]
-            first = (-(seen + o) - 1) % step
-            em = list(range(first, b.n, step))
-            self.emits.append(em)
-            self.step_off.append(n_steps)
-            n_steps += len(em)
-            start = 0
-            for e in em:
-                starts.append(o + start)
-                stops.append(o + e + 1)
-                ends.append(True)
-                start = e + 1
-                steps += 1
-                if core.publish_derived and steps % core.derived_every == 0:
-                    self.due[(j, e)] = len(self.due)
-            if start < b.n:
-                starts.append(o + start)
-                stops.append(o + b.n)
-                ends.append(False)
-        self.piece_ends = ends
-        self.sum_d, self.cnt_d = _piece_sums(depth, starts, stops)
-        self.sum_p, self.cnt_p = _piece_sums(iid_pred, starts, stops)
-        self.sum_q, self.cnt_q = _piece_sums(iid, starts, stops)
-        self.sum_f, self.cnt_f = _piece_sums(ff, starts, stops)
-        #: the four windows' means at every step of the run (depth, predicted, IID(alpha), feed-forward)
-        self.smoothed: tuple[list[float], list[float], list[float], list[float]] | None = None
-        self._means: list[dict[str, float]] | None = None
-        self._at: dict[str, list[int]] | None = None  #: each chain's block positions in the run
-
-    def _cat(self, name: str) -> np.ndarray:
-        parts = [b.channels[name].value if name in b.channels else np.full(b.n, np.nan) for b in self.pots]
-        return parts[0] if len(parts) == 1 else np.concatenate(parts)
-
-    def next_pots(self) -> int:
-        """The index of the next potentiometer block the controller steps through."""
-        j = self._next
-        self._next += 1
-        return j
-
-    def means(self, j: int, e: int) -> dict[str, float]:
-        """The derived state's means for the step ending at index ``e`` of pots block ``j``."""
-        if self._means is None:
-            self._means = self._all_means()
-        return self._means[self.due[(j, e)]]
-
-    def _held(self, chain: str) -> list[ChainBlock | None]:
-        """Per pots block that makes a derived state: ``chain``'s latest block at that point."""
-        if self._at is None:
-            self._at = {}
-            for i, b in enumerate(self.blocks):
-                self._at.setdefault(b.chain, []).append(i)
-        at = self._at.get(chain, [])
-        out = []
-        for j in self._eval:
-            k = bisect_left(at, self.pos[j]) - 1
-            out.append(self.blocks[at[k]] if k >= 0 else self.latest0.get(chain))
-        return out
-
-    def _held_values(self, chain: str, names: tuple[str, ...], times: list[np.ndarray]) -> dict[str, np.ndarray]:
-        """``ControllerCore._aligned`` of each block ``chain`` had at each pots
-        block to evaluate, over its sample times, concatenated: one gather for
-        the run, index for index the same."""
-        held = self._held(chain)
-        core = self.core
-        if len(held) <= 2:
-            cols: dict[str, list[np.ndarray]] = {n: [] for n in names}
-            for b, t in zip(held, times, strict=True):
-                for n, x in core._aligned(b, t, names).items():
-                    cols[n].append(x)
-            return {n: xs[0] if len(xs) == 1 else np.concatenate(xs) for n, xs in cols.items()}
-        slot: dict[int, int] = {}
-        cands: list[ChainBlock] = []
-        which = []
-        for b in held:
-            if b is None or not b.n:
-                which.append(-1)
-                continue
-            k = slot.get(id(b))
-            if k is None:
-                k = slot[id(b)] = len(cands)
-                cands.append(b)
-            which.append(k)
-        t_all = np.concatenate(times)
-        if not cands:
-            return {n: np.full(t_all.size, np.nan) for n in names}
-        kk = np.repeat(np.asarray(which, dtype=np.int64), [t.size for t in times])
-        missing = kk < 0
-        kk[missing] = 0
-        t0 = np.array([b.t0_ns for b in cands], dtype=np.int64)[kk]
-        per = np.array([b.period_ns for b in cands], dtype=np.int64)[kk]
-        sizes = np.array([b.n for b in cands], dtype=np.int64)
-        base = (np.cumsum(sizes) - sizes)[kk]
-        idx = np.clip(np.rint((t_all - t0) / per).astype(np.int64), 0, sizes[kk] - 1) + base
-        any_missing = bool(missing.any())
-        out = {}
-        for name in names:
-            col = np.concatenate(
-                [b.channels[name].value if name in b.channels else np.full(b.n, np.nan) for b in cands]
-            )[idx]
-            if any_missing:
-                col[missing] = np.nan
-            out[name] = col
-        return out
-
-    def _all_means(self) -> list[dict[str, float]]:
-        core = self.core
-        self._eval = sorted({j for j, _e in self.due})
-        evs = self._eval
-        times = [self.pots[j].times_ns() for j in evs]
-        eoff = [0]
-        for t in times:
-            eoff.append(eoff[-1] + t.size)
-        v: dict[str, np.ndarray] = {}
-        for name, a in self.pv.items():
-            parts = [a[self.off[j] : self.off[j + 1]] for j in evs]
-            v[name] = parts[0] if len(parts) == 1 else np.concatenate(parts)
-        for chain, names in _CHAINS_HELD:
-            v.update(self._held_values(chain, names, times))
-        ch = Channels(
-            llp_kn=v["LLP"],
-            rlp_kn=v["RLP"],
-            ftl_kn=v["FTL"],
-            llr_kn=v["LLR"],
-            rlr_kn=v["RLR"],
-            alpha_deg=v["ELP"],
-            fah_mm=v["FAH"],
-            rah_mm=v["RAH"],
-            aid_mm=v["AID"],
-            fos_rad_s=v["FOS"],
-            fns_rad_s=v["FNS"],
-            ros_rad_s=v["ROS"],
-            rns_rad_s=v["RNS"],
-            sog_m_s=v["SOG"],
-            fuel_l_h=v["FUEL"],
-        )
-        d: Derived[Any] = evaluate(ch, core.params)
-        where = {j: k for k, j in enumerate(evs)}
-        starts, stops = [], []
-        for (j, e), _slot in sorted(self.due.items(), key=lambda kv: kv[1]):
-            lo = max(0, e - core.step * core.derived_every + 1)
-            base = eoff[where[j]]
-            starts.append(base + lo)
-            stops.append(base + e + 1)
-        cols = {f: _means(getattr(d, f), starts, stops) for f in _DISPLAY_FIELDS}
-        cols["alpha_deg"] = _means(v["ELP"], starts, stops)
-        cols["speed_m_s"] = _means(v["SOG"], starts, stops)
-        return [{f: c[k] for f, c in cols.items()} for k in range(len(starts))]

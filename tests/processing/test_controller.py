@@ -140,7 +140,7 @@ def test_no_depth_wheel_uses_predicted_depth(preset) -> None:  # type: ignore[no
     steps=st.integers(1, 8),
 )
 def test_smoothing_window_is_the_mean_of_the_last_whole_steps(values: list[float], block: int, steps: int) -> None:
-    from processing.controller.core import _Window
+    from processing.controller.window import _Window
 
     step = 5
     w = _Window(steps)

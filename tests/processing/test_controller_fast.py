@@ -10,7 +10,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from processing.controller.core import _VECTOR_PIECES, _Window
+from processing.controller.window import _VECTOR_PIECES, _Window
 
 _finite = st.floats(-1e6, 1e6, allow_nan=False, allow_infinity=False, allow_subnormal=False)
 

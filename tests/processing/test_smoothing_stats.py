@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from processing.controller.core import _Window
+from processing.controller.window import _Window
 from processing.smoothing import samples_for_ms
 from processing.stats import RunningStats
 

@@ -69,12 +69,13 @@ def _figures(out: str) -> dict[str, tuple[float, float]]:
 def test_what_if_moves_the_right_way(recording: Path) -> None:
     tight = runner.invoke(app, ["verify", str(recording), "--set", "work_mode=depth"])
     assert tight.exit_code == 0, tight.output
-    line = next(ln for ln in tight.stdout.splitlines() if "corrections" in ln)
-    assert len([x for x in line.replace(",", "").split() if x.isdigit()]) == 2, line  # recorded | predicted
-    # (the depth mode's band is not simply tighter than work rate's: work rate corrects whenever the tine
-    # runs deeper than set, and on the steadier hitch of issue 24 that is as often as the depth mode's
-    # +-20 mm asks; the shallow what-if below is the one whose direction is certain)
     assert "PREDICTED" in tight.stdout
+    study = runner.invoke(app, ["verify", str(recording), "--set", "law=study", "--set", "work_mode=depth"])
+    assert study.exit_code == 0, study.output
+    line = next(ln for ln in study.stdout.splitlines() if "corrections" in ln)
+    rec, new = (int(x) for x in line.replace(",", "").split() if x.isdigit())
+    # the tracking law (recorded) trims at every step it acts; the study law corrects only outside its band
+    assert new < rec
     shallow = runner.invoke(app, ["verify", str(recording), "--set", "set_depth_mm=300"])
     assert shallow.exit_code == 0, shallow.output
     f = _figures(shallow.stdout)
@@ -189,6 +190,7 @@ PRE = Path(__file__).resolve().parents[2] / "data" / "pre-issue-16"
 #: what issue 13 (the simulator's own physics) changed in the derived state a recording made before it carries
 MODELS_13 = {"dzf_kn", "dzr_kn", "slip_front", "slip_rear"}  # free-body weight transfer, rolling radius
 ADDED_13 = {"engine_kw", "advice"}  # PDE from EEC1 (absent before: read as 0.0); the new advice
+ADDED_25 = {"depth_std_mm"}  # the tracking law's estimator spread (absent before: 0.0; NaN under the study law)
 
 
 def _diverging_fields(rep) -> dict[str, int]:  # type: ignore[no-untyped-def]
@@ -249,9 +251,11 @@ def test_a_split_recording_made_before_issues_13_and_16_and_what_differs_in_it()
         pass
     plain = json.loads(next(a.data for a in rep0.attachments if a.name == "tlog-config.json"))
     assert plain["control"].pop("linkage_speed_mm_s") == 31.0
+    assert "law" not in plain["control"]  # made before issue 25: the study law (``recording_config`` says so too)
+    plain["control"]["law"] = "study"
     for models, differing in (
-        ({}, MODELS_13 | ADDED_13),
-        ({"weight_transfer": "published", "rolling_radius_factor": 1.0}, ADDED_13),
+        ({}, MODELS_13 | ADDED_13 | ADDED_25),
+        ({"weight_transfer": "published", "rolling_radius_factor": 1.0}, ADDED_13 | ADDED_25),
     ):
         plain["tractor"].update(models)
         rep = verify(files, config_from_plain(plain, source="pre-issue-16"))

@@ -1,0 +1,116 @@
+"""The tracking law's depth estimator on the simulated field: closer to the
+simulator's true depth than the depth wheel or IID alone, near the truth on
+IID and the learned compliance without a depth wheel, and a plausibility test
+against its own uncertainty that does not trip on a clean pass (today's
+100 mm check does) and still catches a lifted wheel within 0.5 s."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from fieldsim import Fault, FieldSpec, HitchSpec, SimSpec
+from fieldsim.rig import SimRig
+from processing.controller import ControllerCore, Outputs
+from processing.controller.estimator import DepthEstimator
+from processing.kinematics import alpha_for_depth_deg
+from trials.closedloop import calibrators, to_block
+
+
+def _run(config, faults=(), seed=37, law="tracking"):  # type: ignore[no-untyped-def]
+    """A 100 m pass closed through the controller; (truth t_ns, truth depth,
+    per-step estimator inputs and estimates, events)."""
+    cfg = replace(config, control=replace(config.control, law=law))
+    hitch = HitchSpec(mode="tlog", dial=alpha_for_depth_deg(cfg.control.set_depth_mm, cfg.fit))
+    spec = SimSpec(seed=seed, field=FieldSpec(passes=1, length_m=100.0), faults=faults, hitch=hitch)
+    rig = SimRig(cfg, spec)
+    cals = calibrators(cfg)
+    ctrl = ControllerCore(cfg, derived=False)
+    rows: list[tuple[float, ...]] = []
+    orig = ctrl.estimator.step
+
+    def step(iid, pred, aid, pins, learn=True):  # type: ignore[no-untyped-def]
+        est = orig(iid, pred, aid, pins, learn)
+        rows.append((ctrl._last_step_ns, iid, pred, aid, pins, est.depth_mm, float(ctrl.lowered)))
+        return est
+
+    ctrl.estimator.step = step  # type: ignore[method-assign]
+    t, d, in_pass, events = [], [], [], []
+    gseq = [0]
+    while not rig.finished:
+        truth, raws = rig.advance()
+        out = Outputs()
+        for b in sorted((to_block(r, cals, gseq) for r in raws), key=lambda b: b.chain == "pots"):
+            out.extend(ctrl.feed(b))
+        for c in out.commands:
+            rig.sim.valve_command(c.t_ns, c.command_v, c.active)
+        events += out.events
+        t.append(truth.t_ns)
+        d.append(truth.depth_mm)
+        in_pass.append((truth.pass_index >= 0) & (truth.along_m >= 15.0) & truth.lowered_cmd)
+    return np.concatenate(t), np.concatenate(d), np.concatenate(in_pass), np.array(rows), events
+
+
+@pytest.fixture(scope="module")
+def clean(preset):  # type: ignore[no-untyped-def]
+    return _run(preset)
+
+
+def _at(t, d, ok, rows):  # type: ignore[no-untyped-def]
+    """The steps in the judged stretch of the pass and the true depth at each."""
+    idx = np.searchsorted(t, rows[:, 0].astype(np.int64))
+    idx = np.clip(idx, 0, t.size - 1)
+    keep = ok[idx] & (rows[:, 6] > 0)
+    return rows[keep], d[idx][keep]
+
+
+def test_the_estimate_is_closer_to_the_true_depth_than_the_depth_wheel_or_iid_alone(clean) -> None:  # type: ignore[no-untyped-def]
+    t, d, ok, rows, _ev = clean
+    r, truth = _at(t, d, ok, rows)
+    assert r.shape[0] > 3000  # most of a 100 m pass at 10 ms
+    rms = lambda x: float(np.sqrt(np.mean((x - truth) ** 2)))  # noqa: E731
+    est, aid, iid = rms(r[:, 5]), rms(r[:, 3]), rms(r[:, 2])
+    assert est < aid and est < iid, (est, aid, iid)
+
+
+def test_without_a_depth_wheel_the_mean_is_within_10_mm_once_the_compliance_is_learned(clean) -> None:  # type: ignore[no-untyped-def]
+    t, d, ok, rows, _ev = clean
+    r, truth = _at(t, d, ok, rows)
+    half = r.shape[0] // 2
+    # learn on the first half of the pass with the wheel, then run the second half on IID alone
+    learner = DepthEstimator()
+    for row in r[:half]:
+        learner.step(row[1], row[2], row[3], row[4])
+    blind = DepthEstimator()
+    blind.reset_compliance(learner.s.compliance_mm_kn)
+    out = [blind.step(row[1], row[2], math.nan, row[4]) for row in r[half:]]
+    est = np.array([e.depth_mm for e in out])
+    assert abs(float(est.mean() - truth[half:].mean())) <= 10.0
+    # and it says how uncertain it is: no narrower than with the wheel
+    assert out[-1].depth_std_mm > learner.step(r[-1, 1], r[-1, 2], r[-1, 3], r[-1, 4]).depth_std_mm
+    # the prior alone (nothing learned) is what the learning improves on
+    prior = DepthEstimator()
+    est0 = np.array([prior.step(row[1], row[2], math.nan, row[4]).depth_mm for row in r[half:]])
+    assert abs(float(est.mean() - truth[half:].mean())) <= abs(float(est0.mean() - truth[half:].mean())) + 2.0
+
+
+def _trips(events) -> list:  # type: ignore[no-untyped-def]
+    return [e for e in events if e.kind == "fault_raised" and e.channel == "AID_PLAUSIBILITY"]
+
+
+def test_no_false_plausibility_trip_on_a_clean_pass_where_the_100_mm_check_trips(preset, clean) -> None:  # type: ignore[no-untyped-def]
+    assert _trips(clean[4]) == []
+    study = _run(preset, law="study")
+    assert len(_trips(study[4])) >= 3  # today's check on the same field (8 on the longer pass of issue 25)
+
+
+def test_a_lifted_depth_wheel_is_caught_within_half_a_second(preset) -> None:  # type: ignore[no-untyped-def]
+    at_s = 40.0
+    _t, _d, _ok, _rows, events = _run(preset, faults=(Fault("depth_wheel_lift", at_s, 2.0),))
+    trips = _trips(events)
+    assert trips, "the lifted wheel was not caught"
+    first = min(e.t_ns for e in trips) / 1e9
+    assert at_s <= first <= at_s + 0.5
