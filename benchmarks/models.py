@@ -20,9 +20,17 @@ Figures:
 - controller_msamples_per_s: the whole controller on that path (every chain's
   blocks: fault checks, models, smoothing, the law, derived state), pots
   samples over wall time. Its multiple of real time is controller_x_real_time.
-- step_<law>_p50_us, step_<law>_p99_us: one control step's own cost (the
-  estimator, preview and law of ``tracking``; the law of ``study``), one
-  block at a time as the live node feeds it. Budget p99 <= 1 ms.
+- step_<law>_p50_us, step_<law>_p99_us: one control step's own cost, from
+  the step's start to its command (the estimator and preview of
+  ``tracking``, the law), one block at a time as the live node feeds it.
+  Budget p99 <= 1 ms.
+- block_<law>_p50_us, block_<law>_p99_us: a potentiometer block's command
+  latency (10 samples, one control step) from ``feed`` to the command the
+  node publishes first: the fault checks, models and smoothing before the
+  step as well. Budget p99 <= 1 ms. (The derived state and the advice come
+  after the command: live_block_us.) Both in the thread's own CPU time
+  (``time.thread_time``): on a shared machine the wall time's p99 is the
+  other processes' (wall_step_tracking_p99_us, wall_block_<law>_p99_us).
 - live_block_us: one potentiometer block (10 samples) through
   ``ControllerCore.feed``, one block at a time as the live controller node
   takes them (mean); live_other_block_us: the other chains' blocks.
@@ -122,49 +130,56 @@ def live_costs(stream: list[ChainBlock]) -> tuple[float, float, float]:
     return pots / n_pots * 1e6, other / n_other * 1e6, pots + other
 
 
-def step_costs(stream: list[ChainBlock], law: str) -> tuple[float, float]:
-    """(p50, p99) of one control step's own cost (us) under ``law``: the
-    estimator and preview (tracking) and the law's step, fed one block at a
-    time as the live node feeds it (the models, smoothing and derived state
-    are the other figures)."""
+def step_costs(stream: list[ChainBlock], law: str, clock: Any = time.thread_time) -> tuple[float, float, float, float]:
+    """(p50, p99 of one control step's own cost, p50, p99 of a potentiometer
+    block's command latency), us, under ``law``, fed one block at a time as
+    the live node feeds it. The step: from the start of
+    ``ControllerCore._step`` to its command (the estimator and preview of
+    ``tracking``, the law); the latency: from ``feed`` of a 10-sample
+    potentiometer block to its command (``on_command``, which the node
+    publishes first: the fault checks, the models and the smoothing windows
+    before the step as well). The derived state and the advice come after the
+    command and are in live_block_us. ``clock``: the thread's own CPU time by
+    default (what the step costs, without the time other processes on a
+    shared machine take the core away), ``time.perf_counter`` for wall time."""
     from dataclasses import replace
-
-    import processing.controller.core as core_py
 
     cfg = load_preset("mf8480")
     cfg = replace(cfg, control=replace(cfg.control, law=law))  # type: ignore[arg-type]
     core = ControllerCore(cfg, "mf8480")
-    costs: list[float] = []
-    est_s = [0.0]
-    orig_est, orig_step = core._estimate, core_py.control_step
-
-    def estimate(*a: Any) -> Any:
-        t = time.perf_counter()
-        r = orig_est(*a)
-        est_s[0] = time.perf_counter() - t
-        return r
+    steps: list[float] = []
+    blocks: list[float] = []
+    orig_step = core._step
+    t_feed = [0.0]
+    t_step = [0.0]
 
     def step(*a: Any) -> Any:
-        t = time.perf_counter()
-        r = orig_step(*a)
-        costs.append((time.perf_counter() - t + est_s[0]) * 1e6)
-        est_s[0] = 0.0
-        return r
+        t_step[0] = clock()
+        return orig_step(*a)
 
-    core._estimate = estimate  # type: ignore[method-assign]
-    core_py.control_step = step  # type: ignore[assignment]
+    def on_command(_c: Any) -> None:
+        t = clock()
+        steps.append((t - t_step[0]) * 1e6)
+        blocks.append((t - t_feed[0]) * 1e6)
+
+    core._step = step  # type: ignore[method-assign]
+    core.on_command = on_command
     # the session's blocks held in memory are not the live node's heap: a full collection over them
     # would be timed as a step
     gc.collect()
     gc.freeze()
     try:
         for b in stream:
+            t_feed[0] = clock()
             core.feed(b)
     finally:
-        core_py.control_step = orig_step
         gc.unfreeze()
-    a = sorted(costs)
-    return a[len(a) // 2], a[min(len(a) - 1, int(0.99 * len(a)))]
+
+    def q(a: list[float], p: float) -> float:
+        a = sorted(a)
+        return a[min(len(a) - 1, int(p * len(a)))]
+
+    return q(steps, 0.5), q(steps, 0.99), q(blocks, 0.5), q(blocks, 0.99)
 
 
 def main() -> None:
@@ -181,14 +196,23 @@ def main() -> None:
     pots_us = min(x[0] for x in live)
     other_us = min(x[1] for x in live)
     share = 100.0 * min(x[2] for x in live) / span_s
-    steps = {law: min((step_costs(stream, law) for _ in range(2)), key=lambda x: x[1]) for law in ("tracking", "study")}
-    p99 = steps["tracking"][1]
+    steps = {law: min((step_costs(stream, law) for _ in range(2)), key=lambda x: x[3]) for law in ("tracking", "study")}
+    wall = {law: min((step_costs(stream, law, time.perf_counter) for _ in range(2)), key=lambda x: x[3])
+            for law in ("tracking", "study")}
+    p99, block99 = steps["tracking"][1], steps["tracking"][3]
     rows = [
         ("session_simulated_s", span_s, "", ""),
         ("step_tracking_p50_us", steps["tracking"][0], "", ""),
         ("step_tracking_p99_us", p99, "<= 1000", "PASS" if p99 <= 1000 else "MISS"),
         ("step_study_p50_us", steps["study"][0], "", ""),
         ("step_study_p99_us", steps["study"][1], "", ""),
+        ("block_tracking_p50_us", steps["tracking"][2], "", ""),
+        ("block_tracking_p99_us", block99, "<= 1000", "PASS" if block99 <= 1000 else "MISS"),
+        ("block_study_p50_us", steps["study"][2], "", ""),
+        ("block_study_p99_us", steps["study"][3], "", ""),
+        ("wall_step_tracking_p99_us", wall["tracking"][1], "", ""),
+        ("wall_block_tracking_p99_us", wall["tracking"][3], "", ""),
+        ("wall_block_study_p99_us", wall["study"][3], "", ""),
         ("chain_msamples_per_s", chain / 1e6, ">= 5", "PASS" if chain >= 5e6 else "MISS"),
         ("chain_model_calls", float(rates[0][2]), "", ""),
         ("chain_live_msamples_per_s", chain_live / 1e6, "", ""),
