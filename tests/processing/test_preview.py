@@ -43,3 +43,47 @@ def test_the_controller_imports_no_field_model() -> None:
     code = "import sys, processing.controller; print(any(m.startswith('fieldsim') for m in sys.modules))"
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert r.stdout.strip() == "False"
+
+
+def test_the_controllers_preview_runs_with_the_simulators_field_hidden(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    """The sensors' blocks of a simulated pass, saved; a fresh process in
+    which the simulator cannot be imported runs the controller with the
+    preview on over them: it acts on what the axle heights, pitch and
+    distance say, and nothing else is there to read."""
+    import pickle
+    from dataclasses import replace
+
+    from fieldsim import FieldSpec, HitchSpec, SimSpec
+    from processing.config import load_preset
+    from processing.kinematics import alpha_for_depth_deg
+    from trials.closedloop import run
+
+    cfg = load_preset("mf8480")
+    cfg = replace(cfg, control=replace(cfg.control, law="tracking", preview_gain=1.0))
+    hitch = HitchSpec(mode="position", dial=alpha_for_depth_deg(400.0, cfg.fit))
+    spec = SimSpec(seed=3, field=FieldSpec(passes=1, length_m=80.0), hitch=hitch)
+    blocks = [b for step in run(cfg, spec, False) for b in step.blocks]
+    (tmp_path / "blocks.pkl").write_bytes(pickle.dumps((cfg, blocks)))
+    code = f"""
+import sys, pickle
+sys.modules["fieldsim"] = None  # the simulator and its field: not importable here
+from processing.controller import ControllerCore
+from processing.controller import preview
+cfg, blocks = pickle.loads(open({str(tmp_path / "blocks.pkl")!r}, "rb").read())
+core = ControllerCore(cfg, derived=False)
+got = []
+orig = core.preview.step
+def step(v, pitch):
+    r = orig(v, pitch)
+    got.append(r)
+    return r
+core.preview.step = step
+for b in sorted(blocks, key=lambda b: (b.t0_ns, b.chain == "pots")):
+    core.feed(b)
+print(len(got), sum(1 for g in got if g != 0.0), core.preview.distance_m)
+"""
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    n, acting, distance_m = r.stdout.split()
+    assert int(n) > 3000  # stepped at every control step of the pass
+    assert int(acting) > 1000  # and predicted a depth change over most of it
+    assert 60.0 < float(distance_m) < 140.0  # from the ground speed alone: the pass and its lead-in
