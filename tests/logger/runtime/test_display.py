@@ -94,3 +94,18 @@ def test_keys_ask_for_the_next_mode_depth_and_on_off(tmp_path: Path) -> None:
     assert key_request("-", rec) == {"set_depth_mm": 390.0}
     assert key_request("c", rec) == {"enabled": False}
     assert key_request("x", rec) is None
+
+
+def test_screen_says_when_the_depth_runs_without_a_depth_wheel(tmp_path: Path) -> None:
+    health = Health(rates_hz={}, gaps=0, missing=0, rejected=0, file_bytes=0, free_bytes=5 << 30,
+                    file_name="x.mcap", elapsed_s=1)
+    for flag in (False, True):
+        sink = SplitMcapSink(tmp_path / str(flag), "r", WriterOptions(fsync=False, schema_for=schemas.schema_for))
+        sink.open(0)
+        rec = Recorder("t", sink)
+        d = pb.DerivedState(seq=1, t_ns=5, depth_mm=398.0, work_mode="depth", set_depth_mm=400, enabled=True,
+                            lowered=True, depth_std_mm=6.0, no_depth_wheel=flag)
+        rec.ingest("tlog/t/derived/state", schemas.encode(d), 10)
+        c = Console(record=True, width=130)
+        c.print(render(rec, health, "tlog"))
+        assert ("IID and the last compliance" in c.export_text()) is flag
