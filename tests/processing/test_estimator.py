@@ -136,3 +136,28 @@ def test_no_false_plausibility_trip_in_a_clean_simulated_hour(preset) -> None:  
     assert worked_s >= 3600.0, worked_s
     assert commands > 300_000  # the law stepped through all of it (10 ms steps)
     assert trips == 0
+
+
+def test_without_a_depth_wheel_the_derived_state_and_its_recording_say_so(preset) -> None:  # type: ignore[no-untyped-def]
+    """No ``[sensors.AID]``: every derived state in work says no_depth_wheel,
+    and so does its recorded DerivedState; with the wheel fitted and clean it is not said."""
+    import schemas
+    from schemas.codec import derived_to_msg
+    from trials.closedloop import run
+
+    for fitted in (True, False):
+        cfg = replace(preset, control=replace(preset.control, law="tracking"))
+        if not fitted:
+            cfg = replace(cfg, sensors={k: v for k, v in cfg.sensors.items() if k != "AID"})
+        hitch = HitchSpec(mode="tlog", dial=alpha_for_depth_deg(cfg.control.set_depth_mm, cfg.fit))
+        spec = SimSpec(seed=5, field=FieldSpec(passes=1, length_m=40.0), hitch=hitch)
+        derived = [d for step in run(cfg, spec, True) for d in step.outputs.derived if d.lowered]
+        assert len(derived) > 500
+        flags = {d.values["no_depth_wheel"] for d in derived}
+        msgs = {
+            schemas.decode(schemas.pb.DerivedState, schemas.encode(derived_to_msg(d, "t", 0))).no_depth_wheel
+            for d in derived[::50]
+        }
+        assert flags == ({0.0} if fitted else {1.0}), flags
+        assert msgs == {not fitted}
+        assert all(math.isfinite(d.values["depth_std_mm"]) for d in derived)
