@@ -60,7 +60,7 @@ nav:
       - Layout: engineer/layout.md
       - The models: engineer/models.md
       - The live loop: engineer/live-loop.md
-      # - The controller: engineer/controller.md                    (issue 25: uncomment at merge)
+      - The controller: engineer/controller.md
       - The supervisor: engineer/supervisor.md
       - The simulator and its validation: engineer/simulator.md
       - The comparison: engineer/comparison.md

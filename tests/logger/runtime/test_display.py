@@ -116,3 +116,18 @@ def test_the_screen_says_which_radius_and_ground_speed_slip_uses(tmp_path: Path)
     rec.ingest("tlog/t/event/controller", schemas.encode(ev), 12)
     assert "r 969/738 mm (calibrated, 2 headland(s), confidence 0.93)" in screen()
     assert "[r 969/738 mm (calibrated" in status_line(rec, Health())
+
+
+def test_screen_says_when_the_depth_runs_without_a_depth_wheel(tmp_path: Path) -> None:
+    health = Health(rates_hz={}, gaps=0, missing=0, rejected=0, file_bytes=0, free_bytes=5 << 30,
+                    file_name="x.mcap", elapsed_s=1)
+    for flag in (False, True):
+        sink = SplitMcapSink(tmp_path / str(flag), "r", WriterOptions(fsync=False, schema_for=schemas.schema_for))
+        sink.open(0)
+        rec = Recorder("t", sink)
+        d = pb.DerivedState(seq=1, t_ns=5, depth_mm=398.0, work_mode="depth", set_depth_mm=400, enabled=True,
+                            lowered=True, depth_std_mm=6.0, no_depth_wheel=flag)
+        rec.ingest("tlog/t/derived/state", schemas.encode(d), 10)
+        c = Console(record=True, width=130)
+        c.print(render(rec, health, "tlog"))
+        assert ("IID and the last compliance" in c.export_text()) is flag
