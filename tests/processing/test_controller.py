@@ -47,13 +47,34 @@ def test_corrects_toward_the_set_depth(preset) -> None:  # type: ignore[no-untyp
         assert (b.command_v - a.command_v > 0) == (b.depth_mm < b.set_depth_mm), (a, b)
 
 
+def _law(preset, law: str):  # type: ignore[no-untyped-def]
+    return replace(preset, control=replace(preset.control, law=law))
+
+
 def test_fuel_mode_works_at_the_set_depth_not_the_middle_of_its_band(preset) -> None:  # type: ignore[no-untyped-def]
-    d, _active, cmds = _work(preset, "fuel", 1, 150.0)
+    """The study's law (``law = "study"``)."""
+    d, _active, cmds = _work(_law(preset, "study"), "fuel", 1, 150.0)
     # the band is 320-400 mm; aiming at its middle once made this mode "work at 360 mm". Inside the band the
     # law leaves the set point's angle alone, and the simulated tine rides shallower than the rigid geometry
     # under draught, so the mode works between the middle and the set depth
     assert d.mean() > 360.0 + 5.0
     assert all(c.band_lo_mm == 320.0 and c.band_hi_mm == 400.0 for c in cmds if c.active)
+
+
+def test_tracking_fuel_mode_spends_the_band_toward_its_floor(preset) -> None:  # type: ignore[no-untyped-def]
+    """The tracking law's fuel mode works below the middle of its band (320-400 mm), where the draught is
+    least, from the spread it plans for (``depth_spread_mm``), and never at the set depth."""
+    d, _active, cmds = _work(_law(preset, "tracking"), "fuel", 1, 150.0)
+    assert 320.0 < d.mean() < 360.0, d.mean()
+    assert all(c.band_lo_mm == 320.0 and c.band_hi_mm == 400.0 for c in cmds if c.active)
+
+
+@pytest.mark.xfail(strict=True, reason="issue 25: depth_spread_mm (15 mm) is tighter than the true depth's spread "
+                   "(about 17 mm): only 92.9 % of this pass is no shallower than the floor, not 95 %")  # fmt: skip
+def test_tracking_fuel_mode_keeps_its_guarantee(preset) -> None:  # type: ignore[no-untyped-def]
+    """The guarantee the fuel mode spends the band by: 95 % of the distance no shallower than the floor."""
+    d, _active, _cmds = _work(_law(preset, "tracking"), "fuel", 1, 150.0)
+    assert np.mean(d >= 320.0) >= 0.95, np.mean(d >= 320.0)
 
 
 def _fault_run(preset, kind: str, start: float = 40.0, dur: float = 4.0):  # type: ignore[no-untyped-def]
@@ -120,18 +141,34 @@ def test_settings_change_live(preset) -> None:  # type: ignore[no-untyped-def]
 
 
 def test_no_depth_wheel_uses_predicted_depth(preset) -> None:  # type: ignore[no-untyped-def]
-    cfg = replace(preset, sensors={k: v for k, v in preset.sensors.items() if k != "AID"})
-    spec = _tlog_spec(cfg, seed=3, field=FieldSpec(passes=1, length_m=80))
+    """The study's law (``law = "study"``) without a depth wheel."""
+    cfg = replace(_law(preset, "study"), sensors={k: v for k, v in preset.sensors.items() if k != "AID"})
+    depth = _no_wheel_depth(cfg, 3, 80.0)
+    # the law holds the predicted depth at the set depth; the tine rides shallower than the rigid
+    # geometry by its compliance under draught, which no linkage sensor sees (the study's IID read about
+    # 27 mm deeper than its depth wheel at 400 mm): 368 mm here, never deeper than set
+    assert 400.0 - 50.0 < depth.mean() < 400.0, depth.mean()
+
+
+def _no_wheel_depth(cfg, seed: int, length_m: float) -> np.ndarray:  # type: ignore[no-untyped-def]
+    spec = _tlog_spec(cfg, seed=seed, field=FieldSpec(passes=1, length_m=length_m))
     d = []
     for step in run(fast_config(cfg), spec, True, derived=False):
         tr = step.truth
         m = (tr.pass_index >= 0) & (tr.along_m >= 15) & tr.lowered_cmd
         d.append(tr.depth_mm[m])
-    depth = np.concatenate(d)
-    # the law holds the predicted depth at the set depth; the tine rides shallower than the rigid
-    # geometry by its compliance under draught, which no linkage sensor sees (the study's IID read about
-    # 27 mm deeper than its depth wheel at 400 mm): 368 mm here, never deeper than set
-    assert 400.0 - 50.0 < depth.mean() < 400.0, depth.mean()
+    return np.concatenate(d)
+
+
+@pytest.mark.xfail(strict=True, reason="issue 25: without a depth wheel the tracking law's compliance prior puts "
+                   "single 200 m passes 4-27 mm deep (seeds 1-5: 404, 406, 427, 405, 425 mm)")  # fmt: skip
+@pytest.mark.slow
+def test_tracking_without_a_depth_wheel_works_at_the_set_depth(preset) -> None:  # type: ignore[no-untyped-def]
+    """Without a depth wheel the tracking law runs on IID and its compliance estimate: each pass's mean true
+    depth within 10 mm of the set depth (the issue's target), seeds 1-5."""
+    cfg = replace(_law(preset, "tracking"), sensors={k: v for k, v in preset.sensors.items() if k != "AID"})
+    means = [float(_no_wheel_depth(cfg, seed, 200.0).mean()) for seed in (1, 2, 3, 4, 5)]
+    assert all(abs(m - 400.0) <= 10.0 for m in means), means
 
 
 @given(
