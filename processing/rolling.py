@@ -274,7 +274,9 @@ class RadiusTracker:
         if any(n not in block.channels for n in names):
             return None
         raised, dzf, dzr = self._at(block)
-        self._buf.append((block.times_ns(), {n: block.channels[n].value for n in names}, raised, dzf, dzr))
+        # a flagged sample (a radar or encoder fault) is not a measurement: it never enters the calibration
+        vals = {n: np.where(np.asarray(block.channels[n].flags) != 0, np.nan, block.channels[n].value) for n in names}
+        self._buf.append((block.times_ns(), vals, raised, dzf, dzr))
         self._n += block.n
         if self._n < _CHUNK:
             return None

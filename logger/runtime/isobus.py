@@ -458,8 +458,9 @@ class HitchCommander:
                     self._target_raw = 0xFF
             elif (
                 pgn == PGN_ACK
-                and da == self.claim.address
                 and len(data) >= 8
+                # to tlog's address, or (J1939-21) to the global address naming tlog's in byte 5
+                and (da == self.claim.address or (da == GLOBAL and data[4] == self.claim.address))
                 and data[0] in (1, 2, 3)
                 and int.from_bytes(data[5:8], "little") == PGN_HITCH_COMMAND
             ):
@@ -543,6 +544,11 @@ def on_valve(
     from logger.runtime.valve import FALLBACK
     from schemas import pb
 
+    # the commander's hand-backs the valve's guard has taken into fallback: a hand-back is undone only by
+    # the operator's re-enable after it reached the guard (a valve command racing the hand-back's event,
+    # let through while the guard was still engaged, must not re-engage the stream)
+    carried = [cmd.guard.handbacks]
+
     def event(kind: str, text: str) -> None:
         v = valve()
         if v is None:
@@ -553,6 +559,7 @@ def on_valve(
                 if v.guard.state != FALLBACK:
                     v.guard.state, v.guard.since_fallback, v.guard.ignored = FALLBACK, 0, 0
                     v.guard.fallbacks += 1
+                carried[0] = cmd.guard.handbacks
             v._event(pb.VALVE_FALLBACK, t, f"hitch command (65090): {text}; the tractor's own hitch control has it")
         elif kind == "engaged":
             v._event(pb.VALVE_ENGAGED, t, f"hitch command (65090): {text}")
@@ -563,6 +570,9 @@ def on_valve(
 
     def apply(volts: float, active: bool, t_ns: int) -> None:
         if cmd.state == HANDED_BACK:
+            v = valve()
+            if v is None or carried[0] != cmd.guard.handbacks:
+                return  # the hand-back has not reached the valve's guard yet: nothing to re-enable
             cmd.enable()  # the valve node applies again only once the operator re-enabled
         cmd.apply(volts, active, t_ns)
 

@@ -393,7 +393,9 @@ class ControllerCore:
         # the wheel is always tested against the estimate (while it is out of the gate it is not used, and
         # the fault is held open; back inside it, the fault clears after CLEAR_NS as any other)
         pins = self._held_mean("pins", ("LLP", "RLP"))
-        est = self.estimator.step(q1, p1, a1 if self.has_aid else math.nan, pins, learn=self.lowered)
+        # the compliance is not learnt from inputs a fault holds the law on
+        est = self.estimator.step(q1, p1, a1 if self.has_aid else math.nan, pins,
+                                  learn=self.lowered and not self.law_fault(t_ns))
         self.estimate = est
         self._linkage1_mm = q1
         if self.has_aid and self.lowered and est.implausible:

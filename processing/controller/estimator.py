@@ -101,11 +101,13 @@ class DepthEstimator:
         s, p = self.s, self.p
         f = pins_kn if math.isfinite(pins_kn) else 0.0
         if not math.isfinite(s.depth_mm):
-            if math.isfinite(aid_mm):
-                s.depth_mm, s.p_dd = aid_mm, p.r_aid_mm2
-            elif math.isfinite(iid_pred_mm):
-                # the first estimate: IID less the compliance, with IID's uncertainty
+            # the first estimate: IID less the compliance, with IID's uncertainty, so that a depth wheel
+            # wrong from the start (stuck, lifted before the pass) is tested against it like any other
+            # reading instead of becoming the estimate; the wheel seeds it only where there is no IID
+            if math.isfinite(iid_pred_mm):
                 s.depth_mm, s.p_dd = iid_pred_mm - s.compliance_mm_kn * f, p.r_iid_mm2
+            elif math.isfinite(aid_mm):
+                s.depth_mm, s.p_dd = aid_mm, p.r_aid_mm2
             else:
                 return Estimate(math.nan, math.nan, s.compliance_mm_kn, False, False, math.nan)
             s.p_dc = 0.0
@@ -127,8 +129,7 @@ class DepthEstimator:
                 used = True
             else:
                 s.rejected += 1
-        else:
-            s.rejected = 0
+        # (no reading: the count stands, so a wheel dropping out between bad readings still trips)
         teach = learn and used
         if teach:
             s.p_cc += p.q_compliance_s * self.dt_s

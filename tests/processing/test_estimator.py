@@ -161,3 +161,20 @@ def test_without_a_depth_wheel_the_derived_state_and_its_recording_say_so(preset
         assert flags == ({0.0} if fitted else {1.0}), flags
         assert msgs == {not fitted}
         assert all(math.isfinite(d.values["depth_std_mm"]) for d in derived)
+
+
+def test_a_depth_wheel_wrong_from_the_start_of_a_pass_is_caught_and_teaches_nothing() -> None:
+    """A wheel stuck at 150 mm from the first step of a pass, the tine at 400 mm: the first estimate comes
+    from IID, so the wheel is tested against it (not taken as the estimate), tripped within 0.5 s, and the
+    compliance it would have taught stays the prior's."""
+    est = DepthEstimator()
+    c0, pins_kn = est.s.compliance_mm_kn, 60.0
+    iid = 400.0 + c0 * pins_kn  # the rigid geometry reads deeper than the tine by its compliance
+    tripped_at = None
+    for i in range(100):
+        e = est.step(iid, iid, 150.0, pins_kn, learn=True)
+        if e.implausible and tripped_at is None:
+            tripped_at = i
+    assert tripped_at is not None and tripped_at * est.dt_s <= 0.5, tripped_at
+    assert abs(e.depth_mm - 400.0) < 20.0, e.depth_mm
+    assert est.s.compliance_mm_kn == pytest.approx(c0)

@@ -97,8 +97,10 @@ def _tractor(bus: can.BusABC, stop: threading.Event, offered: bool, state: dict,
             elif pgn == PGN_HITCH_COMMAND:
                 state["commands"].append((time.monotonic_ns(), bytes(m.data), src))
                 if state.get("nack"):
+                    # byte 5 names the address acknowledged; sent to it, or to the global address (J1939-21)
                     d = bytes([1, 0xFF, 0xFF, 0xFF, src, *PGN_HITCH_COMMAND.to_bytes(3, "little")])
-                    bus.send(can.Message(arbitration_id=make_id(6, PGN_ACK, sa, src), data=d, is_extended_id=True))
+                    to = 255 if state["nack"] == "global" else src
+                    bus.send(can.Message(arbitration_id=make_id(6, PGN_ACK, sa, to), data=d, is_extended_id=True))
         if time.monotonic() >= nxt:
             nxt += 0.1
             d = bytearray([0x7D, 0x40 | (state["limit"] << 3) | 0x07, 0x7D, 0x00, 0x7D, state["exit"], 0xFF, 0xFF])
@@ -210,10 +212,11 @@ def test_tlogs_commands_stopping_hand_back_within_200_ms(tractor) -> None:  # ty
     assert cmd.state == ENGAGED
 
 
-def test_a_nack_hands_back(tractor) -> None:  # type: ignore[no-untyped-def]
+@pytest.mark.parametrize("to", ["tlog", "global"])
+def test_a_nack_hands_back(tractor, to: str) -> None:  # type: ignore[no-untyped-def]
     cmd, state = tractor()
     assert cmd.start()
-    state["nack"] = True
+    state["nack"] = to
     feed = _Feed(cmd, 20.0)
     assert _wait(lambda: cmd.state == HANDED_BACK)
     feed.end()
