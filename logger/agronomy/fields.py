@@ -182,10 +182,16 @@ def read_isoxml(path: Path, partfield: str | None = None) -> BoundaryFile:
                     holes.append(ring)
                 else:
                     skipped.append(f"{where} LSG {k}: line string type {kind!r}, not 1 or 2 (a polygon's ring)")
+            placed: set[int] = set()
             for ring in outer:
                 shell = shapely.Polygon(ring)
-                mine = [h for h in holes if shell.contains(shapely.Point(h[0]))]
-                polys.append(shapely.Polygon(ring, mine))
+                # a hole belongs to the shell holding it (a point surely inside the hole: its first vertex
+                # may lie on the shell)
+                mine = [i for i, h in enumerate(holes) if shell.contains(shapely.Polygon(h).representative_point())]
+                placed.update(mine)
+                polys.append(shapely.Polygon(ring, [holes[i] for i in mine]))
+            skipped.extend(f"{where}: an interior ring (LSG type 2) inside no exterior ring"
+                           for i in range(len(holes)) if i not in placed)  # fmt: skip
     if not polys:
         raise BoundaryFileError(f"{path}: no boundary polygon (PLN type 1) ({'; '.join(skipped) or 'none'})")
     return _result(polys, str(path), "ISOXML", "EPSG:4326", skipped, ", ".join(dict.fromkeys(farm_names)),

@@ -94,6 +94,9 @@ def season_difference(
     d = sb.values - sa.values
     se = np.sqrt(sa.stderr**2 + sb.stderr**2)
     sig = np.isfinite(d) & np.isfinite(se) & (np.abs(d) > z * se)
+    if not (sa.method == ORDINARY_KRIGING and sb.method == ORDINARY_KRIGING):
+        # IDW's spread of the neighbours is no estimation error: no change is called significant by it
+        sig = np.zeros_like(sig)
     return SeasonDifference(grid, sa, sb, d, se, sig, z)
 
 

@@ -58,3 +58,26 @@ def test_the_fast_variogram_fit_agrees_with_gstools() -> None:
         assert fast.usable and ref.usable, (fast.reason, ref.reason)
         sill_f, sill_r = fast.nugget + fast.partial_sill, ref.nugget + ref.partial_sill
         assert sill_f == pytest.approx(sill_r, rel=0.15), (fast.describe(), ref.describe())
+
+
+def test_a_season_difference_on_idw_colours_nothing() -> None:
+    """Too few cells to fit a variogram: both seasons fall back to IDW, whose neighbours' spread is no
+    estimation error, so a large difference is shown but never called significant; the same field with
+    enough cells is kriged and the change is significant."""
+    from processing.maps.seasons import season_difference
+    from processing.maps.surface import IDW, ORDINARY_KRIGING
+
+    rng = np.random.default_rng(1)
+
+    def cells(n: int, gain: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        x, y = rng.uniform(0, 100, n), rng.uniform(0, 60, n)
+        return x, y, 40.0 + 3.0 * np.sin(x / 15.0) + gain * (np.hypot(x - 50, y - 30) < 15) + rng.normal(0, 0.5, n)
+
+    # six cells in the changed disc, the same places both seasons
+    fx, fy = 50.0 + np.array([-6.0, -3.0, 0.0, 3.0, 6.0, 0.0]), 30.0 + np.array([0.0, 3.0, -3.0, 3.0, 0.0, 6.0])
+    few = season_difference((fx, fy, np.full(6, 40.0)), (fx, fy, np.full(6, 60.0)), 27700, "soil resistance", "kN")
+    assert IDW in (few.a.method, few.b.method)
+    assert np.nanmax(np.abs(few.difference)) > 5.0 and not few.significant.any()
+    many = season_difference(cells(600, 0.0), cells(600, 20.0), 27700, "soil resistance", "kN")
+    assert many.a.method == many.b.method == ORDINARY_KRIGING
+    assert many.significant.any()
