@@ -36,6 +36,9 @@ from typing import Any
 
 import can
 
+from processing import j1939
+from processing.j1939 import make_id
+
 log = logging.getLogger("tlog.isobus")
 
 PGN_ADDRESS_CLAIMED = 60928  # 0xEE00
@@ -55,20 +58,10 @@ EXIT_ALL_CLEAR = 0
 LIMIT_OPERATOR = 1
 
 
-def make_id(priority: int, pgn: int, source: int, destination: int = GLOBAL) -> int:
-    """A 29-bit identifier (PDU1 groups carry the destination in PS)."""
-    pf = (pgn >> 8) & 0xFF
-    ps = destination if pf < 240 else pgn & 0xFF
-    return ((priority & 7) << 26) | (((pgn >> 16) & 3) << 24) | (pf << 16) | (ps << 8) | (source & 0xFF)
-
-
 def parse_id(can_id: int) -> tuple[int, int, int]:
-    """(PGN, source, destination) of a 29-bit identifier."""
-    pf, ps, sa = (can_id >> 16) & 0xFF, (can_id >> 8) & 0xFF, can_id & 0xFF
-    dp = (can_id >> 24) & 3
-    if pf < 240:
-        return (dp << 16) | (pf << 8), sa, ps
-    return (dp << 16) | (pf << 8) | ps, sa, GLOBAL
+    """(PGN, source, destination) of a 29-bit identifier (:func:`processing.j1939.parse_id`'s)."""
+    i = j1939.parse_id(can_id)
+    return i.pgn, i.source, i.destination
 
 
 @dataclass(frozen=True)
