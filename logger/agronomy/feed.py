@@ -40,6 +40,13 @@ _EV_FAULT = pb.FAULT_RAISED
 _DERIVED_ATTRS = DERIVED_FIELDS
 
 
+def _derived_value(msg: Any, name: str) -> float:
+    """One DERIVED_FIELDS value of a DerivedState (``aid_faulted``: an AID fault active)."""
+    if name == "aid_faulted":
+        return 1.0 if any("AID" in f for f in msg.active_faults) else 0.0
+    return float(getattr(msg, name))
+
+
 def params_for(
     config: Config | None,
     cell_m: float = 5.0,
@@ -57,6 +64,7 @@ def params_for(
         tine_behind_m=imp.tine_behind_antenna_m,
         tine_right_m=imp.tine_right_of_antenna_m,
         gap_standstill_s=pass_break_s,
+        tine_compliance_mm_kn=float(getattr(imp, "tine_compliance_mm_kn", PassParams.tine_compliance_mm_kn)),
     )
 
 
@@ -146,7 +154,7 @@ class PassFeed:
         if key == self.derived_key:
             if self._ctl_off is None:
                 self._ctl_off = log_ns - msg.t_ns
-            vals = tuple(getattr(msg, a) for a in _DERIVED_ATTRS)
+            vals = tuple(_derived_value(msg, a) for a in _DERIVED_ATTRS)
             return tr.derived(msg.t_ns + self._ctl_off, vals, msg.work_mode)
         if key == self.pots_key:
             h = msg.header

@@ -7,7 +7,11 @@ of the index at 400 mm when the predicted depth is used as it is). The index
 therefore never takes raw IID. Per sample, in this order:
 
 1. ``depth-wheel``: the depth wheel, where it is fitted and trusted (no AID fault);
-2. ``iid-compliance``: the predicted IID less the tine's compliance,
+2. ``estimator``: the tracking law's depth estimator, where the recording
+   carries it (a derived state with a positive, finite ``depth_std_mm``:
+   the estimator's own spread; the study law and recordings made before the
+   estimator carry none);
+3. ``iid-compliance``: the predicted IID less the tine's compliance,
    ``a + b F`` (F the draught, kN). The compliance is fitted to the field's
    own samples where the depth wheel is trusted (IID - AID against draught,
    least squares, samples in work) and used where it is not; with too few
@@ -80,10 +84,32 @@ def fit_compliance(
 
 
 def index_depth(
-    iid_mm: FloatArray, aid_mm: FloatArray, wheel_ok: np.ndarray, draught_kn: FloatArray, c: Compliance
+    iid_mm: FloatArray,
+    aid_mm: FloatArray,
+    wheel_ok: np.ndarray,
+    draught_kn: FloatArray,
+    c: Compliance,
+    estimator_mm: FloatArray | None = None,
 ) -> tuple[FloatArray, np.ndarray]:
-    """(depth mm, per sample its source's index in :data:`DEPTH_SOURCES`) by the module's rule."""
+    """(depth mm, per sample its source's index in :data:`DEPTH_SOURCES`) by
+    the module's rule; ``estimator_mm`` NaN (or None) where the estimator's
+    depth is not recorded."""
     iid, aid, f = (np.asarray(a, dtype=np.float64) for a in (iid_mm, aid_mm, draught_kn))
     wheel = np.asarray(wheel_ok, dtype=bool) & np.isfinite(aid)
+    est = np.full(iid.shape, np.nan) if estimator_mm is None else np.asarray(estimator_mm, dtype=np.float64)
+    has_est = ~wheel & np.isfinite(est)
     corrected = iid - (c.intercept_mm + c.mm_per_kn * np.maximum(np.nan_to_num(f), 0.0))
-    return np.where(wheel, aid, corrected), np.where(wheel, 0, 1).astype(np.int8)
+    depth = np.where(wheel, aid, np.where(has_est, est, corrected))
+    return depth, np.where(wheel, 0, np.where(has_est, 2, 1)).astype(np.int8)
+
+
+def cell_source(src: np.ndarray) -> str:
+    """A cell's ``depth_source`` from its samples' sources (indices into
+    :data:`DEPTH_SOURCES`): the one 90 % of them share, else ``mixed``; ""
+    with no samples."""
+    s = np.asarray(src)
+    if not s.size:
+        return ""
+    counts = np.bincount(s.astype(np.int64), minlength=len(DEPTH_SOURCES))
+    top = int(np.argmax(counts))
+    return DEPTH_SOURCES[top] if counts[top] >= 0.9 * s.size else "mixed"

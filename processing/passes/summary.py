@@ -21,14 +21,19 @@ from processing.control import band_mm
 from processing.geo import to_local, to_wgs84
 from processing.maps.cells import ConfidenceRules
 from processing.maps.cleaning import steady_state
+from processing.maps.depth import Compliance, cell_source, fit_compliance, index_depth
 from processing.maps.lever import tine_position
 from processing.track import to_wkt, track
 
 #: derived-state values the tracker keeps, in this order
 DERIVED_FIELDS = (
     "fx_kn", "fy_kn", "dzf_kn", "dzr_kn", "pitch_deg", "sinkage_mm", "aid_mm", "iid_mm", "depth_mm",
-    "slip_front", "slip_rear", "dbp_kw", "pde", "fuel_l_h", "speed_m_s", "set_depth_mm",
+    "slip_front", "slip_rear", "dbp_kw", "pde", "fuel_l_h", "speed_m_s", "depth_std_mm", "aid_faulted",
+    "set_depth_mm",
 )  # fmt: skip
+#: ``depth_std_mm``: the tracking law's estimator's spread (NaN or 0 where the controller ran no estimator:
+#: then ``depth_mm`` is not the estimator's); ``aid_faulted``: 1 where an AID fault was active, 0 where none
+#: was, NaN where not known (the depth wheel then trusted where it reads)
 #: the study's per-plot statistics: mean, max, min and standard deviation of each
 STUDY_FIELDS = ("dzr_kn", "dzf_kn", "aid_mm", "iid_mm", "fx_kn", "fy_kn")
 _COL = {n: i for i, n in enumerate(DERIVED_FIELDS)}
@@ -63,6 +68,9 @@ class PassParams:
     #: the antenna-to-tine lever arm: the tine this far behind and right of the GNSS antenna
     tine_behind_m: float = 2.8
     tine_right_m: float = 0.0
+    #: the tine's compliance where the pass's own depth-wheel samples are too few to fit it
+    #: (``[implement] tine_compliance_mm_kn``; :mod:`processing.maps.depth`)
+    tine_compliance_mm_kn: float = 0.85
 
 
 @dataclass
@@ -188,7 +196,9 @@ class Cell:
     roughness_mm: float
     samples: int
     # confidence (processing.maps.cells' rules): samples in the steady state with no fault raised
-    # in the cell, the index's spread, where the depth came from, the GNSS fix, faults raised
+    # in the cell, the index's spread, where the depth came from, the GNSS fix, faults raised.
+    # depth_source: "depth-wheel", "estimator" or "iid-compliance" (processing.maps.depth's rule) where
+    # 90 % of the cell's samples at work share it, else "mixed"; "predicted" in cells made before (raw IID)
     kept_samples: int = 0
     resistance_sd_kn: float = math.nan
     depth_wheel_share: float = math.nan
@@ -256,10 +266,26 @@ def soil_resistance_kn(draught_kn: Num, depth_mm: Num, reference_depth_mm: float
     return float(r) if r.ndim == 0 else r
 
 
+def index_depth_of(c: dict[str, np.ndarray], p: PassParams) -> tuple[np.ndarray, np.ndarray, Compliance]:
+    """The depth the soil-resistance index divides by (mm), per sample its
+    source (an index into :data:`processing.maps.depth.DEPTH_SOURCES`) and
+    the compliance used, by the maps' rule (:mod:`processing.maps.depth`):
+    the depth wheel where trusted, else the estimator's depth where the
+    controller ran one, else IID less the tine's compliance (fitted on the
+    pass's own trusted depth-wheel samples, else the configured one)."""
+    aid, iid, fx = c["aid_mm"], c["iid_mm"], c["fx_kn"]
+    wheel = np.isfinite(aid) & ~(c["aid_faulted"] == 1.0)
+    sd = c["depth_std_mm"]
+    est = np.where(np.isfinite(sd) & (sd > 0.0), c["depth_mm"], np.nan)
+    comp = fit_compliance(iid, aid, fx, wheel, p.tine_compliance_mm_kn)
+    depth, src = index_depth(iid, aid, wheel, fx, comp, est)
+    return np.asarray(depth, dtype=np.float64), src, comp
+
+
 def _resistance(fx: np.ndarray, depth: np.ndarray, set_depth: np.ndarray, p: PassParams) -> float:
-    """Mean soil-resistance index over the samples at work depth (the
-    predicted depth at ``engage_fraction`` of the set depth or more); NaN when
-    fewer than half the samples are."""
+    """Mean soil-resistance index over the samples at work depth (``depth``,
+    the index's depth, at ``engage_fraction`` of the set depth or more); NaN
+    when fewer than half the samples are."""
     at_work = np.isfinite(fx) & np.isfinite(depth) & (depth >= p.engage_fraction * set_depth)
     if not fx.size or at_work.sum() * 2 < fx.size:
         return math.nan
@@ -349,6 +375,7 @@ def summarise(
             s2 = sel & (sds == sd_v)
             inside[s2] = (depth[s2] >= blo) & (depth[s2] <= bhi)
     fx_mean, depth_mean = stats["fx_kn_mean"], _nanmean(depth)
+    idx_depth, idx_src, _comp = index_depth_of(c, p)
     fault_list = sorted({n for ft, n in faults if t0 <= ft <= t1})
     n_faults = sum(1 for ft, _n in faults if t0 <= ft <= t1)
     lost = sum(s for mt, s in missing if t0 <= mt <= t1)
@@ -379,7 +406,7 @@ def summarise(
         pde_mean=_nanmean(c["pde"]),
         work_rate_ha_h=_div(area, duration / 3600.0),
         specific_draught_kn_m=fx_mean / p.width_m,
-        soil_resistance_kn=_resistance(c["fx_kn"], depth, c["set_depth_mm"], p),
+        soil_resistance_kn=_resistance(c["fx_kn"], idx_depth, c["set_depth_mm"], p),
         work_mode=mode,
         set_depth_mm=set_depth,
         in_band_share=_div(float(np.sum(dist_each[inside])), distance),
@@ -393,7 +420,7 @@ def summarise(
         steady_distance_m=float(np.sum(dist_each[steady])),
         track_wkt=_track(gnss, gi, t0, t1, (s_lat, s_lon), (e_lat, e_lon)),
     )
-    return summary, _cells(t, c, dt, dist_each, gnss, axle, p, set_depth, steady, faults)
+    return summary, _cells(t, c, dt, dist_each, gnss, axle, p, set_depth, steady, faults, (idx_depth, idx_src))
 
 
 def _track(gnss: np.ndarray, gi: np.ndarray, t0: int, t1: int, start: tuple[float, float],
@@ -450,10 +477,14 @@ def _cells(
     set_depth: float,
     steady: np.ndarray | None = None,
     faults: list[tuple[int, str]] | None = None,
+    index: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> list[Cell]:
     """Cut the pass every ``cell_m`` of travel: a sample belongs to the cell
-    its interval starts in. A cell's ends are placed at the tine."""
+    its interval starts in. A cell's ends are placed at the tine. ``index``:
+    the index's depth and its sources (:func:`index_depth_of`; computed here
+    without)."""
     rules = ConfidenceRules()
+    idx_depth, idx_src = index if index is not None else index_depth_of(c, p)[:2]
     steady = np.ones(t.size, dtype=bool) if steady is None else steady
     fault_t = np.sort(np.asarray([ft for ft, _n in (faults or [])], dtype=np.int64))
     before = np.cumsum(dist_each) - dist_each  # distance at the start of each sample's interval
@@ -478,14 +509,13 @@ def _cells(
         area_ha = length * p.width_m / 10_000.0
         n_faults = int(np.searchsorted(fault_t, tb, "right") - np.searchsorted(fault_t, ta, "left"))
         kept = steady[sl] if n_faults == 0 else np.zeros(e - s, dtype=bool)
-        at_work = kept & np.isfinite(c["fx_kn"][sl]) & (c["depth_mm"][sl] >= p.engage_fraction * set_depth)
-        idx_v = np.asarray(
-            soil_resistance_kn(c["fx_kn"][sl][at_work], c["depth_mm"][sl][at_work], p.reference_depth_mm)
-        )
+        d_idx = idx_depth[sl]
+        at_work = kept & np.isfinite(c["fx_kn"][sl]) & (d_idx >= p.engage_fraction * set_depth)
+        idx_v = np.asarray(soil_resistance_kn(c["fx_kn"][sl][at_work], d_idx[at_work], p.reference_depth_mm))
         idx_v = idx_v[np.isfinite(idx_v)]
         r_sd = float(np.std(idx_v, ddof=1)) if idx_v.size > 1 else math.nan
         r_mean = float(np.mean(idx_v)) if idx_v.size else math.nan
-        wheel = float(np.mean(np.isfinite(c["aid_mm"][sl])))
+        wheel = float(np.mean(idx_src[sl] == 0))  # the trusted depth wheel's share
         quality, rtk = _fix(gnss, ta, tb)
         cv = r_sd / r_mean if r_mean > 0 else math.nan
         n_kept = int(idx_v.size)
@@ -497,7 +527,7 @@ def _cells(
             confidence = "low"
         else:
             confidence = "medium"
-        source = "depth-wheel" if wheel >= 0.9 else ("predicted" if wheel <= 0.1 else "mixed")
+        source = cell_source(idx_src[sl][at_work] if at_work.any() else idx_src[sl])
         cells.append(
             Cell(
                 index=int(idx[s]),
@@ -514,7 +544,7 @@ def _cells(
                 depth_mm=depth,
                 depth_error_mm=depth - set_depth,
                 specific_draught_kn_m=fx / p.width_m,
-                soil_resistance_kn=_resistance(c["fx_kn"][sl], c["depth_mm"][sl], c["set_depth_mm"][sl], p),
+                soil_resistance_kn=_resistance(c["fx_kn"][sl], d_idx, c["set_depth_mm"][sl], p),
                 slip_front=_nanmean(c["slip_front"][sl]),
                 slip_rear=_nanmean(c["slip_rear"][sl]),
                 fuel_l_ha=_div(_integral(c["fuel_l_h"][sl], dt[sl]) / 3600.0, area_ha),

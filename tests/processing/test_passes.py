@@ -346,3 +346,64 @@ def test_cells_carry_their_confidence() -> None:
     (float_fix,) = _feed_with_gnss(depth, PassParams(), quality=5)
     assert float_fix.cells[len(r.cells) // 2].rtk_share == 0.0
     assert float_fix.cells[len(r.cells) // 2].confidence == "low"
+
+
+def _feed_index(depth: np.ndarray, how: str, compliance_mm_kn: float = 0.85) -> PassResult:
+    """A pass on square-law soil (36 kN at 400 mm) whose true depth is ``depth``,
+    as the controller recorded it ``how``: "study" (no depth wheel, its depth
+    the predicted IID, which reads the tine ``compliance_mm_kn`` x draught deep),
+    "estimator" (the tracking law: its depth the estimator's, IID as in
+    "study"), "faulted-wheel" (a depth wheel reading 60 mm shallow under an
+    AID fault, the depth the study law's IID)."""
+    tr = PassTracker(PassParams())
+    out: list[PassResult] = []
+    col = {n: i for i, n in enumerate(DERIVED_FIELDS)}
+    for k, d in enumerate(depth):
+        v = [math.nan] * len(DERIVED_FIELDS)
+        fx = 36.0 * max(d, 0.0) ** 2 / WORK**2
+        iid = float(d) + compliance_mm_kn * fx
+        v[col["iid_mm"]] = v[col["depth_mm"]] = iid
+        v[col["aid_faulted"]] = 0.0
+        if how == "estimator":
+            v[col["depth_mm"]], v[col["depth_std_mm"]] = float(d), 8.0
+        elif how == "faulted-wheel":
+            v[col["aid_mm"]], v[col["aid_faulted"]] = float(d) - 60.0, 1.0
+        v[col["speed_m_s"]] = V
+        v[col["set_depth_mm"]] = WORK
+        v[col["fx_kn"]] = fx
+        out += tr.derived(10**18 + k * DT_NS, tuple(v), "depth")
+    (r,) = out + tr.finish()
+    return r
+
+
+@pytest.mark.parametrize(("how", "source"), [("study", "iid-compliance"), ("estimator", "estimator"),
+                                             ("faulted-wheel", "iid-compliance")])  # fmt: skip
+def test_the_summary_index_never_divides_by_raw_iid(how: str, source: str) -> None:
+    # raw IID reads 30.6 mm deep at 36 kN: the old index, 36 x (400/430.6)^2 = 31.1 kN, 14 % low
+    depth, _s, _t = _profile([("raised", 10), ("work", 60), ("raised", 25)])
+    r = _feed_index(depth, how)
+    mid = r.cells[2 : len(r.cells) - 2]
+    assert mid and all(c.depth_source == source for c in mid), [c.depth_source for c in r.cells]
+    assert all(c.soil_resistance_kn == pytest.approx(36.0, rel=2e-3) for c in mid)
+    assert r.summary.soil_resistance_kn == pytest.approx(36.0, rel=2e-3)
+    assert all(c.depth_wheel_share == 0.0 for c in mid)
+    # the cell's depth stays the controller's (its error to the set depth is the controller's)
+    assert mid[0].depth_mm == pytest.approx(WORK + (0.85 * 36.0 if how != "estimator" else 0.0), abs=0.5)
+
+
+def test_the_summary_compliance_is_fitted_on_the_pass_s_own_depth_wheel() -> None:
+    # a wheel for the first half of the work; the tine's compliance 2.0 mm/kN, not the configured 0.85
+    from processing.passes.summary import index_depth_of
+
+    rng = np.random.default_rng(3)
+    n = 2000
+    d = 400.0 + rng.normal(0.0, 30.0, n)
+    fx = 36.0 * (d / WORK) ** 2 * rng.uniform(0.7, 1.3, n)
+    c = {k: np.full(n, np.nan) for k in DERIVED_FIELDS}
+    c["fx_kn"], c["iid_mm"], c["aid_faulted"] = fx, d + 2.0 * fx, np.zeros(n)
+    c["depth_mm"] = c["iid_mm"]
+    c["aid_mm"] = np.where(np.arange(n) < n // 2, d, np.nan)
+    depth, src, comp = index_depth_of(c, PassParams())
+    assert comp.source == "fitted" and comp.mm_per_kn == pytest.approx(2.0, abs=1e-6)
+    assert set(src[: n // 2].tolist()) == {0} and set(src[n // 2 :].tolist()) == {1}
+    assert np.allclose(depth, d, atol=1e-6)

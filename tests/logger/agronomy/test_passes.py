@@ -136,6 +136,9 @@ def test_every_summary_value_agrees_with_the_mcap(sim_season: Any, preset: Any) 
         by_pass[pid] = by_pass.get(pid, 0.0) + length
     for r in rows:
         assert by_pass[r["id"]] == pytest.approx(r["distance_m"], rel=1e-9)
+    # the index's depth (processing.maps.depth's rule): never raw IID, each cell saying which it took
+    src = set(cells["depth_source"])
+    assert src <= {"depth-wheel", "estimator", "iid-compliance", "mixed", ""} and "depth-wheel" in src, src
 
 
 def test_live_rows_equal_reindexed_rows_and_reindex_twice_changes_nothing(sim_season: Any, tmp_path: Path) -> None:
