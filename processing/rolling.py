@@ -60,9 +60,7 @@ class RadiusEstimate:
     @property
     def confidence(self) -> float:
         """0-1: how far to trust it (1 - 100 x relative error, 0 below three headlands' worth)."""
-        if not math.isfinite(self.rel_std):
-            return 0.0
-        return float(min(max(1.0 - 100.0 * self.rel_std, 0.0), 1.0))
+        return confidence_of(self.rel_std)
 
 
 @dataclass
@@ -172,6 +170,48 @@ def _running_mean(a: FloatArray, k: int) -> FloatArray:
 
 # --- the calibration applied live -------------------------------------------------------------
 
+#: how far a tyre's rolling radius drifts between sessions (tyre pressure, wear, ballast), relative
+#: standard deviation: added to a stored calibration's own error when a session starts from it (assumed:
+#: a 710/70R42's rolling radius changes by about 0.2 % for 0.2 bar of inflation pressure)
+STORED_DRIFT_REL = 0.002
+
+
+def _weight(rel_std: float) -> float:
+    return 1.0 / (rel_std * rel_std) if math.isfinite(rel_std) and rel_std > 0.0 else 0.0
+
+
+def blend(prior_mm: float, prior_rel_std: float, new_mm: float, new_rel_std: float) -> tuple[float, float]:
+    """The radius slip uses (mm) and its relative standard error, from the
+    start's radius (configured or stored) and this run's headland estimate.
+
+    The rule: each side weighs 1 / (relative standard error)²; a side whose
+    error is not known (a configured radius, a single headland: inf) weighs
+    nothing. The radius is the weighted mean, its error 1 / √(sum of weights).
+    Where neither side weighs anything, the run's estimate replaces the start
+    (the first headland corrects a configured radius); where only the start
+    does, the start stays (one headland at confidence 0 never replaces a
+    stored calibration)."""
+    wp, wn = _weight(prior_rel_std), _weight(new_rel_std)
+    if wn == 0.0:
+        return (new_mm, new_rel_std) if wp == 0.0 else (prior_mm, prior_rel_std)
+    if wp == 0.0:
+        return new_mm, new_rel_std
+    return (wp * prior_mm + wn * new_mm) / (wp + wn), 1.0 / math.sqrt(wp + wn)
+
+
+def start_rel_std(stored_rel_std: float) -> float:
+    """A stored calibration's relative error when a new session starts from it (:data:`STORED_DRIFT_REL` added)."""
+    if not math.isfinite(stored_rel_std):
+        return math.inf
+    return math.hypot(stored_rel_std, STORED_DRIFT_REL)
+
+
+def confidence_of(rel_std: float) -> float:
+    """0-1 from a relative standard error (:attr:`RadiusEstimate.confidence`'s rule)."""
+    if not math.isfinite(rel_std):
+        return 0.0
+    return float(min(max(1.0 - 100.0 * rel_std, 0.0), 1.0))
+
 #: the implement counts as raised where tlog's predicted depth is above the ground by this much (mm)
 RAISED_MM = -30.0
 #: encoder samples the calibrator takes at a time (its steadiness check looks over a second)
@@ -240,10 +280,13 @@ class RadiusTracker:
     models at its last sample with the latest pins, links and pots blocks;
     the encoder samples go to each axle's :class:`RadiusCalibration` a second
     (``_CHUNK`` samples) at a time, so the outcome does not depend on how the
-    blocks were grouped. The estimate is applied from the first headland on
-    (one headland's is within 0.1 % in the simulator), whether the run
-    started from the configured radius or a stored calibration (the
-    configuration the controller was given carries that one)."""
+    blocks were grouped. The estimate is weighed against the radius the run
+    started from by :func:`blend`: a configured radius
+    (``[tractor] rolling_radius_rel_std`` inf) is replaced from the first
+    headland on (one headland's is within 0.1 % in the simulator); a stored
+    calibration (the configuration the controller was given carries it, with
+    its error) stays until the run's own estimate has an error of its own
+    (two headlands), and is then blended with it."""
 
     def __init__(self, config: Any, basis: str = "configured") -> None:
         from processing.chain import ModelParams
@@ -258,7 +301,12 @@ class RadiusTracker:
                                       self.params.k_rear_axle_kn_mm, window_ns=window_ns)  # fmt: skip
         self.front = RadiusCalibration(t.front_static_radius_mm, t.rolling_radius_factor,
                                        self.params.k_front_axle_kn_mm, window_ns=window_ns)  # fmt: skip
-        self.state = RadiusState(t.rear_static_radius_mm, t.front_static_radius_mm, basis)
+        #: the start's relative error (inf: configured, no weight against the headlands)
+        self.prior_rel_std = float(getattr(t, "rolling_radius_rel_std", math.inf))
+        if basis == "configured" and math.isfinite(self.prior_rel_std):
+            basis = "stored"
+        self.state = RadiusState(t.rear_static_radius_mm, t.front_static_radius_mm, basis,
+                                 rel_std=self.prior_rel_std, confidence=confidence_of(self.prior_rel_std))  # fmt: skip
         self._latest: dict[str, Any] = {}
         self._buf: list[tuple[np.ndarray, dict[str, np.ndarray], bool, float, float]] = []
         self._n = 0
@@ -318,8 +366,12 @@ class RadiusTracker:
         if (len(self.rear.runs), len(self.front.runs)) == before or not self.rear.runs:
             return None
         r, f = self.rear.estimate(), self.front.estimate()
-        front_mm = f.radius_mm if f.headlands else self.state.front_mm
-        self.state = RadiusState(r.radius_mm, front_mm, "calibrated", r.headlands, r.rel_std, r.confidence,
+        pr = self.prior_rel_std
+        rear_mm, rel = blend(self.rear.configured_mm, pr, r.radius_mm, r.rel_std)
+        front_mm = blend(self.front.configured_mm, pr, f.radius_mm, f.rel_std)[0] if f.headlands else self.state.front_mm
+        if _weight(r.rel_std) == 0.0 and _weight(pr) > 0.0:
+            return None  # the stored calibration stays: the run's estimate has no error of its own yet
+        self.state = RadiusState(rear_mm, front_mm, "calibrated", r.headlands, rel, confidence_of(rel),
                                  r.source, int(t[-1]))  # fmt: skip
         return self.state
 

@@ -30,7 +30,7 @@ from logger.runtime import bus
 from logger.runtime.record import RecordOptions
 from processing.config import Config
 from processing.passes import DERIVED_FIELDS, PassParams, PassResult, PassTracker
-from processing.rolling import RadiusState
+from processing.rolling import RadiusState, confidence_of, start_rel_std
 from schemas import pb
 from storage import summary_db as db
 
@@ -428,26 +428,37 @@ def open_summary_log(
     )
 
 
-def start_radius(config: Config, db_path: str | None, tractor: str) -> tuple[Config, RadiusState]:
+def start_radius(
+    config: Config, db_path: str | None, tractor: str, migrate: bool = True
+) -> tuple[Config, RadiusState]:
     """The configuration a recording starts from, with the tractor's latest
     stored rolling-radius calibration in place of the configured radii (when
     the database holds one and the configuration calibrates), and that start
-    (its ``text()`` goes into the recording's metadata as ``rolling_radius``)."""
+    (its ``text()`` goes into the recording's metadata as ``rolling_radius``).
+    ``migrate`` False (the controller node beside the recorder, which makes
+    and upgrades the database): the database is only read, a SQLite file
+    that does not exist yet is not made."""
     import dataclasses
 
-    from storage.summary_db import latest_calibrated_radius, open_db
+    from storage.summary_db import db_url, latest_calibrated_radius, make_engine, open_db
 
     t = config.tractor
     configured = RadiusState(t.rear_static_radius_mm, t.front_static_radius_mm, "configured")
     if not db_path or not t.rolling_radius_calibration:
         return config, configured
+    url = db_url(db_path)
+    if not migrate and url.startswith("sqlite:///") and not Path(url[len("sqlite:///") :]).exists():
+        return config, configured
     try:
-        row = latest_calibrated_radius(open_db(db_path), tractor)
+        row = latest_calibrated_radius(open_db(db_path) if migrate else make_engine(db_path), tractor)
     except Exception as exc:  # the recording goes on from the configured radius; the pass log reports the database
         log.warning("no stored rolling radius read from %s: %s", db_path, exc)
         return config, configured
     if row is None:
         return config, configured
-    tr = dataclasses.replace(t, rear_static_radius_mm=row.rear_mm, front_static_radius_mm=row.front_mm)
-    st = RadiusState(row.rear_mm, row.front_mm, "stored", row.headlands, row.rel_std, row.confidence, row.ground_speed)
+    # the stored radii with their error (and the drift since) weigh against this run's headlands (processing.rolling.blend)
+    prior = start_rel_std(row.rel_std)
+    tr = dataclasses.replace(t, rear_static_radius_mm=row.rear_mm, front_static_radius_mm=row.front_mm,
+                             rolling_radius_rel_std=prior)  # fmt: skip
+    st = RadiusState(row.rear_mm, row.front_mm, "stored", row.headlands, prior, confidence_of(prior), row.ground_speed)
     return dataclasses.replace(config, tractor=tr), st

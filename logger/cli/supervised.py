@@ -65,6 +65,15 @@ def _opt(args: list[str], name: str, value: Any) -> None:
         args += [_flag(name), str(value)]
 
 
+def summary_db_of(run: SupervisedRun) -> str | None:
+    """The recorder's summary database (``tlog record``'s rule: --db, else OUT/tlog.sqlite; none with --no-summary)."""
+    from storage.summary_db import DEFAULT_DB_NAME
+
+    if not run.summary:
+        return None
+    return str(run.recorder.get("db") or run.out / DEFAULT_DB_NAME)
+
+
 def node_specs(run: SupervisedRun, endpoint: str, tractor: str, mono0: int, session_id: str, rundir: Path) -> list[Any]:
     """The nodes of a supervised recording, in the order they start."""
     from logger.runtime.supervisor import NodeSpec
@@ -95,7 +104,9 @@ def node_specs(run: SupervisedRun, endpoint: str, tractor: str, mono0: int, sess
         for k in ("seed", "passes", "length", "hitch"):
             rec += ["--meta", f"sim_{k}={run.sim[k]}"]
         rec += ["--meta", f"sim_speed={run.speed:g}", "--meta", "nodes=processes"]
-    specs = [spec("recorder", "recorder", rec), spec("controller", "controller", [])]
+    # the controller starts from the tractor's latest rolling-radius calibration in the recorder's database
+    db = summary_db_of(run)
+    specs = [spec("recorder", "recorder", rec), spec("controller", "controller", ["--db", db] if db else [])]
     if sim:
         specs.append(spec("valve", "valve", [], restart_args=("--handed-back",)))
         sens = ["--source", "sim", "--speed", str(run.speed), "--session-mono0", str(mono0)]
@@ -199,6 +210,12 @@ def record_processes(
     with contextlib.suppress(FileNotFoundError):
         (rundir / "summary.jsonl").unlink()
     specs = node_specs(run, endpoint, tractor, mono0, uuid.uuid4().hex, rundir)
+    db = summary_db_of(run)
+    if db:
+        from logger.agronomy.feed import start_radius
+
+        # made and upgraded here once, before the recorder and the controller read it side by side
+        start_radius(cfg, db, tractor)
     events = bus.data_publisher(session, bus.event_key(tractor, "supervisor"))
     seq = [0]
     lock = threading.Lock()

@@ -107,6 +107,10 @@ class TractorConfig:
     rolling_radius_factor: float = num(0.0, 1.0, "", default=1.0 / 3.0)
     #: calibrate the driven wheels' rolling radii at zero slip on the headlands and apply them (processing.rolling)
     rolling_radius_calibration: bool = True
+    #: the relative standard error of the static radii above, which weighs them against the headlands'
+    #: estimate (processing.rolling.blend): inf (the default) gives them none, so the first headland
+    #: replaces them; a stored calibration's start sets it (``tlog record``)
+    rolling_radius_rel_std: float = num(1e-6, 1.0, "", default=math.inf)
     #: rolling resistance of the tractor and its vertical load, per kN of weight (advice)
     motion_resistance: float = num(0.0, 0.3, "", default=0.05)
 

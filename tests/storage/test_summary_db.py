@@ -199,6 +199,12 @@ def test_a_recording_starts_from_the_stored_calibration(tmp_path: Path) -> None:
         db.write_radius(c, db.RadiusRow("t1", "s1", 300, "calibrated", 969.0, 738.0, 3, 0.0004, 0.96, "ground"))
     started, st = start_radius(cfg, path, "t1")
     assert (started.tractor.rear_static_radius_mm, started.tractor.front_static_radius_mm) == (969.0, 738.0)
-    assert st.basis == "stored" and st.confidence == 0.96 and "stored calibration" in st.describe()
+    # the stored error with the drift since (processing.rolling.STORED_DRIFT_REL) weighs it against the headlands
+    from processing.rolling import STORED_DRIFT_REL
+
+    prior = math.hypot(0.0004, STORED_DRIFT_REL)
+    assert started.tractor.rolling_radius_rel_std == st.rel_std == pytest.approx(prior)
+    assert st.basis == "stored" and st.confidence == pytest.approx(1.0 - 100.0 * prior)
+    assert "stored calibration" in st.describe()
     other, st2 = start_radius(cfg, path, "t2")  # another tractor's calibration is not this one's
     assert other is cfg and st2.basis == "configured"

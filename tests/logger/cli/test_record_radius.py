@@ -66,3 +66,34 @@ def test_the_radius_is_calibrated_stored_and_the_next_run_starts_from_it(tmp_pat
     with mcap.open("rb") as f:
         att = next(a for a in make_reader(f).iter_attachments() if a.name == CONFIG_JSON_ATTACHMENT)
     assert config_from_plain(json.loads(att.data)).tractor.rear_static_radius_mm == cal[-1]["rear_mm"]
+
+
+def test_record_processes_starts_from_the_stored_calibration(tmp_path: Path) -> None:
+    # `tlog record --processes`: the controller and the recorder are processes of their own; both start from
+    # the tractor's latest calibration in the recorder's database, and the recording verifies bit for bit
+    import subprocess
+    import sys
+
+    from logger.offline.verify import recording_config
+    from processing.config import load_preset
+
+    cfg = load_preset("mf8480")
+    stored = cfg.tractor.rear_static_radius_mm * 1.05  # not the configured radius: which one slip used shows
+    out = tmp_path / "p"
+    dbp = out / "tlog.sqlite"
+    with db.transaction(db.open_db(dbp)) as c:
+        db.write_radius(c, db.RadiusRow("mf8480", "s0", 1, "calibrated", stored, 741.5, 4, 0.0005, 0.95, "ground"))
+    cmd = [sys.executable, "-P", "-m", "logger.cli", "record", "--processes", "--out", str(out), "--speed", "4",
+           "--passes", "1", "--length", "20", "--no-display", "--no-info", "--no-fsync",
+           "--min-free", "0", "--log-every", "1000"]  # fmt: skip
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=240)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "(stored calibration)" in (out / "nodes" / "controller.log").read_text()
+    files = sorted(out.glob("*.mcap"))
+    assert files and recording_config(files[0]).tractor.rear_static_radius_mm == stored
+    engine = db.open_db(dbp)
+    with engine.connect() as c:
+        rows = [dict(x._mapping) for x in c.execute(db.rolling_radius_t.select().order_by(db.rolling_radius_t.c.id))]
+    assert rows[1]["basis"] == "stored" and rows[1]["rear_mm"] == stored and rows[1]["session_id"] != "s0"
+    v = runner.invoke(app, ["verify", *map(str, files)])
+    assert v.exit_code == 0, v.output
