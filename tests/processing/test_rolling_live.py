@@ -45,20 +45,78 @@ def stream(preset: Any) -> tuple[Any, SimSpec, list[Any], list[pb.Event]]:
     return cfg, spec, blocks, events
 
 
+def _replay(cfg: Any, blocks: list[Any]) -> tuple[Any, list[tuple[int, RadiusState]]]:
+    """The core after the blocks (fed 50 at a time) and its rolling-radius changes (t_ns, state)."""
+    core = with_radius_tracker(ControllerCore(cfg, "t1"))
+    changes = []
+    for i in range(0, len(blocks), 50):
+        for out in feed_calibrated(core, blocks[i : i + 50]):
+            for e in out.events:
+                if e.channel == "rolling_radius":
+                    st = RadiusState.parse(e.text, e.t_ns)
+                    assert st is not None
+                    changes.append((e.t_ns, st))
+    return core, changes
+
+
 def test_a_wrong_radius_is_replaced_on_the_first_headland(stream: Any) -> None:
-    cfg, spec, _blocks, events = stream
-    assert len(events) >= 2  # the lead-in and the turn: one headland each
+    cfg, spec, blocks, events = stream
+    # the lead-in and the turn: one headland each (the field ends in work: no third)
+    assert len(events) == 2
     states = [RadiusState.parse(e.text) for e in events]
     assert all(s is not None and s.basis == "calibrated" for s in states)
     first, last = states[0], states[-1]
     assert first is not None and last is not None
-    assert first.headlands == 1 and first.confidence == 0.0 and last.headlands == len(events)
+    assert (first.headlands, first.confidence, math.isinf(first.rel_std)) == (1, 0.0, True)
+    assert last.headlands == 2
     r_true = spec.tyres.rear_rolling_radius_mm
     assert cfg.tractor.rear_static_radius_mm / r_true - 1.0 == pytest.approx(0.08)
     assert abs(first.rear_mm / r_true - 1.0) < 0.003 and abs(last.rear_mm / r_true - 1.0) < 0.003
     assert abs(last.front_mm / spec.tyres.front_rolling_radius_mm - 1.0) < 0.005
     assert last.ground_speed == "ground" and "radar/ground wheel" in last.describe()
-    assert last.confidence > 0.5 and math.isfinite(last.rel_std)
+    # the figures the events carry are the headlands' own: each headland's Σv/Σω referred to static load,
+    # their distance-weighted mean, and the standard error of that mean over the two
+    core, changes = _replay(cfg, blocks)
+    cal = core.radius_tracker.rear
+    assert len(cal.runs) == 2
+    r = [1000.0 * sv / sw + cal.rolling_factor * dz / n / cal.axle_stiffness_kn_mm for sv, sw, dz, n in cal.runs]
+    d = [sv for sv, _sw, _dz, _n in cal.runs]
+    mean = (r[0] * d[0] + r[1] * d[1]) / (d[0] + d[1])
+    rel = abs(r[0] - r[1]) / math.sqrt(2.0) / math.sqrt(2.0) / mean  # SD of two (ddof 1) = |a - b| / √2
+    assert first.rear_mm == pytest.approx(r[0], abs=0.006) and last.rear_mm == pytest.approx(mean, abs=0.006)
+    assert last.rel_std == pytest.approx(rel, rel=1e-5) and last.confidence == pytest.approx(1.0 - 100.0 * rel, abs=1e-3)
+    assert core.params.r_rear == pytest.approx(mean, rel=1e-12)
+    assert [t for t, _st in changes] == [e.t_ns for e in events]
+
+
+def test_a_single_headland_never_replaces_a_stored_calibration(stream: Any) -> None:
+    # a stored calibration 0.2 % low with a relative error of 0.2 % (as `tlog record` starts from one): the
+    # lead-in's estimate alone (no error of its own) leaves it; the turn's blends with it by inverse variance
+    from processing.rolling import blend
+
+    cfg, spec, blocks, events = stream
+    configured = [RadiusState.parse(e.text) for e in events]
+    run_own = configured[1]  # this run's own estimate after the turn (the start's radius does not enter it)
+    assert run_own is not None
+    prior_mm, prior_rel = 0.998 * spec.tyres.rear_rolling_radius_mm, 0.002
+    stored = dataclasses.replace(cfg, tractor=dataclasses.replace(
+        cfg.tractor, rear_static_radius_mm=prior_mm, rolling_radius_rel_std=prior_rel))  # fmt: skip
+    core, changes = _replay(stored, blocks)
+    assert core.radius_tracker.state.basis == "calibrated" and len(changes) == 1
+    (t, st), = changes
+    assert t == events[1].t_ns  # not at the lead-in's headland (events[0])
+    est = core.radius_tracker.rear.estimate()
+    assert est.radius_mm == pytest.approx(run_own.rear_mm, abs=0.006)
+    wp, wn = 1.0 / prior_rel**2, 1.0 / est.rel_std**2
+    want = (wp * prior_mm + wn * est.radius_mm) / (wp + wn)
+    assert st.rear_mm == pytest.approx(want, abs=0.006) and core.params.r_rear == pytest.approx(want, rel=1e-12)
+    assert st.rel_std == pytest.approx(1.0 / math.sqrt(wp + wn), rel=1e-5)
+    assert prior_mm < st.rear_mm < est.radius_mm  # between the two, nearer the better known
+    # the rule itself: no weight on either side replaces; a side with none never moves the other
+    assert blend(900.0, math.inf, 950.0, math.inf) == (950.0, math.inf)
+    assert blend(900.0, 0.002, 950.0, math.inf) == (900.0, 0.002)
+    assert blend(900.0, math.inf, 950.0, 0.001) == (950.0, 0.001)
+    assert blend(900.0, 0.002, 950.0, 0.002)[0] == pytest.approx(925.0)
 
 
 def test_the_same_however_the_blocks_are_grouped(stream: Any) -> None:
@@ -75,9 +133,12 @@ def test_the_same_however_the_blocks_are_grouped(stream: Any) -> None:
         return ev, slip, core.params.r_rear
 
     one, many = run(1), run(700)
-    assert one[0] and one[0] == many[0]  # the same changes, at the same block
-    assert one[1] == many[1]  # every derived state's slip alike
-    assert one[2] == many[2] != cfg.tractor.rear_static_radius_mm
+    cut = part[-1].t_end_ns
+    assert len(one[0]) == sum(1 for e in events if e.t_ns <= cut) >= 1
+    assert one[0] == many[0]  # the same changes, at the same block
+    assert len(one[1]) > 1000 and one[1] == many[1]  # every derived state's slip alike
+    first = RadiusState.parse(one[0][-1][1])
+    assert first is not None and one[2] == many[2] == pytest.approx(first.rear_mm, abs=0.006)
     assert [t for t, _ in one[0]] == [e.t_ns for e in events[: len(one[0])]]
 
 
