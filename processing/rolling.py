@@ -117,25 +117,51 @@ class RadiusCalibration:
         vm = _running_mean(v, k)
         with np.errstate(invalid="ignore"):
             good &= np.abs(v / vm - 1.0) < self.steady
-        src = np.asarray(source)
-        for i in range(t_ns.size):
-            t = int(t_ns[i])
-            if not good[i]:
-                self._bad_until = t + self.window_ns  # the M/T windows reaching back over it are spoiled
-                self._close()
-                continue
-            if t < self._bad_until:
-                continue
-            if self._run_t0 < 0:
-                self._run_t0 = t
-            r = self._run
-            r[0] += float(v[i])
-            r[1] += float(w[i])
-            r[2] += float(dz_kn[i])
-            r[3] += 1.0
-            self._last_t = t
-            self.source = SOURCES[int(src[i])]
+        self._count(np.asarray(t_ns, dtype=np.int64), good, v, w, np.asarray(dz_kn, dtype=np.float64),
+                    np.asarray(source))  # fmt: skip
         self.t_ns = int(t_ns[-1]) if t_ns.size else self.t_ns
+
+    def _count(self, t: np.ndarray, good: np.ndarray, v: FloatArray, w: FloatArray, dz: FloatArray,
+               src: np.ndarray) -> None:  # fmt: skip
+        """The samples into the headland runs, in order: a sample not ``good``
+        closes the open run and spoils the M/T windows reaching back over it
+        (``window_ns``); a good one after that adds to the run. Whole stretches
+        at a time (``np.cumsum`` adds in order, as one sample at a time would:
+        the same sums to the bit)."""
+        bad = ~np.asarray(good, dtype=bool)
+        n = t.size
+        if not n:
+            return
+        idx = np.arange(n)
+        last_bad = np.maximum.accumulate(np.where(bad, idx, -1))
+        bad_until = np.where(last_bad >= 0, t[np.maximum(last_bad, 0)] + self.window_ns, self._bad_until)
+        counted = ~bad & (t >= bad_until)
+        seg = np.cumsum(bad)  # bad samples up to each sample: a run lies within one segment
+        n_bad = int(seg[-1])
+        run_seg = 0 if self._run_t0 >= 0 else -1  # an open run goes on in the first segment
+        ks = np.flatnonzero(counted)
+        if ks.size:
+            cuts = np.flatnonzero(np.diff(seg[ks])) + 1
+            for g in np.split(ks, cuts):
+                sg = int(seg[g[0]])
+                if run_seg >= 0 and run_seg != sg:
+                    self._close()
+                if self._run_t0 < 0:
+                    self._run_t0 = int(t[g[0]])
+                r = self._run
+                r[0] = float(np.cumsum(np.concatenate(([r[0]], v[g])))[-1])
+                r[1] = float(np.cumsum(np.concatenate(([r[1]], np.asarray(w[g], dtype=np.float64))))[-1])
+                r[2] = float(np.cumsum(np.concatenate(([r[2]], dz[g])))[-1])
+                r[3] += float(g.size)
+                self._last_t = int(t[g[-1]])
+                self.source = SOURCES[int(src[g[-1]])]
+                run_seg = sg
+        if run_seg >= 0 and run_seg < n_bad:
+            self._close()  # a bad sample after the run's last
+        elif run_seg < 0 and n_bad:
+            self._close()
+        if n_bad:
+            self._bad_until = int(t[int(np.flatnonzero(bad)[-1])] + self.window_ns)
 
     def _close(self) -> None:
         if self._run_t0 >= 0 and self._last_t - self._run_t0 >= self.min_run_ns and self._run[1] > 0:
@@ -351,12 +377,25 @@ class RadiusTracker:
         raised = bool(d.iid_pred_mm < RAISED_MM)
         return raised, float(d.dzf_kn) if raised else 0.0, float(d.dzr_kn) if raised else 0.0
 
+    def _in_work_only(self) -> bool:
+        """No buffered block raised and no headland run open: the flush can change nothing but the spoiling."""
+        return not any(b[2] for b in self._buf) and self.rear._run_t0 < 0 and self.front._run_t0 < 0
+
     def _flush(self) -> RadiusState | None:
+        if self._in_work_only():
+            # in work, no headland run open: every sample would only spoil the M/T windows after it
+            t_last = int(self._buf[-1][0][-1])
+            for cal in (self.rear, self.front):
+                cal._bad_until, cal.t_ns = t_last + cal.window_ns, t_last
+            self._buf, self._n = [], 0
+            return None
         t = np.concatenate([b[0] for b in self._buf])
         v = {n: np.concatenate([b[1][n] for b in self._buf]) for n in self._buf[0][1]}
-        raised = np.concatenate([np.full(b[0].size, b[2]) for b in self._buf])
-        dzf = np.concatenate([np.full(b[0].size, b[3]) for b in self._buf])
-        dzr = np.concatenate([np.full(b[0].size, b[4]) for b in self._buf])
+        # each block's one evaluation over its samples
+        sizes = [b[0].size for b in self._buf]
+        raised = np.repeat(np.array([b[2] for b in self._buf], dtype=bool), sizes)
+        dzf = np.repeat(np.array([b[3] for b in self._buf], dtype=np.float64), sizes)
+        dzr = np.repeat(np.array([b[4] for b in self._buf], dtype=np.float64), sizes)
         self._buf, self._n = [], 0
         nan = np.full(t.size, np.nan)
         gs, src = best_ground_speed(nan, v["SOG"], nan, np.zeros(t.size, dtype=bool))

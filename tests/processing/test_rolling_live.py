@@ -11,13 +11,23 @@ import dataclasses
 import math
 from typing import Any
 
+import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import schemas
 from fieldsim import FieldSpec, SimSpec
 from processing.config import as_plain, config_from_plain
 from processing.controller import ControllerCore
-from processing.rolling import RadiusState, RadiusTracker, feed_calibrated, with_radius_tracker
+from processing.rolling import (
+    SOURCES,
+    RadiusCalibration,
+    RadiusState,
+    RadiusTracker,
+    feed_calibrated,
+    with_radius_tracker,
+)
 from schemas import pb
 from schemas.codec import decode_values
 from trials.slip import with_rear_radius
@@ -164,3 +174,75 @@ def test_the_state_reads_back_from_its_text(preset: Any) -> None:
     assert "configured" in RadiusState(965.0, 740.0, "configured").describe()
     with pytest.raises(ValueError, match="unknown radius basis"):
         RadiusTracker(preset, "guessed")
+
+
+class _OneAtATime(RadiusCalibration):
+    """The headland runs counted one sample at a time (the loop ``_count`` replaced): the reference."""
+
+    def _count(self, t: Any, good: Any, v: Any, w: Any, dz: Any, src: Any) -> None:
+        for i in range(t.size):
+            ti = int(t[i])
+            if not good[i]:
+                self._bad_until = ti + self.window_ns
+                self._close()
+                continue
+            if ti < self._bad_until:
+                continue
+            if self._run_t0 < 0:
+                self._run_t0 = ti
+            r = self._run
+            r[0] += float(v[i])
+            r[1] += float(w[i])
+            r[2] += float(dz[i])
+            r[3] += 1.0
+            self._last_t = ti
+            self.source = SOURCES[int(src[i])]
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 10_000), chunk=st.sampled_from([7, 250, 1000, 4000]))
+def test_the_runs_are_counted_as_one_sample_at_a_time_would_to_the_bit(seed: int, chunk: int) -> None:
+    # raised stretches of random length with random dropouts, float32 wheel speeds as the blocks carry them
+    rng = np.random.default_rng(seed)
+    n = 20_000
+    t = np.arange(n, dtype=np.int64) * 1_000_000 + int(rng.integers(0, 10**9))
+    # headlands of 1-4 s between work, some cut by a dropout
+    raised = np.repeat(np.array([True, True, False, True, True, True, False, False, True, False] * 2), 1000)
+    raised &= rng.random(n) > 0.0005
+    v = 2.5 + rng.normal(0.0, 0.01, n)
+    w1 = (v / 0.969 * (1.0 + rng.normal(0.0, 0.002, n))).astype(np.float32)
+    w2 = (w1 * (1.0 + rng.normal(0.0, 0.002, n))).astype(np.float32)
+    dz = rng.normal(0.0, 1.0, n)
+    src = rng.integers(0, 3, n)
+    cals = [c(969.0, 1.0 / 3.0, 0.5, window_ns=200_000_000, min_run_ns=300_000_000)
+            for c in (RadiusCalibration, _OneAtATime)]  # fmt: skip
+    for cal in cals:
+        for i in range(0, n, chunk):
+            s = slice(i, i + chunk)
+            cal.feed(t[s], w1[s], w2[s], v[s], src[s], raised[s], dz[s])
+    fast, ref = cals
+    assert ref.runs and fast.runs == ref.runs  # exact: the same floats
+    assert (fast._run, fast._run_t0, fast._last_t, fast._bad_until, fast.source) == (
+        ref._run, ref._run_t0, ref._last_t, ref._bad_until, ref.source)  # fmt: skip
+
+
+def test_the_live_stream_s_runs_are_the_same_to_the_bit(stream: Any) -> None:
+    cfg, _spec, blocks, _events = stream
+    core, _changes = _replay(cfg, blocks)
+    fast = core.radius_tracker
+
+    class EverySample(RadiusTracker):
+        def _in_work_only(self) -> bool:
+            return False  # no shortcut in work: every flush through the calibrations
+
+    ref = EverySample(cfg)
+    for axle in ("rear", "front"):
+        old = getattr(ref, axle)
+        setattr(ref, axle, _OneAtATime(old.configured_mm, old.rolling_factor, old.axle_stiffness_kn_mm,
+                                       window_ns=old.window_ns))  # fmt: skip
+    for b in blocks:
+        ref.take(b)
+    assert len(ref.rear.runs) == 2 and fast.rear.runs == ref.rear.runs and fast.front.runs == ref.front.runs
+    assert fast.state == ref.state
+    for a, b in ((fast.rear, ref.rear), (fast.front, ref.front)):
+        assert (a._run, a._run_t0, a._last_t, a._bad_until, a.t_ns) == (b._run, b._run_t0, b._last_t, b._bad_until, b.t_ns)
