@@ -163,8 +163,14 @@ def fit_depth_exponent(
     depth: :data:`CONTROLS`) decides whether it may be fitted at all. Under
     the tractor's draught or mixed control the hitch moves the depth with the
     draught, so depth answers the soil: harder soil, shallower tine, and the
-    regression of ln F on ln d is biased low. There the study's value for that
-    control is used and the fit says why; under tlog's control or the
+    regression of ln F on ln d is biased low. The commanded linkage angle
+    is no instrument for it there: the hitch sets the command from the
+    draught, so the command answers the soil as the depth does (on the
+    simulator's draught-controlled fields, seeds 73 and 74, the EHR's
+    command correlates with ln of the soil's resistance at r = -0.75 and
+    -0.24, and the instrumented fit gives 0.64 and 2.22 against its 2.88).
+    There the study's value for that control is used and the fit says why;
+    under tlog's control or the
     tractor's position control depth does not answer the soil and the field's
     own exponent is fitted (the study's draught-control value where the depth
     varies too little)."""
@@ -204,7 +210,8 @@ def fit_depth_exponent(
     if control not in FITTED_UNDER:
         why = (
             f"not fitted: under the tractor's {control} control the depth answers the soil (harder soil, "
-            "shallower tine), which biases the fit low"
+            "shallower tine), which biases the fit low; the commanded linkage angle is no instrument for it, "
+            "since the hitch sets that from the draught too (it answers the soil as the depth does)"
         )
         return ExponentFit(STUDY_EXPONENT[study], math.nan, f"study-{study}-control", why, n, n_eff, sd_x, slope, se)
     why = _why_not(slope, se, sd_x, n_eff, rules)

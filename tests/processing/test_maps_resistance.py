@@ -118,6 +118,8 @@ def test_under_the_tractors_draught_control_the_exponent_is_not_fitted(cone_inde
     fit = fit_depth_exponent(draught, depth, block=block, control=control)
     assert fit.source == f"study-{control}-control" and fit.exponent == value and math.isnan(fit.stderr)
     assert "depth answers the soil" in fit.reason and f"tractor's {control} control" in fit.label
+    # and why the commanded linkage angle cannot stand in as an instrument (docs/engineer/maps.md)
+    assert "commanded linkage angle is no instrument" in fit.reason and "sets that from the draught" in fit.reason
     assert math.isfinite(fit.fitted_exponent)
 
 
