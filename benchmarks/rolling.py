@@ -48,11 +48,11 @@ def main() -> None:
         tr = RadiusTracker(cfg)
         flush, other = [], []
         for b in blocks:
-            before = tr._n  # noqa: SLF001 - the samples waiting: a flush empties them
+            before = tr._n  # the samples waiting: a flush empties them
             t0 = time.thread_time()
             tr.take(b)
             dt = time.thread_time() - t0
-            (flush if b.chain == "encoders" and tr._n < before + b.n else other).append(dt)  # noqa: SLF001
+            (flush if b.chain == "encoders" and tr._n < before + b.n else other).append(dt)
         total = sum(flush) + sum(other)
         if best is None or total < best[2]:
             best = (flush, other, total)

@@ -407,7 +407,9 @@ class RadiusTracker:
         r, f = self.rear.estimate(), self.front.estimate()
         pr = self.prior_rel_std
         rear_mm, rel = blend(self.rear.configured_mm, pr, r.radius_mm, r.rel_std)
-        front_mm = blend(self.front.configured_mm, pr, f.radius_mm, f.rel_std)[0] if f.headlands else self.state.front_mm
+        front_mm = self.state.front_mm
+        if f.headlands:
+            front_mm = blend(self.front.configured_mm, pr, f.radius_mm, f.rel_std)[0]
         if _weight(r.rel_std) == 0.0 and _weight(pr) > 0.0:
             return None  # the stored calibration stays: the run's estimate has no error of its own yet
         self.state = RadiusState(rear_mm, front_mm, "calibrated", r.headlands, rel, confidence_of(rel),

@@ -456,7 +456,8 @@ def start_radius(
         return config, configured
     if row is None:
         return config, configured
-    # the stored radii with their error (and the drift since) weigh against this run's headlands (processing.rolling.blend)
+    # the stored radii with their error (and the drift since) weigh against this run's headlands
+    # (processing.rolling.blend)
     prior = start_rel_std(row.rel_std)
     tr = dataclasses.replace(t, rear_static_radius_mm=row.rear_mm, front_static_radius_mm=row.front_mm,
                              rolling_radius_rel_std=prior)  # fmt: skip

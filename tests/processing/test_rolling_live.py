@@ -94,7 +94,8 @@ def test_a_wrong_radius_is_replaced_on_the_first_headland(stream: Any) -> None:
     mean = (r[0] * d[0] + r[1] * d[1]) / (d[0] + d[1])
     rel = abs(r[0] - r[1]) / math.sqrt(2.0) / math.sqrt(2.0) / mean  # SD of two (ddof 1) = |a - b| / √2
     assert first.rear_mm == pytest.approx(r[0], abs=0.006) and last.rear_mm == pytest.approx(mean, abs=0.006)
-    assert last.rel_std == pytest.approx(rel, rel=1e-5) and last.confidence == pytest.approx(1.0 - 100.0 * rel, abs=1e-3)
+    assert last.rel_std == pytest.approx(rel, rel=1e-5)
+    assert last.confidence == pytest.approx(1.0 - 100.0 * rel, abs=1e-3)
     assert core.params.r_rear == pytest.approx(mean, rel=1e-12)
     assert [t for t, _st in changes] == [e.t_ns for e in events]
 
@@ -245,4 +246,5 @@ def test_the_live_stream_s_runs_are_the_same_to_the_bit(stream: Any) -> None:
     assert len(ref.rear.runs) == 2 and fast.rear.runs == ref.rear.runs and fast.front.runs == ref.front.runs
     assert fast.state == ref.state
     for a, b in ((fast.rear, ref.rear), (fast.front, ref.front)):
-        assert (a._run, a._run_t0, a._last_t, a._bad_until, a.t_ns) == (b._run, b._run_t0, b._last_t, b._bad_until, b.t_ns)
+        assert (a._run, a._run_t0, a._last_t, a._bad_until) == (b._run, b._run_t0, b._last_t, b._bad_until)
+        assert a.t_ns == b.t_ns

@@ -82,8 +82,11 @@ def test_sim_truth_is_the_simulators_field(truth: dict[str, Any], sim_season: An
 # issue 26), the joint fit is ill-conditioned: patches 1 and 2 lie 20 m apart along the same pass at the
 # strip's edge, and a patch's width trades against the cubic background, so it landed 3.2 m off (size
 # 9.6 m) from one start and 7.2 m off (size 14) from another, and 7.0-7.5 m off (size 15) on the pixels
-# inside the field alone. On the grid points: 1.6 m along at worst, 2.0 m in all (patch 2: 1.6 along, 1.3
-# across, where the passes are 3.3 m apart), from every start.
+# inside the field alone. On the grid points, from every start (seed 5, not tuned on), against the
+# simulator's centres: 1.35, 1.98 and 1.57 m (patch 2: 1.49 along, 1.31 across, where the passes are 3.3 m
+# apart). The same fit on the truth's own grid is 1.83, 0.78 and 0.94 m off them (the random soil around
+# a patch of 8 m moves its crest), and the map's fit is 0.70, 1.26 and 0.92 m from the truth's fit: the
+# fit and the map share the error.
 # The sizes are held to the truth's own fit (its random soil widens patch 2 to 9.95 m), not to the
 # simulator's 8 m, which the truth's grid does not show either.
 @pytest.mark.parametrize("part", ["surface", "patches"])
@@ -144,8 +147,11 @@ def test_the_soil_surface_follows_the_truth_and_finds_its_patches(part: str, exp
         fit = fit_patches(gx[ok], gy[ok], at[ok], dx, dy)
         own = fit_patches(gx, gy, gk, dx, dy)  # the truth's own patches, by the same fit
         off = np.array([(cx - px, cy - py) for (cx, cy, _a, _s), (px, py) in zip(fit, centres, strict=True)])
-        # every patch centre within 2 m along the passes and 2.5 m in all (the passes sample the field every 3.3 m)
-        assert np.all(np.abs(off[:, 0]) <= 2.0) and np.all(np.hypot(off[:, 0], off[:, 1]) <= 2.5), (dx, dy, off)
+        # every patch centre within the target's 2 m of the simulator's own, in two dimensions
+        assert np.all(np.hypot(off[:, 0], off[:, 1]) <= 2.0), (dx, dy, off)
+        # the map's own share: within 1.5 m of where the same fit puts the truth's patches (that fit is itself
+        # up to 1.8 m off the simulator's centres: its random soil moves a patch's crest)
+        assert np.all(np.hypot(*(fit[:, :2] - own[:, :2]).T) <= 1.5), (fit[:, :2], own[:, :2])
         assert np.all(np.abs(fit[:, 3] - own[:, 3]) <= 1.5), (fit[:, 3], own[:, 3])
 
 
