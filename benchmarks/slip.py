@@ -20,6 +20,11 @@ Figures (rear slip, slip points = percent):
   slip over the same 2 s, steady work, radius right. Target <= 1.
 - radius_err_after_3_pct: the calibrated radius's error after three headlands,
   radius 8 % wrong at the start. For information.
+- pass_mean_err_stored_pts: the largest pass-mean error, every pass (the
+  first included), of a session that starts from the calibration the
+  previous one stored (seed 32 after 31's "wrong" session; --quick: seed 31
+  after itself). A single headland does not replace a stored calibration
+  (processing.rolling.blend). Target <= 0.5, as with the radius right.
 """
 
 from __future__ import annotations
@@ -29,14 +34,15 @@ from _common import parse, report
 
 from fieldsim import FieldSpec, SimSpec
 from processing.config import load_preset
-from trials.slip import run_slip, with_rear_radius
+from trials.slip import run_slip, stored_from, with_rear_radius
 
 
 def main() -> None:
     args = parse(__doc__ or "")
     cfg = load_preset("mf8480")
     seeds, passes, length = ((31,), 3, 20.0) if args.quick else ((31, 32), 4, 60.0)
-    right, wrong, disp, rad = [], [], [], []
+    right, wrong, disp, rad, stored = [], [], [], [], []
+    last = None
     for seed in seeds:
         spec = SimSpec(seed=seed, field=FieldSpec(passes=passes, length_m=length))
         r_true = spec.tyres.rear_rolling_radius_mm
@@ -48,12 +54,19 @@ def main() -> None:
         wrong.append(np.max(np.abs(np.subtract(b.pass_tlog, b.pass_truth)[after])))
         k = min(2, len(b.radius_after_mm) - 1)
         rad.append(abs(b.radius_after_mm[k] / r_true - 1.0))
+        prev = last if last is not None else (b.final if len(seeds) == 1 else None)
+        if prev is not None:  # the session after the previous one, from what that one stored
+            c = run_slip(stored_from(cfg, prev), spec)
+            stored.append(np.max(np.abs(np.subtract(c.pass_tlog, c.pass_truth))))
+        last = b.final
     rows = [
         ("pass_mean_err_right_pts", 100 * max(right), "<= 0.5", "ok" if 100 * max(right) <= 0.5 else "MISS"),
         ("pass_mean_err_wrong_pts", 100 * max(wrong), "<= 1", "ok" if 100 * max(wrong) <= 1.0 else "MISS"),
         ("display_rms_pts", 100 * max(disp), "<= 1", "ok" if 100 * max(disp) <= 1.0 else "MISS"),
         ("radius_err_after_3_pct", 100 * max(rad), "info", ""),
     ]
+    rows.append(("pass_mean_err_stored_pts", 100 * max(stored), "<= 0.5",
+                 "ok" if 100 * max(stored) <= 0.5 else "MISS"))  # fmt: skip
     report("Slip against the simulator's truth (held-out seeds)", rows, args.json)
 
 

@@ -18,7 +18,7 @@ from fieldsim.rig import SimRig
 from processing.blocks import ChainCalibrator
 from processing.chain import Channels, Derived, ModelParams, evaluate
 from processing.config import Config
-from processing.rolling import RadiusTracker
+from processing.rolling import RadiusState, RadiusTracker, start_rel_std
 
 _NAMES = ("LLP", "RLP", "FTL", "LLR", "RLR", "ELP", "FAH", "RAH", "AID", "FOS", "FNS", "ROS", "RNS", "SOG")
 
@@ -35,6 +35,8 @@ class SlipRun:
     pass_radius_mm: list[float] = field(default_factory=list)
     display_err: list[np.ndarray] = field(default_factory=list)
     radius_after_mm: list[float] = field(default_factory=list)  #: the estimate after each headland
+    #: the last state the tracker gave (None: the radius never changed): what the next session is stored from
+    final: RadiusState | None = None
     source: str = ""
 
     def display_rms(self) -> float:
@@ -45,6 +47,14 @@ class SlipRun:
 def with_rear_radius(config: Config, radius_mm: float) -> Config:
     """The configuration with another configured rear rolling radius."""
     return dataclasses.replace(config, tractor=dataclasses.replace(config.tractor, rear_static_radius_mm=radius_mm))
+
+
+def stored_from(config: Config, state: RadiusState) -> Config:
+    """The configuration a session starts from after ``state`` was stored (``tlog record``'s
+    :func:`logger.agronomy.feed.start_radius`: the radii and their error, with the drift since)."""
+    t = dataclasses.replace(config.tractor, rear_static_radius_mm=state.rear_mm, front_static_radius_mm=state.front_mm,
+                            rolling_radius_rel_std=start_rel_std(state.rel_std))  # fmt: skip
+    return dataclasses.replace(config, tractor=t)
 
 
 def run_slip(config: Config, spec: SimSpec, calibrate: bool = True, chunk: int = 1000) -> SlipRun:
@@ -88,6 +98,7 @@ def run_slip(config: Config, spec: SimSpec, calibrate: bool = True, chunk: int =
                 if st is not None:
                     radius_at.append((sum(a.size for a in by["ROS"]), st.rear_mm, st.front_mm))
                     out.radius_after_mm.append(st.rear_mm)
+                    out.final = st
                     out.source = st.ground_speed
                     radius, radius_f = st.rear_mm, st.front_mm
         if not all(ch in by for ch in _NAMES) or len({len(np.concatenate(by[c])) for c in _NAMES}) != 1:
