@@ -366,6 +366,8 @@ def _feed_index(depth: np.ndarray, how: str, compliance_mm_kn: float = 0.85) -> 
         v[col["aid_faulted"]] = 0.0
         if how == "estimator":
             v[col["depth_mm"]], v[col["depth_std_mm"]] = float(d), 8.0
+        elif how == "old-recording":  # a DerivedState from before the estimator reads its spread as 0
+            v[col["depth_std_mm"]] = 0.0
         elif how == "faulted-wheel":
             v[col["aid_mm"]], v[col["aid_faulted"]] = float(d) - 60.0, 1.0
         v[col["speed_m_s"]] = V
@@ -377,7 +379,8 @@ def _feed_index(depth: np.ndarray, how: str, compliance_mm_kn: float = 0.85) -> 
 
 
 @pytest.mark.parametrize(("how", "source"), [("study", "iid-compliance"), ("estimator", "estimator"),
-                                             ("faulted-wheel", "iid-compliance")])  # fmt: skip
+                                             ("faulted-wheel", "iid-compliance"),
+                                             ("old-recording", "iid-compliance")])  # fmt: skip
 def test_the_summary_index_never_divides_by_raw_iid(how: str, source: str) -> None:
     # raw IID reads 30.6 mm deep at 36 kN: the old index, 36 x (400/430.6)^2 = 31.1 kN, 14 % low
     depth, _s, _t = _profile([("raised", 10), ("work", 60), ("raised", 25)])

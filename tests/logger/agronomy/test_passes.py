@@ -452,3 +452,15 @@ def test_the_pass_log_forgets_files_no_pass_can_start_in(tmp_path: Path) -> None
     # the tracker keeps at most 4096 rows (82 s) while no pass is open: the files those span and no more
     assert len(plog._spans) <= 4096 // 50 + 2
     plog.close()
+
+
+def test_the_pass_log_reads_the_index_s_inputs_from_the_derived_state() -> None:
+    # an AID fault active marks the depth wheel untrusted; a state from before the estimator carries no spread
+    from logger.agronomy.feed import _derived_value
+
+    m = pb.DerivedState(aid_mm=380.0, depth_mm=401.0)
+    m.active_faults.extend(["AID_PLAUSIBILITY"])
+    assert _derived_value(m, "aid_faulted") == 1.0 and _derived_value(m, "depth_std_mm") == 0.0
+    ok = pb.DerivedState(aid_mm=380.0, depth_std_mm=7.5)
+    ok.active_faults.extend(["LLP"])
+    assert _derived_value(ok, "aid_faulted") == 0.0 and _derived_value(ok, "depth_std_mm") == 7.5
