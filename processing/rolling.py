@@ -197,8 +197,8 @@ def _running_mean(a: FloatArray, k: int) -> FloatArray:
 # --- the calibration applied live -------------------------------------------------------------
 
 #: how far a tyre's rolling radius drifts between sessions (tyre pressure, wear, ballast), relative
-#: standard deviation: added to a stored calibration's own error when a session starts from it (assumed:
-#: a 710/70R42's rolling radius changes by about 0.2 % for 0.2 bar of inflation pressure)
+#: standard deviation: added to a stored calibration's own error when a session starts from it
+#: (assumed, not measured: it keeps a long session's small error from outweighing the next one's headlands)
 STORED_DRIFT_REL = 0.002
 
 
