@@ -60,9 +60,7 @@ class RadiusEstimate:
     @property
     def confidence(self) -> float:
         """0-1: how far to trust it (1 - 100 x relative error, 0 below three headlands' worth)."""
-        if not math.isfinite(self.rel_std):
-            return 0.0
-        return float(min(max(1.0 - 100.0 * self.rel_std, 0.0), 1.0))
+        return confidence_of(self.rel_std)
 
 
 @dataclass
@@ -119,25 +117,51 @@ class RadiusCalibration:
         vm = _running_mean(v, k)
         with np.errstate(invalid="ignore"):
             good &= np.abs(v / vm - 1.0) < self.steady
-        src = np.asarray(source)
-        for i in range(t_ns.size):
-            t = int(t_ns[i])
-            if not good[i]:
-                self._bad_until = t + self.window_ns  # the M/T windows reaching back over it are spoiled
-                self._close()
-                continue
-            if t < self._bad_until:
-                continue
-            if self._run_t0 < 0:
-                self._run_t0 = t
-            r = self._run
-            r[0] += float(v[i])
-            r[1] += float(w[i])
-            r[2] += float(dz_kn[i])
-            r[3] += 1.0
-            self._last_t = t
-            self.source = SOURCES[int(src[i])]
+        self._count(np.asarray(t_ns, dtype=np.int64), good, v, w, np.asarray(dz_kn, dtype=np.float64),
+                    np.asarray(source))  # fmt: skip
         self.t_ns = int(t_ns[-1]) if t_ns.size else self.t_ns
+
+    def _count(self, t: np.ndarray, good: np.ndarray, v: FloatArray, w: FloatArray, dz: FloatArray,
+               src: np.ndarray) -> None:  # fmt: skip
+        """The samples into the headland runs, in order: a sample not ``good``
+        closes the open run and spoils the M/T windows reaching back over it
+        (``window_ns``); a good one after that adds to the run. Whole stretches
+        at a time (``np.cumsum`` adds in order, as one sample at a time would:
+        the same sums to the bit)."""
+        bad = ~np.asarray(good, dtype=bool)
+        n = t.size
+        if not n:
+            return
+        idx = np.arange(n)
+        last_bad = np.maximum.accumulate(np.where(bad, idx, -1))
+        bad_until = np.where(last_bad >= 0, t[np.maximum(last_bad, 0)] + self.window_ns, self._bad_until)
+        counted = ~bad & (t >= bad_until)
+        seg = np.cumsum(bad)  # bad samples up to each sample: a run lies within one segment
+        n_bad = int(seg[-1])
+        run_seg = 0 if self._run_t0 >= 0 else -1  # an open run goes on in the first segment
+        ks = np.flatnonzero(counted)
+        if ks.size:
+            cuts = np.flatnonzero(np.diff(seg[ks])) + 1
+            for g in np.split(ks, cuts):
+                sg = int(seg[g[0]])
+                if run_seg >= 0 and run_seg != sg:
+                    self._close()
+                if self._run_t0 < 0:
+                    self._run_t0 = int(t[g[0]])
+                r = self._run
+                r[0] = float(np.cumsum(np.concatenate(([r[0]], v[g])))[-1])
+                r[1] = float(np.cumsum(np.concatenate(([r[1]], np.asarray(w[g], dtype=np.float64))))[-1])
+                r[2] = float(np.cumsum(np.concatenate(([r[2]], dz[g])))[-1])
+                r[3] += float(g.size)
+                self._last_t = int(t[g[-1]])
+                self.source = SOURCES[int(src[g[-1]])]
+                run_seg = sg
+        if run_seg >= 0 and run_seg < n_bad:
+            self._close()  # a bad sample after the run's last
+        elif run_seg < 0 and n_bad:
+            self._close()
+        if n_bad:
+            self._bad_until = int(t[int(np.flatnonzero(bad)[-1])] + self.window_ns)
 
     def _close(self) -> None:
         if self._run_t0 >= 0 and self._last_t - self._run_t0 >= self.min_run_ns and self._run[1] > 0:
@@ -171,6 +195,48 @@ def _running_mean(a: FloatArray, k: int) -> FloatArray:
 
 
 # --- the calibration applied live -------------------------------------------------------------
+
+#: how far a tyre's rolling radius drifts between sessions (tyre pressure, wear, ballast), relative
+#: standard deviation: added to a stored calibration's own error when a session starts from it
+#: (assumed, not measured: it keeps a long session's small error from outweighing the next one's headlands)
+STORED_DRIFT_REL = 0.002
+
+
+def _weight(rel_std: float) -> float:
+    return 1.0 / (rel_std * rel_std) if math.isfinite(rel_std) and rel_std > 0.0 else 0.0
+
+
+def blend(prior_mm: float, prior_rel_std: float, new_mm: float, new_rel_std: float) -> tuple[float, float]:
+    """The radius slip uses (mm) and its relative standard error, from the
+    start's radius (configured or stored) and this run's headland estimate.
+
+    The rule: each side weighs 1 / (relative standard error)²; a side whose
+    error is not known (a configured radius, a single headland: inf) weighs
+    nothing. The radius is the weighted mean, its error 1 / √(sum of weights).
+    Where neither side weighs anything, the run's estimate replaces the start
+    (the first headland corrects a configured radius); where only the start
+    does, the start stays (one headland at confidence 0 never replaces a
+    stored calibration)."""
+    wp, wn = _weight(prior_rel_std), _weight(new_rel_std)
+    if wn == 0.0:
+        return (new_mm, new_rel_std) if wp == 0.0 else (prior_mm, prior_rel_std)
+    if wp == 0.0:
+        return new_mm, new_rel_std
+    return (wp * prior_mm + wn * new_mm) / (wp + wn), 1.0 / math.sqrt(wp + wn)
+
+
+def start_rel_std(stored_rel_std: float) -> float:
+    """A stored calibration's relative error when a new session starts from it (:data:`STORED_DRIFT_REL` added)."""
+    if not math.isfinite(stored_rel_std):
+        return math.inf
+    return math.hypot(stored_rel_std, STORED_DRIFT_REL)
+
+
+def confidence_of(rel_std: float) -> float:
+    """0-1 from a relative standard error (:attr:`RadiusEstimate.confidence`'s rule)."""
+    if not math.isfinite(rel_std):
+        return 0.0
+    return float(min(max(1.0 - 100.0 * rel_std, 0.0), 1.0))
 
 #: the implement counts as raised where tlog's predicted depth is above the ground by this much (mm)
 RAISED_MM = -30.0
@@ -240,10 +306,13 @@ class RadiusTracker:
     models at its last sample with the latest pins, links and pots blocks;
     the encoder samples go to each axle's :class:`RadiusCalibration` a second
     (``_CHUNK`` samples) at a time, so the outcome does not depend on how the
-    blocks were grouped. The estimate is applied from the first headland on
-    (one headland's is within 0.1 % in the simulator), whether the run
-    started from the configured radius or a stored calibration (the
-    configuration the controller was given carries that one)."""
+    blocks were grouped. The estimate is weighed against the radius the run
+    started from by :func:`blend`: a configured radius
+    (``[tractor] rolling_radius_rel_std`` inf) is replaced from the first
+    headland on (one headland's is within 0.1 % in the simulator); a stored
+    calibration (the configuration the controller was given carries it, with
+    its error) stays until the run's own estimate has an error of its own
+    (two headlands), and is then blended with it."""
 
     def __init__(self, config: Any, basis: str = "configured") -> None:
         from processing.chain import ModelParams
@@ -258,7 +327,12 @@ class RadiusTracker:
                                       self.params.k_rear_axle_kn_mm, window_ns=window_ns)  # fmt: skip
         self.front = RadiusCalibration(t.front_static_radius_mm, t.rolling_radius_factor,
                                        self.params.k_front_axle_kn_mm, window_ns=window_ns)  # fmt: skip
-        self.state = RadiusState(t.rear_static_radius_mm, t.front_static_radius_mm, basis)
+        #: the start's relative error (inf: configured, no weight against the headlands)
+        self.prior_rel_std = float(getattr(t, "rolling_radius_rel_std", math.inf))
+        if basis == "configured" and math.isfinite(self.prior_rel_std):
+            basis = "stored"
+        self.state = RadiusState(t.rear_static_radius_mm, t.front_static_radius_mm, basis,
+                                 rel_std=self.prior_rel_std, confidence=confidence_of(self.prior_rel_std))  # fmt: skip
         self._latest: dict[str, Any] = {}
         self._buf: list[tuple[np.ndarray, dict[str, np.ndarray], bool, float, float]] = []
         self._n = 0
@@ -303,12 +377,25 @@ class RadiusTracker:
         raised = bool(d.iid_pred_mm < RAISED_MM)
         return raised, float(d.dzf_kn) if raised else 0.0, float(d.dzr_kn) if raised else 0.0
 
+    def _in_work_only(self) -> bool:
+        """No buffered block raised and no headland run open: the flush can change nothing but the spoiling."""
+        return not any(b[2] for b in self._buf) and self.rear._run_t0 < 0 and self.front._run_t0 < 0
+
     def _flush(self) -> RadiusState | None:
+        if self._in_work_only():
+            # in work, no headland run open: every sample would only spoil the M/T windows after it
+            t_last = int(self._buf[-1][0][-1])
+            for cal in (self.rear, self.front):
+                cal._bad_until, cal.t_ns = t_last + cal.window_ns, t_last
+            self._buf, self._n = [], 0
+            return None
         t = np.concatenate([b[0] for b in self._buf])
         v = {n: np.concatenate([b[1][n] for b in self._buf]) for n in self._buf[0][1]}
-        raised = np.concatenate([np.full(b[0].size, b[2]) for b in self._buf])
-        dzf = np.concatenate([np.full(b[0].size, b[3]) for b in self._buf])
-        dzr = np.concatenate([np.full(b[0].size, b[4]) for b in self._buf])
+        # each block's one evaluation over its samples
+        sizes = [b[0].size for b in self._buf]
+        raised = np.repeat(np.array([b[2] for b in self._buf], dtype=bool), sizes)
+        dzf = np.repeat(np.array([b[3] for b in self._buf], dtype=np.float64), sizes)
+        dzr = np.repeat(np.array([b[4] for b in self._buf], dtype=np.float64), sizes)
         self._buf, self._n = [], 0
         nan = np.full(t.size, np.nan)
         gs, src = best_ground_speed(nan, v["SOG"], nan, np.zeros(t.size, dtype=bool))
@@ -318,8 +405,14 @@ class RadiusTracker:
         if (len(self.rear.runs), len(self.front.runs)) == before or not self.rear.runs:
             return None
         r, f = self.rear.estimate(), self.front.estimate()
-        front_mm = f.radius_mm if f.headlands else self.state.front_mm
-        self.state = RadiusState(r.radius_mm, front_mm, "calibrated", r.headlands, r.rel_std, r.confidence,
+        pr = self.prior_rel_std
+        rear_mm, rel = blend(self.rear.configured_mm, pr, r.radius_mm, r.rel_std)
+        front_mm = self.state.front_mm
+        if f.headlands:
+            front_mm = blend(self.front.configured_mm, pr, f.radius_mm, f.rel_std)[0]
+        if _weight(r.rel_std) == 0.0 and _weight(pr) > 0.0:
+            return None  # the stored calibration stays: the run's estimate has no error of its own yet
+        self.state = RadiusState(rear_mm, front_mm, "calibrated", r.headlands, rel, confidence_of(rel),
                                  r.source, int(t[-1]))  # fmt: skip
         return self.state
 

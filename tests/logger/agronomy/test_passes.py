@@ -136,6 +136,9 @@ def test_every_summary_value_agrees_with_the_mcap(sim_season: Any, preset: Any) 
         by_pass[pid] = by_pass.get(pid, 0.0) + length
     for r in rows:
         assert by_pass[r["id"]] == pytest.approx(r["distance_m"], rel=1e-9)
+    # the index's depth (processing.maps.depth's rule): never raw IID, each cell saying which it took
+    src = set(cells["depth_source"])
+    assert src <= {"depth-wheel", "estimator", "iid-compliance", "mixed", ""} and "depth-wheel" in src, src
 
 
 def test_live_rows_equal_reindexed_rows_and_reindex_twice_changes_nothing(sim_season: Any, tmp_path: Path) -> None:
@@ -449,3 +452,15 @@ def test_the_pass_log_forgets_files_no_pass_can_start_in(tmp_path: Path) -> None
     # the tracker keeps at most 4096 rows (82 s) while no pass is open: the files those span and no more
     assert len(plog._spans) <= 4096 // 50 + 2
     plog.close()
+
+
+def test_the_pass_log_reads_the_index_s_inputs_from_the_derived_state() -> None:
+    # an AID fault active marks the depth wheel untrusted; a state from before the estimator carries no spread
+    from logger.agronomy.feed import _derived_value
+
+    m = pb.DerivedState(aid_mm=380.0, depth_mm=401.0)
+    m.active_faults.extend(["AID_PLAUSIBILITY"])
+    assert _derived_value(m, "aid_faulted") == 1.0 and _derived_value(m, "depth_std_mm") == 0.0
+    ok = pb.DerivedState(aid_mm=380.0, depth_std_mm=7.5)
+    ok.active_faults.extend(["LLP"])
+    assert _derived_value(ok, "aid_faulted") == 0.0 and _derived_value(ok, "depth_std_mm") == 7.5
