@@ -4,7 +4,7 @@ radius calibrated on the headlands) against the simulator's own truth.
     .venv/bin/python benchmarks/slip.py [--json] [--quick]
 
 Held-out seeds (31, 32: not used in writing or tuning), 4 passes of 60 m
-(--quick: one seed, 3 passes of 20 m), the tractor's own position hitch.
+(--quick: one seed, 3 passes of 20 m, and no stored-calibration session), the tractor's own position hitch.
 The simulator's tyres are its own (a 710/70R42 rolling at 969 mm); tlog is
 configured with that radius ("right") or 8 % above it ("wrong"). The radius
 is calibrated by the controller's own live tracker
@@ -22,8 +22,8 @@ Figures (rear slip, slip points = percent):
   radius 8 % wrong at the start. For information.
 - pass_mean_err_stored_pts: the largest pass-mean error, every pass (the
   first included), of a session that starts from the calibration the
-  previous one stored (seed 32 after 31's "wrong" session; --quick: seed 31
-  after itself). A single headland does not replace a stored calibration
+  previous one stored (seed 32 after 31's "wrong" session; not run with
+  --quick, whose row then reads NaN). A single headland does not replace a stored calibration
   (processing.rolling.blend). Target <= 0.5, as with the radius right.
 """
 
@@ -54,7 +54,7 @@ def main() -> None:
         wrong.append(np.max(np.abs(np.subtract(b.pass_tlog, b.pass_truth)[after])))
         k = min(2, len(b.radius_after_mm) - 1)
         rad.append(abs(b.radius_after_mm[k] / r_true - 1.0))
-        prev = last if last is not None else (b.final if len(seeds) == 1 else None)
+        prev = last
         if prev is not None:  # the session after the previous one, from what that one stored
             c = run_slip(stored_from(cfg, prev), spec)
             stored.append(np.max(np.abs(np.subtract(c.pass_tlog, c.pass_truth))))
@@ -65,8 +65,9 @@ def main() -> None:
         ("display_rms_pts", 100 * max(disp), "<= 1", "ok" if 100 * max(disp) <= 1.0 else "MISS"),
         ("radius_err_after_3_pct", 100 * max(rad), "info", ""),
     ]
-    rows.append(("pass_mean_err_stored_pts", 100 * max(stored), "<= 0.5",
-                 "ok" if 100 * max(stored) <= 0.5 else "MISS"))  # fmt: skip
+    worst_stored = 100 * max(stored) if stored else float("nan")
+    rows.append(("pass_mean_err_stored_pts", worst_stored, "<= 0.5",
+                 "ok" if worst_stored <= 0.5 else ("MISS" if stored else "not run")))  # fmt: skip
     report("Slip against the simulator's truth (held-out seeds)", rows, args.json)
 
 
