@@ -1,26 +1,32 @@
 """The 65090 hitch command stream's period, as a tractor ECU in another
 process receives it over a python-can bus (tlog's ``tlog_udp`` loopback).
 
-    .venv/bin/python benchmarks/isobus.py [--json] [--quick] [--seconds S]
+    .venv/bin/python benchmarks/isobus.py [--json] [--quick] [--seconds S] [--realtime PRIO]
 
 tlog's commander claims its address, reads 65033 from a tractor node (a
 process of its own: it answers 65033, sends 65093 every 100 ms and stamps
 every 65090 frame it receives with its monotonic clock), and streams while a
 controller thread applies a command every 10 ms. Default 600 s (--quick 20 s;
-the issue's target is for an hour: --seconds 3600).
+the issue's target is for an hour: --seconds 3600). ``--realtime PRIO``
+runs the commander's 65090 thread under SCHED_FIFO at PRIO (``[isobus]
+realtime_priority``) and the tractor node too (it stands in for an ECU, whose
+own timing is hardware's, not a shared machine's); refused, the run says so
+in ``scheduling``.
 
 Figures (intervals between successive 65090 frames at the receiver, ms):
 - period_mean_ms, period_p01_ms, period_p99_ms, period_min_ms, period_max_ms
 - within_10ms_share: the share of intervals within 100 +- 10 ms. Target 1.
 - sent_*: the same intervals as the commander sent them (before the bus and
   the receiving process's own scheduling).
-- frames, seconds.
+- frames, seconds; load_avg_1min_mean and _max: the machine's 1-minute load
+  average, read every 10 s during the run; scheduling: the sender's.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import subprocess
 import sys
 import threading
@@ -31,7 +37,11 @@ import numpy as np
 
 TRACTOR = r"""
 import sys, time, can
-from logger.runtime.isobus import make_id, parse_id, PGN_REQUEST, PGN_FACILITIES, PGN_HITCH_COMMAND, PGN_HITCH_STATUS
+from logger.runtime.isobus import make_id, parse_id, set_realtime
+from logger.runtime.isobus import PGN_REQUEST, PGN_FACILITIES, PGN_HITCH_COMMAND, PGN_HITCH_STATUS
+why = set_realtime(int(sys.argv[3])) if int(sys.argv[3]) > 0 else ""
+if why:
+    print(why, file=sys.stderr, flush=True)
 bus = can.Bus(interface="tlog_udp", channel=sys.argv[1])
 end = time.monotonic() + float(sys.argv[2])
 nxt = time.monotonic()
@@ -60,6 +70,7 @@ def main() -> None:
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--seconds", type=float, default=None)
+    ap.add_argument("--realtime", type=int, default=0, help="SCHED_FIFO priority of the sender and the tractor node")
     args = ap.parse_args()
     seconds = args.seconds or (20.0 if args.quick else 600.0)
 
@@ -69,14 +80,15 @@ def main() -> None:
 
     ch = f"239.74.163.27:{44000 + uuid.uuid4().int % 1000}"
     p = subprocess.Popen(
-        [sys.executable, "-c", TRACTOR, ch, str(seconds + 4.0)], stdout=subprocess.PIPE, text=True
+        [sys.executable, "-c", TRACTOR, ch, str(seconds + 4.0), str(args.realtime)], stdout=subprocess.PIPE, text=True
     )
     assert p.stdout is not None
     p.stdout.readline()
     bus = can.Bus(interface="tlog_udp", channel=ch)
-    cmd = HitchCommander(bus, pct_for_alpha=lambda a: a)
+    cmd = HitchCommander(bus, pct_for_alpha=lambda a: a, realtime_priority=args.realtime)
     cmd.keep_times = True
     stop = threading.Event()
+    loads: list[float] = [os.getloadavg()[0]]
     try:
         if not cmd.start():
             raise SystemExit("the tractor node did not offer the hitch command")
@@ -88,7 +100,10 @@ def main() -> None:
 
         th = threading.Thread(target=controller, daemon=True)
         th.start()
-        time.sleep(seconds)
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            time.sleep(min(10.0, max(end - time.monotonic(), 0.0)))
+            loads.append(os.getloadavg()[0])
         stop.set()
         th.join()
     finally:
@@ -114,6 +129,9 @@ def main() -> None:
         "sent_p99_ms": float(np.percentile(ds, 99)),
         "sent_max_ms": float(ds.max()),
         "handbacks": cmd.guard.handbacks,
+        "load_avg_1min_mean": float(np.mean(loads)),
+        "load_avg_1min_max": float(np.max(loads)),
+        "scheduling": cmd.scheduling,
     }
     if args.json:
         print(json.dumps(fig))
@@ -121,7 +139,8 @@ def main() -> None:
     print(f"65090 stream, {seconds:.0f} s, received in another process over tlog_udp")
     for k, v in fig.items():
         target = {"within_10ms_share": "1 (100 +- 10 ms)", "sent_within_10ms_share": "1", "handbacks": "0"}.get(k, "")
-        print(f"  {k:<20} {v:>12.3f}  {target}")
+        shown = f"{v:>12.3f}" if isinstance(v, (int, float)) else f"{v:>12}"
+        print(f"  {k:<20} {shown}  {target}")
 
 
 if __name__ == "__main__":

@@ -35,7 +35,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from fieldsim.hydraulics import Hitch
-from fieldsim.specs import SimSpec
+from fieldsim.specs import DT_S, SimSpec
 from fieldsim.truth import Truth
 
 if TYPE_CHECKING:
@@ -269,6 +269,33 @@ class TractorEcu:
             (j1939_id(PGN_WHEEL_SPEED, sa, 3), w.data()),
             (j1939_id(PGN_GROUND_SPEED, sa, 3), g.data()),
         ]
+
+    def standing(self, t_ns: int) -> list[tuple[int, int, bytes]]:
+        """The tractor standing in the yard, the implement hanging clear (no
+        draft, no speed): its hitch moved on to ``t_ns`` (sim ns, without
+        ``t0_ns``) under its own control or the implement's command, and the
+        frames due by then (65033 first, at the first call). For an ECU node
+        on a bus of its own, stepped by its caller's clock."""
+        out: list[tuple[int, int, bytes]] = []
+        sa = self.spec.source_address
+        if self._facilities_due:
+            out.append((t_ns + self.t0_ns, j1939_id(PGN_FACILITIES, sa, 6), self.facilities()))
+            self._facilities_due = False
+        step = round(DT_S * 1e9)
+        while self._next_ns <= t_ns:
+            tk = self._next_ns
+            n = max((tk - self._last_sample_ns) // step, 1)
+            tt = self._last_sample_ns + np.arange(1, n + 1, dtype=np.int64) * step
+            alpha, _active = self.hitch.move(tt, np.ones(n, dtype=bool))
+            self._last_sample_ns = int(tt[-1])
+            self._watch(tk)
+            out.extend((tk + self.t0_ns, cid, d) for cid, d in self._broadcast(float(alpha[-1]), 0.0, 0.0, 0.0))
+            self._next_ns += self._period_ns
+        return out
+
+    def lever(self, t_s: float) -> None:
+        """The operator moves the hitch lever at ``t_s`` (sim s): as :attr:`EcuSpec.overrides`, chosen as it runs."""
+        self._overrides = sorted([*self._overrides, t_s])
 
     # -- frames in -----------------------------------------------------------
 

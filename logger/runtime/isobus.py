@@ -28,6 +28,7 @@ The valve side's node takes this in place of the voltage valve: its
 from __future__ import annotations
 
 import logging
+import os
 import threading
 import time
 from collections.abc import Callable
@@ -55,7 +56,13 @@ CLAIM_WAIT_S = 0.25  #: ISO 11783-5: an address is used 250 ms after its claim
 DYNAMIC = range(128, 248)  #: the addresses a self-configurable CF may take
 
 EXIT_ALL_CLEAR = 0
+EXIT_OPERATOR_OVERRIDE = 3
 LIMIT_OPERATOR = 1
+
+
+def _operator(seen: tuple[float, float]) -> bool:
+    """A 65093 (exit code, limit status) that names the operator: his override, or his lever limiting."""
+    return seen[1] == LIMIT_OPERATOR or seen[0] == EXIT_OPERATOR_OVERRIDE
 
 
 def parse_id(can_id: int) -> tuple[int, int, int]:
@@ -171,6 +178,22 @@ class AddressClaim:
         return self._claim(self.address)
 
 
+def set_realtime(priority: int) -> str:
+    """The calling thread under SCHED_FIFO at ``priority`` (1-99): "" when done,
+    else the reason it was refused (the thread stays in the ordinary scheduler)."""
+    if not hasattr(os, "sched_setscheduler"):
+        return "realtime priority refused: this system has no sched_setscheduler; the 65090 stream runs unprioritised"
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))  # 0: this thread (Linux)
+    except (PermissionError, OSError, ValueError) as exc:
+        return (
+            f"realtime priority {priority} refused ({exc}): the 65090 stream runs in the ordinary scheduler; "
+            "give tlog CAP_SYS_NICE or an RLIMIT_RTPRIO of at least it (systemd: LimitRTPRIO=), "
+            "or set [isobus] realtime_priority = 0"
+        )
+    return ""
+
+
 # the hitch command's guard -------------------------------------------------
 
 IDLE, ENGAGED, HANDED_BACK, NOT_OFFERED = "idle", "engaged", "handed_back", "not_offered"
@@ -194,9 +217,15 @@ class HitchGuard:
         self.reason = ""
         self.handbacks = 0
         self.engaged_ns = 0
-        #: a status with all clear seen since engaging: until then an old exit code is the last stream's
+        #: a status with all clear seen since engaging: until then an old exit code may be the last stream's
         self.acked = False
-        self.ack_timeout_ns = 500_000_000
+        #: how long after the stream's first frame the tractor may go on showing the status it showed before
+        #: (its status every 100 ms, the first after it took the command clear); then the stream hands back
+        self.ack_timeout_ns = 150_000_000
+        self.first_sent_ns: int | None = None  #: this engagement's first 65090 frame
+        #: (exit code, limit status) of the last 65093, and as it was when tlog engaged (None: none seen)
+        self.last_seen: tuple[float, float] | None = None
+        self.seen_at_engage: tuple[float, float] | None = None
 
     def facilities(self, supported: bool) -> None:
         self.offered = supported
@@ -208,6 +237,7 @@ class HitchGuard:
         self.last_cmd_ns = now_ns
         if self.state == IDLE and self.offered:
             self.state, self.engaged_ns, self.acked = ENGAGED, now_ns, False
+            self.first_sent_ns, self.seen_at_engage = None, self.last_seen
             if self.last_status_ns is None:
                 self.last_status_ns = now_ns  # a tractor that never sends its status times out too
         return self.state == ENGAGED
@@ -215,16 +245,42 @@ class HitchGuard:
     def status(self, now_ns: int, exit_code: float, limit: float) -> str | None:
         """65093 at ``now_ns``; the reason to hand back, if it is one."""
         self.last_status_ns = now_ns
+        seen = (exit_code, limit)
+        self.last_seen = seen
         if self.state != ENGAGED:
             return None
         clear = limit != LIMIT_OPERATOR and exit_code in (EXIT_ALL_CLEAR, 63)
         if not self.acked:
             self.acked = clear
-            if not clear and now_ns - self.engaged_ns > self.ack_timeout_ns:
-                return self._back(f"the tractor did not take the command (65093 exit/reason code {int(exit_code)})")
+            if clear:
+                return None
+            # before the tractor's first all-clear, a status it showed before engaging may be the last stream's
+            # (an old exit code), but the operator appearing in it since is news: handed back at once. With no
+            # status seen before engaging, the first one after stands for it.
+            if self.seen_at_engage is None:
+                self.seen_at_engage = seen
+            elif _operator(seen) and not _operator(self.seen_at_engage):
+                return self._refused(exit_code, limit)
+            return self._ack_due(now_ns, exit_code)
+        return self._refused(exit_code, limit)
+
+    def _ack_due(self, now_ns: int, exit_code: float) -> str | None:
+        """The hand-back when the tractor has not shown all clear ``ack_timeout_ns`` after the first frame."""
+        since = self.first_sent_ns if self.first_sent_ns is not None else self.engaged_ns
+        if self.acked or now_ns - since < self.ack_timeout_ns:
             return None
+        return self._back(f"the tractor did not take the command (65093 exit/reason code {int(exit_code)})")
+
+    def sent(self, now_ns: int) -> None:
+        """A 65090 frame went out at ``now_ns``."""
+        if self.state == ENGAGED and self.first_sent_ns is None:
+            self.first_sent_ns = now_ns
+
+    def _refused(self, exit_code: float, limit: float) -> str | None:
         if limit == LIMIT_OPERATOR:
             return self._back("operator override (65093 limit status: operator limited)")
+        if exit_code == EXIT_OPERATOR_OVERRIDE:
+            return self._back("operator override (65093 exit/reason code 3)")
         if exit_code == exit_code and exit_code not in (EXIT_ALL_CLEAR, 63):
             return self._back(f"the tractor stopped accepting the command (65093 exit/reason code {int(exit_code)})")
         return None
@@ -240,6 +296,8 @@ class HitchGuard:
             return self._back(f"no command from tlog's controller for {self.timeout_ns / 1e6:.0f} ms")
         if self.last_status_ns is not None and now_ns - self.last_status_ns > self.status_timeout_ns:
             return self._back(f"no hitch status (65093) for {self.status_timeout_ns / 1e6:.0f} ms")
+        if not self.acked and self.last_seen is not None:
+            return self._ack_due(now_ns, self.last_seen[0])
         return None
 
     def handback(self, why: str) -> str | None:
@@ -293,10 +351,17 @@ class HitchCommander:
         status_timeout_ms: float = 300.0,
         on_event: Callable[[str, str], None] | None = None,
         clock: Callable[[], int] | None = None,
+        realtime_priority: int = 0,
     ) -> None:
         """``clock``: the time (ns) the stream's period and the guard's timeouts are
-        counted in (the simulated tractor's own time; default the monotonic clock)."""
+        counted in (the simulated tractor's own time; default the monotonic clock).
+        ``realtime_priority``: the 65090 thread's SCHED_FIFO priority (1-99; 0: the
+        ordinary scheduler); refused (no privilege), it says so with a
+        ``realtime_refused`` event and streams on in the ordinary scheduler."""
         self.bus = bus
+        self.realtime_priority = realtime_priority
+        #: the 65090 thread's scheduling as it runs: "SCHED_FIFO N", "ordinary" or the refusal
+        self.scheduling = "ordinary"
         self._clock = clock
         self.pct_for_alpha = pct_for_alpha
         self.alpha_for_volts = alpha_for_volts or (lambda v: v)
@@ -304,10 +369,11 @@ class HitchCommander:
         self.tractor = tractor_address
         self.period_ns = int(period_ms * 1e6)
         self.guard = HitchGuard(int(timeout_ms * 1e6), int(status_timeout_ms * 1e6))
-        self.guard.ack_timeout_ns = int(max(5 * period_ms, 50.0) * 1e6)
+        self.guard.ack_timeout_ns = int(1.5 * period_ms * 1e6)  # the tractor's next status, and half a period
         self.on_event = on_event
         self._lock = threading.Lock()
         self._stop = threading.Event()
+        self._wake = threading.Event()  #: an engagement: the stream sends its first frame now, not at its next slot
         self._target_raw = 0xFF
         self._announced = False
         self.sent = 0  #: 65090 frames sent
@@ -372,6 +438,8 @@ class HitchCommander:
                 # said once, and again after a hand-back (not at every pass's start)
                 announce = was != ENGAGED and self.guard.state == ENGAGED and not self._announced
                 self._announced = self._announced or announce
+                if was != ENGAGED and self.guard.state == ENGAGED:
+                    self._wake.set()
         if announce:
             self._event("engaged", "tlog commands the tractor's rear hitch (65090)")
 
@@ -380,7 +448,10 @@ class HitchCommander:
         now = self._now()
         with self._lock:
             self._target_raw = min(max(round(pct / 0.4), 0), 250)
+            was = self.guard.state
             self.guard.command(now)
+            if was != ENGAGED and self.guard.state == ENGAGED:
+                self._wake.set()
 
     def handback(self) -> None:
         with self._lock:
@@ -463,8 +534,20 @@ class HitchCommander:
         if why:
             self._event("handed_back", why)
 
+    def _realtime(self) -> None:
+        """This thread under SCHED_FIFO at ``realtime_priority``, where the system allows it."""
+        if self.realtime_priority <= 0:
+            return
+        why = set_realtime(self.realtime_priority)
+        if why:
+            self.scheduling = why
+            self._event("realtime_refused", why)
+        else:
+            self.scheduling = f"SCHED_FIFO {self.realtime_priority}"
+
     def _stream(self) -> None:
         """65090 every ``period_ns`` on an absolute schedule while engaged."""
+        self._realtime()
         nxt = self._now()
         while not self._stop.is_set():
             nxt += self.period_ns
@@ -472,16 +555,22 @@ class HitchCommander:
             if nxt < now:  # fell behind (a paused process): start the schedule again, no burst
                 nxt = now + self.period_ns
             if self._clock is None:
-                self._stop.wait((nxt - now) / 1e9)
+                self._wake.wait((nxt - now) / 1e9)
             else:  # another clock: look at it every millisecond
-                while self._now() < nxt and not self._stop.wait(0.001):
+                while self._now() < nxt and not self._wake.wait(0.001):
                     pass
             if self._stop.is_set():
                 return
+            if self._wake.is_set():  # engaged: the first frame now, the schedule from it
+                self._wake.clear()
+                nxt = self._now()
             with self._lock:
-                why = self.guard.tick(self._now())
+                now = self._now()
+                why = self.guard.tick(now)
                 go = self.guard.state == ENGAGED and self._target_raw != 0xFF and self.claim.address != NULL_ADDRESS
                 raw, sa = self._target_raw, self.claim.address
+                if go:
+                    self.guard.sent(now)
             if why:
                 self._event("handed_back", why)
             if not go:
@@ -503,6 +592,7 @@ class HitchCommander:
 
     def close(self) -> None:
         self._stop.set()
+        self._wake.set()
         for t in self._threads:
             if t.is_alive() and t is not threading.current_thread():
                 t.join(1.0)
@@ -534,7 +624,6 @@ def on_valve(
     the node's ``apply`` and ``handback`` for it, and the commander's events
     as the valve's. A hand-back moves the valve's guard to fallback, so the
     operator's re-enable (the node's) is what lets the commander engage again."""
-    from logger.runtime.valve import FALLBACK
     from schemas import pb
 
     # the commander's hand-backs the valve's guard has taken into fallback: a hand-back is undone only by
@@ -546,18 +635,14 @@ def on_valve(
         v = valve()
         if v is None:
             return
-        t = v.last.t_ns if v.last is not None else 0
         if kind == "handed_back":
-            with v._lock:
-                if v.guard.state != FALLBACK:
-                    v.guard.state, v.guard.since_fallback, v.guard.ignored = FALLBACK, 0, 0
-                    v.guard.fallbacks += 1
-                carried[0] = cmd.guard.handbacks
-            v._event(pb.VALVE_FALLBACK, t, f"hitch command (65090): {text}; the tractor's own hitch control has it")
+            n = cmd.guard.handbacks
+            v.fallback(f"hitch command (65090): {text}; the tractor's own hitch control has it")
+            carried[0] = n  # after the guard is in fallback: commands let through from here come after it
         elif kind == "engaged":
-            v._event(pb.VALVE_ENGAGED, t, f"hitch command (65090): {text}")
+            v.report(pb.VALVE_ENGAGED, f"hitch command (65090): {text}")
         else:
-            v._event(pb.REJECTED_INPUT, t, f"hitch command (65090): {text}")
+            v.report(pb.REJECTED_INPUT, f"hitch command (65090): {text}")
 
     cmd.on_event = event
 
@@ -597,6 +682,7 @@ def open_hitch_node(
         name=name,
         preferred_address=preferred_address,
         timeout_ms=config.valve.watchdog_ms,
+        realtime_priority=config.isobus.realtime_priority,
     )
     if not cmd.start(facilities_timeout_s):
         cmd.close()

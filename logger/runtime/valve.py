@@ -77,6 +77,15 @@ class ValveGuard:
             return True
         return False
 
+    def fallback(self) -> bool:
+        """Handed back from outside the watchdog (the tractor took the hitch): True when it moved to fallback now."""
+        if self.state == FALLBACK:
+            return False
+        self.state = FALLBACK
+        self.since_fallback = self.ignored = 0
+        self.fallbacks += 1
+        return True
+
     def controller_back(self, now_ns: int) -> bool:
         """Commands arrive again: ``BACK_AFTER`` of them since the fallback, the last within the watchdog's time."""
         return (
@@ -201,6 +210,22 @@ class ValveNode:
                     f"no valve command for {ms:.0f} ms: linkage handed back to the tractor's hitch control; "
                     "tlog's commands are taken again once the controller is back and the operator re-enables",
                 )
+
+    def fallback(self, reason: str) -> bool:
+        """The linkage was handed back elsewhere (the tractor's hitch command
+        stopped): the guard in fallback, so that only the operator's re-enable
+        lets commands through again, and a ``VALVE_FALLBACK`` event with
+        ``reason``. True when the guard moved now (False: it already was)."""
+        with self._lock:
+            moved = self.guard.fallback()
+            last = self.last
+        self._event(pb.VALVE_FALLBACK, last.t_ns if last is not None else 0, reason)
+        return moved
+
+    def report(self, kind: int, text: str) -> None:
+        """An event of the valve side (``pb.EventKind``) at the last command's sample time."""
+        last = self.last
+        self._event(kind, last.t_ns if last is not None else 0, text)
 
     def _event(self, kind: int, t_ns: int, text: str) -> None:
         e = pb.Event(tractor=self.tractor, seq=self._event_seq, t_ns=t_ns, kind=kind, channel="VALVE", text=text)  # type: ignore[arg-type]

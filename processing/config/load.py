@@ -36,6 +36,7 @@ from processing.config.model import (
     ConfigError,
     ControlConfig,
     ImplementConfig,
+    IsobusConfig,
     LinkageConfig,
     SensorConfig,
     TractorConfig,
@@ -44,7 +45,7 @@ from processing.config.model import (
 from processing.d497 import IMPLEMENT_TYPES, SPEED_TERMS
 
 _TOP_LEVEL = ("tractor", "linkage", "implement", "chains", "sensors", "valve", "control")
-_OPTIONAL = ("inputs",)
+_OPTIONAL = ("inputs", "isobus")
 
 _CAL_KINDS: dict[str, type] = {
     "linear": LinearCal,
@@ -79,6 +80,7 @@ def build_config(data: dict[str, Any], source: str = "<dict>", text: str = "") -
         "implement": ImplementConfig,
         "valve": ValveConfig,
         "control": ControlConfig,
+        "isobus": IsobusConfig,
     }
     imp = data.get("implement")
     if isinstance(imp, dict):
@@ -413,6 +415,9 @@ def _cross_checks(parts: dict[str, Any], errors: list[str]) -> None:
             )
         elif imp.tines not in imp.tine_counts:
             errors.append(f"implement.tines: {imp.tines} is not one of tine_options {list(imp.tine_counts)}")
+    iso: IsobusConfig | None = parts.get("isobus")
+    if iso is not None and iso.hitch_command and not iso.hitch_map:
+        errors.append("isobus.hitch_map: hitch_command needs the fitted map (`tlog can hitch-map`'s JSON)")
     ctl: ControlConfig = parts["control"]
     if ctl.smoothing_step_ms > ctl.smoothing_window_ms:
         errors.append("control.smoothing_step_ms: must not exceed smoothing_window_ms")

@@ -240,6 +240,24 @@ class ValveConfig:
 
 
 @dataclass(frozen=True)
+class IsobusConfig:
+    """The tractor's implement bus (ISO 11783), where tlog commands the rear hitch over it ([isobus])."""
+
+    #: ``tlog record`` on hardware starts and supervises ``tlog node hitch`` (65090) as the valve side
+    hitch_command: bool = False
+    #: python-can interface and channel of the implement bus
+    interface: str = "socketcan"
+    channel: str = "can0"
+    #: the fitted position-to-alpha map (``tlog can hitch-map``'s JSON); relative to the configuration's folder
+    hitch_map: str | None = None
+    #: the preferred source address (128-247 when self-configurable) and the NAME's identity number
+    address: int = num(0, 253, "", default=0x80)
+    identity: int = num(0, 2**21 - 1, "", default=0x2701)
+    #: the 65090 sender thread's SCHED_FIFO priority (1-99); 0 leaves it in the ordinary scheduler
+    realtime_priority: int = num(0, 99, "", default=0)
+
+
+@dataclass(frozen=True)
 class ControlConfig:
     """tlog's controller at start (changeable live)."""
 
@@ -283,6 +301,7 @@ class Config:
     control: ControlConfig
     #: options of hardware sources by source name ([inputs.board], [inputs.can], ...)
     inputs: dict[str, dict[str, Any]] = field(default_factory=dict)
+    isobus: IsobusConfig = field(default_factory=IsobusConfig)
     source: str = field(default="<string>", compare=False)
     text: str = field(default="", compare=False, repr=False)
 
@@ -306,6 +325,7 @@ def config_digest(config: Config) -> str:
     """sha256 (first 16 hex digits) over everything but the text and source."""
     plain = as_plain(config)
     plain.pop("inputs", None)  # where the signals come from is not physics
+    plain.pop("isobus", None)  # nor which bus carries the command
     blob = json.dumps(plain, sort_keys=True).encode()
     return hashlib.sha256(blob).hexdigest()[:16]
 

@@ -151,3 +151,25 @@ def test_inputs_tables_hold_source_options() -> None:
         parse_config(preset_text("mf8480") + "\n[inputs]\nboard = 3\n")
     with pytest.raises(ConfigError, match=r"inputs.can.channel: expected a string"):
         parse_config(preset_text("mf8480") + "\n[inputs.can]\nchannel = {a = {b = 1}}\n")
+
+
+def test_the_isobus_table_is_optional_checked_and_not_physics() -> None:
+    from processing.config import as_plain, config_from_plain
+
+    base = load_preset("mf8480")
+    assert base.isobus.hitch_command is False and base.isobus.realtime_priority == 0  # off unless configured
+    text = preset_text("mf8480") + (
+        '\n[isobus]\nhitch_command = true\nhitch_map = "hitch-map.json"\nchannel = "can1"\nrealtime_priority = 50\n'
+    )
+    cfg = parse_config(text)
+    assert cfg.isobus.hitch_command and cfg.isobus.hitch_map == "hitch-map.json" and cfg.isobus.channel == "can1"
+    assert cfg.isobus.realtime_priority == 50 and cfg.isobus.interface == "socketcan"
+    assert cfg.identity() == base.identity()  # which bus carries the command is not physics
+    assert config_from_plain(as_plain(cfg)).isobus == cfg.isobus  # a recording's configuration reads it back
+    assert config_from_plain(as_plain(base)).isobus == base.isobus  # and one without it
+    e = _error(preset_text("mf8480") + "\n[isobus]\nhitch_command = true\n")
+    assert any(x.startswith("isobus.hitch_map: hitch_command needs") for x in e.errors)
+    e = _error(preset_text("mf8480") + "\n[isobus]\nrealtime_priority = 120\n")
+    assert any(x.startswith("isobus.realtime_priority") for x in e.errors)
+    e = _error(preset_text("mf8480") + "\n[isobus]\nrealtime = 5\n")
+    assert any("isobus.realtime: unknown key (did you mean 'realtime_priority'?)" in x for x in e.errors)

@@ -1,8 +1,11 @@
 """tlog on the implement bus: its address claim against a second node on a
 python-can bus (a contention it wins, one it loses), and the 65090 stream
-against a tractor node: only where 65033 offers it, every field but the rear
-hitch 0xFF, handed back on the operator's override, on a NACK and when tlog's
-commands stop, within 200 ms; the tractor bus across processes."""
+against the simulator's own tractor ECU (fieldsim.ecu, its frames packed from
+the standard's field definitions, never tlog's) over a ``tlog_udp`` bus
+(loopback multicast): only where 65033 offers it, every field but the rear
+hitch 0xFF, handed back on the operator's override (at a pass's start too),
+on a NACK and when tlog's commands stop, within 200 ms; the tractor bus
+across processes."""
 
 from __future__ import annotations
 
@@ -16,6 +19,8 @@ import can
 import numpy as np
 import pytest
 
+from fieldsim.ecu import EcuSpec
+from logger.runtime.ecunode import EcuNode
 from logger.runtime.isobus import (
     ENGAGED,
     HANDED_BACK,
@@ -23,9 +28,7 @@ from logger.runtime.isobus import (
     NULL_ADDRESS,
     PGN_ACK,
     PGN_ADDRESS_CLAIMED,
-    PGN_FACILITIES,
     PGN_HITCH_COMMAND,
-    PGN_HITCH_STATUS,
     PGN_REQUEST,
     AddressClaim,
     HitchCommander,
@@ -80,56 +83,43 @@ def test_a_contention_with_a_higher_name_is_defended_and_with_a_lower_one_lost()
     assert fixed.address == NULL_ADDRESS and fixed.cannot_claim and parse_id(out[0][0])[1] == NULL_ADDRESS
 
 
-def _tractor(bus: can.BusABC, stop: threading.Event, offered: bool, state: dict, sa: int = 0xF0) -> None:
-    """A tractor ECU node: claims 0xF0, answers 65033, sends 65093 every 100 ms
-    (``state``: exit code, limit status), records the 65090 frames it gets."""
-    bus.send(can.Message(arbitration_id=make_id(6, PGN_ADDRESS_CLAIMED, sa), data=Name(identity=1, device_class=1,
-             function=0x82, self_configurable=False).data(), is_extended_id=True))  # fmt: skip
-    nxt = time.monotonic()
-    while not stop.is_set():
-        m = bus.recv(0.005)
-        if m is not None:
-            pgn, src, dst = parse_id(m.arbitration_id)
-            if pgn == PGN_REQUEST and int.from_bytes(m.data[:3], "little") == PGN_FACILITIES and dst in (sa, 255):
-                d = bytearray(8)
-                d[3] = 0x80 if offered else 0
-                bus.send(can.Message(arbitration_id=make_id(6, PGN_FACILITIES, sa), data=bytes(d), is_extended_id=True))
-            elif pgn == PGN_HITCH_COMMAND:
-                state["commands"].append((time.monotonic_ns(), bytes(m.data), src))
-                if state.get("nack"):
-                    # byte 5 names the address acknowledged; sent to it, or to the global address (J1939-21)
-                    d = bytes([1, 0xFF, 0xFF, 0xFF, src, *PGN_HITCH_COMMAND.to_bytes(3, "little")])
-                    to = 255 if state["nack"] == "global" else src
-                    bus.send(can.Message(arbitration_id=make_id(6, PGN_ACK, sa, to), data=d, is_extended_id=True))
-        if time.monotonic() >= nxt:
-            nxt += 0.1
-            d = bytearray([0x7D, 0x40 | (state["limit"] << 3) | 0x07, 0x7D, 0x00, 0x7D, state["exit"], 0xFF, 0xFF])
-            bus.send(can.Message(arbitration_id=make_id(3, PGN_HITCH_STATUS, sa), data=bytes(d), is_extended_id=True))
-            if state.get("set_at") is not None and state.get("t_set") is None:
-                state["exit"], state["limit"] = state["set_at"]
-                state["t_set"] = time.monotonic_ns()
+def _loopback() -> str:
+    """A ``tlog_udp`` channel of its own (group and port), so parallel tests never hear each other."""
+    u = uuid.uuid4().int
+    return f"239.74.{u % 256}.{1 + (u >> 8) % 254}:{45000 + (u >> 16) % 1000}"
+
+
+def _nack(bus: can.BusABC, to: str, src: int, sa: int = 0xF0) -> None:
+    """A NACK of 65090 (J1939-21 acknowledgement, control byte 1; byte 5 the address acknowledged), to
+    ``src`` or to the global address. The simulated ECU never sends one: a second node on the bus does."""
+    d = bytes([1, 0xFF, 0xFF, 0xFF, src, *PGN_HITCH_COMMAND.to_bytes(3, "little")])
+    bus.send(can.Message(arbitration_id=make_id(6, PGN_ACK, sa, 255 if to == "global" else src), data=d,
+                         is_extended_id=True))  # fmt: skip
+
+
+def _status(data: bytes) -> tuple[int, int]:
+    """(exit/reason code, limit status) of a 65093, by the standard's layout (byte 6 bits 6-1, byte 2 bits 6-4)."""
+    return data[5] & 0x3F, (data[1] >> 3) & 0x7
 
 
 @pytest.fixture
-def tractor():  # type: ignore[no-untyped-def]
+def tractor(preset):  # type: ignore[no-untyped-def]
+    """The simulator's own tractor ECU (fieldsim.ecu) in the yard, on a ``tlog_udp`` bus
+    (loopback multicast) with tlog's commander on a second bus of the same channel."""
     made = []
 
     def start(offered: bool = True):  # type: ignore[no-untyped-def]
-        ch = f"isobus-{uuid.uuid4().hex}"
-        tb, mine = _bus(ch), _bus(ch)
-        stop = threading.Event()
-        state: dict = {"exit": 0, "limit": 0, "commands": []}
-        t = threading.Thread(target=_tractor, args=(tb, stop, offered, state), daemon=True)
-        t.start()
+        ch = _loopback()
+        tb, mine = can.Bus(interface="tlog_udp", channel=ch), can.Bus(interface="tlog_udp", channel=ch)
+        ecu = EcuNode(tb, preset, EcuSpec(hitch_command_supported=offered)).start()
         cmd = HitchCommander(mine, pct_for_alpha=lambda a: a, timeout_ms=200.0)
-        made.append((stop, t, tb, mine, cmd))
-        return cmd, state
+        made.append((ecu, tb, mine, cmd))
+        return cmd, ecu
 
     yield start
-    for stop, t, tb, mine, cmd in made:
+    for ecu, tb, mine, cmd in made:
         cmd.close()
-        stop.set()
-        t.join(2)
+        ecu.close()
         tb.shutdown()
         mine.shutdown()
 
@@ -165,44 +155,81 @@ def _wait(pred, seconds: float = 2.0) -> bool:  # type: ignore[no-untyped-def]
 
 
 def test_without_the_facility_no_65090_is_sent(tractor) -> None:  # type: ignore[no-untyped-def]
-    cmd, state = tractor(offered=False)
+    cmd, ecu = tractor(offered=False)
     assert cmd.start() is False
     assert cmd.state == NOT_OFFERED and cmd.events[-1][0] == "not_offered"
     cmd.command_pct(40.0)
     time.sleep(0.3)
-    assert state["commands"] == [] and cmd.sent == 0
+    assert ecu.commands == [] and cmd.sent == 0 and ecu.ecu.commands == 0
+
+
+def _override_seen_ns(ecu: EcuNode, after_ns: int) -> int:
+    """When the ECU first sent a 65093 naming the operator (limit status 1) after ``after_ns``."""
+    return min(t for t, d in ecu.statuses if t > after_ns and _status(d)[1] == 1)
 
 
 def test_the_stream_carries_the_rear_hitch_only_and_stops_on_the_operators_override(tractor) -> None:  # type: ignore[no-untyped-def]
-    cmd, state = tractor()
+    cmd, ecu = tractor()
     assert cmd.start() is True
     assert cmd.claim.address == 0x80
     feed = _Feed(cmd, 40.0)
-    assert _wait(lambda: len(state["commands"]) >= 5)
-    assert cmd.state == ENGAGED
-    for _t, data, src in state["commands"]:
+    assert _wait(lambda: len(ecu.commands) >= 5)
+    assert cmd.state == ENGAGED and ecu.ecu.obeying  # the simulated tractor obeys the stream
+    for _t, data, src in ecu.commands:
         assert data == bytes([0xFF, 100, 0xFF, 0xFF, 0xFF, 0xFF, 0xFF, 0xFF]) and src == 0x80  # 40 % / 0.4
+    assert _wait(lambda: abs(ecu.ecu.hitch.alpha - ecu.ecu.hitch.config.linkage.alpha_max_deg) < 20, 3.0)
     # the operator moves the lever: the tractor's status says so, and the stream stops
-    state["set_at"] = (3, 1)
+    t_lever = time.monotonic_ns()
+    ecu.lever()
     assert _wait(lambda: cmd.state == HANDED_BACK)
     time.sleep(0.3)
     feed.end()
-    t_set = state["t_set"]
-    after = [t for t, _d, _s in state["commands"] if t > t_set]
+    t_set = _override_seen_ns(ecu, t_lever)
+    after = [t for t, _d, _s in ecu.commands if t > t_set]
     assert len(after) <= 2  # at most the frames already on their way
     assert all(t - t_set <= 200 * MS for t in after)
     assert "operator" in cmd.guard.reason and cmd.events[-1][0] == "handed_back"
+    assert not ecu.ecu.obeying
+
+
+def test_an_override_at_a_pass_start_hands_back_within_200_ms(tractor) -> None:  # type: ignore[no-untyped-def]
+    """The headland: tlog lets go, the stream stops, the tractor times it out (exit code 5). At the next
+    pass's start tlog engages again and the operator moves the lever before the tractor has shown the new
+    stream all clear: the hand-back comes within 200 ms of the engagement, not after the ack window."""
+    cmd, ecu = tractor()
+    handed: list[int] = []
+    cmd.on_event = lambda kind, _text: handed.append(time.monotonic_ns()) if kind == "handed_back" else None
+    assert cmd.start() is True
+    feed = _Feed(cmd, 40.0)
+    assert _wait(lambda: ecu.ecu.obeying and cmd.guard.acked, 3.0)
+    feed.end()
+    cmd.apply(0.0, False)  # the headland: tlog lets go (no hand-back)
+    assert _wait(lambda: _status(ecu.statuses[-1][1])[0] == 5, 2.0)  # the tractor timed the stream out
+    assert cmd.state != HANDED_BACK and not handed
+    # the pass starts just after a status, the lever 20 ms later: the tractor's next status names the operator
+    ecu.status_sent.clear()
+    assert ecu.status_sent.wait(1.0)
+    t_engage = time.monotonic_ns()
+    feed = _Feed(cmd, 5.0)  # the controller's commands again, every 20 ms
+    ecu.lever(0.02)
+    assert _wait(lambda: cmd.state == HANDED_BACK, 1.0)
+    feed.end()
+    assert handed and "operator" in cmd.guard.reason
+    t_seen = _override_seen_ns(ecu, t_engage)
+    assert not cmd.guard.acked  # the tractor never showed this stream all clear
+    assert handed[0] - t_engage <= 200 * MS
+    assert handed[0] - t_seen <= 50 * MS  # as soon as the status arrived
 
 
 def test_tlogs_commands_stopping_hand_back_within_200_ms(tractor) -> None:  # type: ignore[no-untyped-def]
-    cmd, state = tractor()
+    cmd, ecu = tractor()
     assert cmd.start()
     feed = _Feed(cmd, 30.0)
-    assert _wait(lambda: len(state["commands"]) >= 3)
+    assert _wait(lambda: len(ecu.commands) >= 3)
     last_cmd = feed.end()
     assert _wait(lambda: cmd.state == HANDED_BACK, 1.0)
     time.sleep(0.25)
-    last_frame = max(t for t, _d, _s in state["commands"])
+    last_frame = max(t for t, _d, _s in ecu.commands)
     # the controller's timeout is 200 ms, the stream's period 100 ms: the last frame goes out within 200 ms
     assert last_frame - last_cmd <= 200 * MS + 15 * MS
     assert "no command" in cmd.guard.reason
@@ -214,11 +241,16 @@ def test_tlogs_commands_stopping_hand_back_within_200_ms(tractor) -> None:  # ty
 
 @pytest.mark.parametrize("to", ["tlog", "global"])
 def test_a_nack_hands_back(tractor, to: str) -> None:  # type: ignore[no-untyped-def]
-    cmd, state = tractor()
+    cmd, ecu = tractor()
     assert cmd.start()
-    state["nack"] = to
     feed = _Feed(cmd, 20.0)
-    assert _wait(lambda: cmd.state == HANDED_BACK)
+    assert _wait(lambda: len(ecu.commands) >= 2)
+    other = can.Bus(interface="tlog_udp", channel=ecu.bus.channel_info.split()[-1])
+    try:
+        _nack(other, to, cmd.claim.address)
+        assert _wait(lambda: cmd.state == HANDED_BACK)
+    finally:
+        other.shutdown()
     feed.end()
     assert "NACK" in cmd.guard.reason
 
@@ -227,13 +259,36 @@ def test_an_old_exit_code_from_the_last_stream_is_not_an_override() -> None:
     g = HitchGuard()
     g.facilities(True)
     g.command(0)
+    g.sent(1 * MS)
     assert g.status(50 * MS, 3, 0) is None  # the tractor has not seen the new stream yet
     assert g.status(150 * MS, 0, 0) is None and g.acked
     assert g.status(250 * MS, 5, 0) is not None and g.state == HANDED_BACK
     g2 = HitchGuard()
     g2.facilities(True)
     g2.command(0)
-    assert g2.status(600 * MS, 3, 1) is not None  # never taken: handed back after the wait
+    g2.sent(1 * MS)
+    assert g2.status(100 * MS, 3, 1) is None  # the status as it was: it may be the last stream's
+    assert g2.status(200 * MS, 3, 1) is not None  # never taken: handed back after the wait, 150 ms from the first frame
+
+
+def test_the_operator_appearing_before_the_first_all_clear_hands_back_at_once() -> None:
+    """At a pass's start the tractor still shows the last stream's timeout (exit code 5); the operator's
+    lever (limit status 1) appearing before its first all-clear is news, not an old code."""
+    g = HitchGuard()
+    g.facilities(True)
+    g.status(0, 5, 0)  # between passes: the tractor timed the last stream out
+    g.command(10 * MS)
+    g.sent(10 * MS)
+    assert g.status(20 * MS, 5, 0) is None  # the old code: wait for the tractor's answer
+    assert g.status(40 * MS, 5, 1) is not None and "operator" in g.reason  # at once, 30 ms after engaging
+    # a tractor that goes on showing the same old code is given up on at the ack window, by the stream's tick
+    g3 = HitchGuard()
+    g3.facilities(True)
+    g3.status(0, 5, 0)
+    g3.command(10 * MS)
+    g3.sent(10 * MS)
+    assert g3.tick(100 * MS) is None
+    assert g3.tick(160 * MS) is not None and "did not take" in g3.reason
 
 
 def test_an_address_contention_on_the_bus_the_other_name_wins() -> None:
@@ -302,12 +357,9 @@ def test_the_valve_node_drives_the_hitch_command_and_its_hand_back_waits_for_the
     from logger.runtime.nodes import put_request
     from schemas import pb
 
-    ch = f"node-{uuid.uuid4().hex}"
-    tb, mine = _bus(ch), _bus(ch)
-    stop = threading.Event()
-    state: dict = {"exit": 0, "limit": 0, "commands": []}
-    tt = threading.Thread(target=_tractor, args=(tb, stop, True, state), daemon=True)
-    tt.start()
+    ch = _loopback()
+    tb, mine = can.Bus(interface="tlog_udp", channel=ch), can.Bus(interface="tlog_udp", channel=ch)
+    ecu = EcuNode(tb, preset).start()
     s = zbus.open_session(zbus.BusConfig())
     events: list[pb.Event] = []
     sub = s.declare_subscriber(zbus.event_key("ht", "valve"), lambda x: events.append(
@@ -327,18 +379,20 @@ def test_the_valve_node_drives_the_hitch_command_and_its_hand_back_waits_for_the
     feeder = threading.Thread(target=controller, daemon=True)
     feeder.start()
     try:
-        assert _wait(lambda: len(state["commands"]) >= 3, 3.0)
-        assert state["commands"][-1][1][1] == round(40.0 / 0.4)  # alpha 10 deg -> 40 % -> 100
-        state["set_at"] = (3, 1)  # the operator's lever
+        assert _wait(lambda: len(ecu.commands) >= 3, 3.0)
+        assert ecu.commands[-1][1][1] == round(40.0 / 0.4)  # alpha 10 deg -> 40 % -> 100
+        assert _wait(lambda: ecu.ecu.obeying, 2.0)
+        ecu.lever()  # the operator's lever
         assert _wait(lambda: any(e.kind == pb.VALVE_FALLBACK for e in events), 2.0)
         assert "operator" in next(e.text for e in events if e.kind == pb.VALVE_FALLBACK)
-        n = len(state["commands"])
-        time.sleep(0.4)
-        assert len(state["commands"]) <= n + 1  # the stream stopped
-        state["exit"], state["limit"] = 0, 0  # the operator let go of the lever
+        assert node.state == "fallback" and not ecu.ecu.obeying
+        n = len(ecu.commands)
+        time.sleep(0.5)
+        assert len(ecu.commands) <= n + 1  # the stream stopped
         put_request(s, "ht", enabled=True, origin="operator")
-        assert _wait(lambda: len(state["commands"]) > n + 2, 3.0)  # engaged again
+        assert _wait(lambda: len(ecu.commands) > n + 2, 3.0)  # engaged again
         assert cmd.state == ENGAGED
+        assert _wait(lambda: ecu.ecu.obeying, 2.0)  # a new stream: the tractor takes it again
     finally:
         go.set()
         feeder.join(2)
@@ -346,7 +400,91 @@ def test_the_valve_node_drives_the_hitch_command_and_its_hand_back_waits_for_the
         cmd.close()
         sub.undeclare()
         s.close()
-        stop.set()
-        tt.join(2)
+        ecu.close()
         tb.shutdown()
         mine.shutdown()
+
+
+def test_the_valve_nodes_fallback_is_public_and_waits_for_the_operator(preset) -> None:  # type: ignore[no-untyped-def]
+    """``ValveNode.fallback(reason)``: the guard in fallback with one VALVE_FALLBACK event naming the
+    reason; commands are not applied until the operator re-enables (the path on_valve takes)."""
+    import schemas
+    from logger.runtime import bus as zbus
+    from logger.runtime.nodes import put_request
+    from logger.runtime.valve import ValveNode
+    from schemas import pb
+
+    s = zbus.open_session(zbus.BusConfig())
+    applied: list[float] = []
+    node = ValveNode(s, "vf", lambda v, a, t: applied.append(v), None, 200.0)
+    pub = zbus.control_publisher(s, zbus.valve_key("vf"))
+    try:
+        for i in range(3):
+            pub.put(schemas.encode(pb.ValveCommand(seq=i, t_ns=i * MS, command_v=1.0, active=True)))
+        assert _wait(lambda: len(applied) == 3)
+        assert node.fallback("the tractor took the hitch") is True
+        assert node.fallback("again") is False  # already handed back: one fallback counted
+        assert node.state == "fallback" and node.guard.fallbacks == 1
+        assert next(e.text for e in node.events if e.kind == pb.VALVE_FALLBACK) == "the tractor took the hitch"
+        stop = threading.Event()
+
+        def feed() -> None:
+            i = 3
+            while not stop.is_set():
+                pub.put(schemas.encode(pb.ValveCommand(seq=i, t_ns=i * MS, command_v=2.0, active=True)))
+                i += 1
+                stop.wait(0.01)
+
+        th = threading.Thread(target=feed, daemon=True)
+        th.start()
+        time.sleep(0.1)
+        assert len(applied) == 3  # not applied while handed back
+        put_request(s, "vf", enabled=True, origin="operator")
+        assert _wait(lambda: len(applied) > 3)
+        stop.set()
+        th.join(2)
+        assert node.state == "engaged" and applied[-1] == 2.0
+    finally:
+        node.close()
+        s.close()
+
+
+def test_the_stream_thread_runs_under_sched_fifo_when_asked(tractor) -> None:  # type: ignore[no-untyped-def]
+    """``[isobus] realtime_priority``: the 65090 thread alone under SCHED_FIFO (this container runs tests as
+    root, where it is allowed); the rest of the process keeps the ordinary scheduler."""
+    import os
+
+    if os.geteuid() != 0:
+        pytest.skip("SCHED_FIFO needs root or CAP_SYS_NICE; the refusal is tested below")
+    cmd, ecu = tractor()
+    cmd.realtime_priority = 10
+    assert cmd.start()
+    assert _wait(lambda: cmd.scheduling != "ordinary")
+    tid = cmd._threads[1].native_id
+    assert tid is not None
+    assert cmd.scheduling == "SCHED_FIFO 10"
+    assert os.sched_getscheduler(tid) == os.SCHED_FIFO and os.sched_getparam(tid).sched_priority == 10
+    assert os.sched_getscheduler(0) == os.SCHED_OTHER  # this (the test's) thread is untouched
+    feed = _Feed(cmd, 40.0)
+    assert _wait(lambda: len(ecu.commands) >= 3)
+    feed.end()
+
+
+def test_a_refused_realtime_priority_says_why() -> None:
+    """Without the privilege (a process that dropped root to nobody), the refusal names what to grant and the
+    commander reports it as a ``realtime_refused`` event (its 65090 thread stays in the ordinary scheduler)."""
+    import os
+
+    if os.geteuid() != 0:
+        pytest.skip("dropping to an unprivileged user needs root")
+    code = (
+        "import os, resource\n"
+        "from logger.runtime.isobus import set_realtime\n"  # before: the interpreter's files may be root's only
+        "resource.setrlimit(resource.RLIMIT_RTPRIO, (0, 0))\n"
+        "os.setgid(65534); os.setuid(65534)\n"
+        "print(set_realtime(50))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    assert "realtime priority 50 refused" in out.stdout and "CAP_SYS_NICE" in out.stdout
+    assert "realtime_priority = 0" in out.stdout
