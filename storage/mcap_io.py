@@ -134,7 +134,9 @@ class McapWriter:
         library: str = "tlog",
         after_chunk: Callable[[int], None] | None = None,
         schema_for: SchemaFor | None = None,
+        exclusive: bool = False,
     ) -> None:
+        """``exclusive``: FileExistsError where ``path`` exists (never overwrite it)."""
         if compression not in ("zstd", ""):
             raise ValueError(f"compression {compression!r}: use 'zstd' or ''")
         self.path = os.fspath(path)
@@ -145,7 +147,7 @@ class McapWriter:
         self.after_chunk = after_chunk
         self.schema_for = schema_for
         self._zstd = zstandard.ZstdCompressor(level=level) if compression == "zstd" else None
-        self._fh: IO[bytes] = open(self.path, "wb")  # noqa: SIM115 - closed in close()
+        self._fh: IO[bytes] = open(self.path, "xb" if exclusive else "wb")  # noqa: SIM115 - closed in close()
         self._file = _File(self._fh)
         self._schemas: dict[str, Schema] = {}
         self._channels: dict[str, _ChannelInfo] = {}

@@ -42,7 +42,10 @@ class SplitPolicy:
 
 class SplitMcapSink:
     """Writes a recording into ``out_dir`` as ``<prefix>_<UTC start>_<index>.mcap``
-    files. ``on_open(writer, index, t_ns)`` adds each file's attachments and
+    files, never over a file that is there: where the name is taken (a second
+    simulated run into the same folder starts at the same simulated time) its
+    files are ``<prefix>_<UTC start>_runNN_<index>.mcap``, NN from 02, sorting
+    after the first run's. ``on_open(writer, index, t_ns)`` adds each file's attachments and
     metadata; ``on_close(writer)`` its closing metadata. Below ``min_free_bytes``
     of free space (checked after every chunk and before every new file) the
     current file is finished and ``stop_reason`` says why; nothing more is written."""
@@ -74,6 +77,8 @@ class SplitMcapSink:
         self._file_start_ns = 0
         self._split_at_ns = _NEVER
         self._index = first_index
+        #: 1, or the run number its files carry (``_runNN``) where a file of its name was there before
+        self._run = 1
 
     def _space_ok(self) -> bool:
         if self.min_free_bytes <= 0:
@@ -97,17 +102,26 @@ class SplitMcapSink:
             self._finish()
         if self.stop_reason is not None or not self._space_ok():
             return None
-        path = self.out_dir / f"{self.prefix}_{file_stamp(t_ns)}_{self._index:04d}.mcap"
         o = self.options
-        w = McapWriter(
-            path,
-            chunk_size=o.chunk_size,
-            flush_interval_ns=o.flush_interval_ns,
-            level=o.level,
-            fsync=o.fsync,
-            after_chunk=self._after_chunk,
-            schema_for=o.schema_for,
-        )
+        while True:
+            tag = f"_run{self._run:02d}" if self._run > 1 else ""
+            path = self.out_dir / f"{self.prefix}_{file_stamp(t_ns)}{tag}_{self._index:04d}.mcap"
+            try:
+                w = McapWriter(
+                    path,
+                    chunk_size=o.chunk_size,
+                    flush_interval_ns=o.flush_interval_ns,
+                    level=o.level,
+                    fsync=o.fsync,
+                    after_chunk=self._after_chunk,
+                    schema_for=o.schema_for,
+                    exclusive=True,
+                )
+                break
+            except FileExistsError:
+                # another recording's file (a simulated tractor starts at the same simulated time each run):
+                # this one takes the next run number, for all its files, and the other is never overwritten
+                self._run += 1
         self.writer = w
         self.files.append(path)
         self._file_start_ns = t_ns

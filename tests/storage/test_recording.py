@@ -142,3 +142,23 @@ def test_writer_raises_on_a_full_disk_and_recover_keeps_the_rest(small_fs: Path)
         w.close()
     res = recover(p, small_fs.parent / "rec.mcap")
     assert res.kept_messages > 5000
+
+
+def test_a_sink_never_writes_over_a_file_that_is_there(tmp_path: Path) -> None:
+    """Two recordings starting at the same time into one folder: the second's files all carry ``_run02``
+    (its split files too), a third ``_run03``; an exclusive writer refuses a path that exists."""
+    names = []
+    for _ in range(3):
+        opts = WriterOptions(fsync=False, schema_for=schemas.schema_for)
+        sink = SplitMcapSink(tmp_path, "tlog_t", opts, SplitPolicy(duration_ns=2_000_000_000))
+        _feed(sink, n=3000)
+        sink.close()
+        names.append([p.name for p in sink.files])
+    stamp0, stamp1 = file_stamp(T0), file_stamp(T0 + 2_000_000_000)
+    assert names[0] == [f"tlog_t_{stamp0}_0000.mcap", f"tlog_t_{stamp1}_0001.mcap"]
+    assert names[1] == [f"tlog_t_{stamp0}_run02_0000.mcap", f"tlog_t_{stamp1}_run02_0001.mcap"]
+    assert names[2] == [f"tlog_t_{stamp0}_run03_0000.mcap", f"tlog_t_{stamp1}_run03_0001.mcap"]
+    assert sorted(p.name for p in tmp_path.glob("*.mcap")) == sorted(sum(names, []))
+    assert len(_all(sorted(tmp_path.glob("tlog_t_*_run02_*.mcap")))) == 3000  # each run whole
+    with pytest.raises(FileExistsError):
+        McapWriter(tmp_path / names[0][0], exclusive=True)

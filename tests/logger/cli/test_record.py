@@ -227,3 +227,22 @@ def test_a_node_that_dies_stops_the_recording_with_its_error_and_the_file_finish
     assert p.returncode == 1, text
     assert re.search(r"the (controller|sensor node) stopped", text), text
     assert describe(sorted(out.glob("*.mcap"))[0]).finalised
+
+
+def test_a_second_simulated_run_into_the_same_folder_keeps_the_first(tmp_path: Path) -> None:
+    """The simulated tractor starts at the same simulated time each run, so its file name is the same:
+    the second run's files carry ``_run02`` (sorting after the first's), and the first is untouched."""
+    out = tmp_path / "rec"
+    args = ["record", "--out", str(out), "--duration", "3", "--speed", "6", "--passes", "1", "--length", "60",
+            "--no-display", "--no-fsync", "--no-info"]  # fmt: skip
+    r = runner.invoke(app, [*args, "--seed", "1"])
+    assert r.exit_code == 0, r.output
+    (first,) = sorted(out.glob("*.mcap"))
+    before = first.read_bytes()
+    r = runner.invoke(app, [*args, "--seed", "2"])
+    assert r.exit_code == 0, r.output
+    files = sorted(out.glob("*.mcap"))
+    assert len(files) == 2 and files[0] == first and first.read_bytes() == before
+    assert files[1].name == first.name.replace("_0000.mcap", "_run02_0000.mcap")
+    seeds = [describe(f).metadata["tlog.recording"]["sim_seed"] for f in files]
+    assert seeds == ["1", "2"]
