@@ -158,7 +158,7 @@ def test_a_sink_never_writes_over_a_file_that_is_there(tmp_path: Path) -> None:
     assert names[0] == [f"tlog_t_{stamp0}_0000.mcap", f"tlog_t_{stamp1}_0001.mcap"]
     assert names[1] == [f"tlog_t_{stamp0}_run02_0000.mcap", f"tlog_t_{stamp1}_run02_0001.mcap"]
     assert names[2] == [f"tlog_t_{stamp0}_run03_0000.mcap", f"tlog_t_{stamp1}_run03_0001.mcap"]
-    assert sorted(p.name for p in tmp_path.glob("*.mcap")) == sorted(sum(names, []))
+    assert sorted(p.name for p in tmp_path.glob("*.mcap")) == sorted(n for run in names for n in run)
     assert len(_all(sorted(tmp_path.glob("tlog_t_*_run02_*.mcap")))) == 3000  # each run whole
     with pytest.raises(FileExistsError):
         McapWriter(tmp_path / names[0][0], exclusive=True)
