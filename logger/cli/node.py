@@ -178,11 +178,25 @@ def node_valve(
 
 @app.command("hitch")
 def node_hitch(
-    hitch_map: Annotated[Path, typer.Option("--hitch-map", help="The fitted map (`tlog can hitch-map`).")],
-    interface: Annotated[str, typer.Option(help="python-can interface of the implement bus.")] = "socketcan",
-    channel: Annotated[str, typer.Option(help="python-can channel of the implement bus.")] = "can0",
-    address: Annotated[int, typer.Option(help="Preferred source address (128-247 when self-configurable).")] = 0x80,
-    identity: Annotated[int, typer.Option(help="The NAME's identity number (unique per unit, 21 bits).")] = 0x2701,
+    hitch_map: Annotated[
+        Optional[Path],
+        typer.Option("--hitch-map", help="The fitted map (`tlog can hitch-map`; default [isobus] hitch_map)."),
+    ] = None,
+    interface: Annotated[
+        Optional[str], typer.Option(help="python-can interface of the implement bus (default [isobus] interface).")
+    ] = None,
+    channel: Annotated[
+        Optional[str], typer.Option(help="python-can channel of the implement bus (default [isobus] channel).")
+    ] = None,
+    address: Annotated[
+        Optional[int], typer.Option(help="Preferred source address, 128-247 when self-configurable ([isobus]).")
+    ] = None,
+    identity: Annotated[
+        Optional[int], typer.Option(help="The NAME's identity number, unique per unit, 21 bits ([isobus]).")
+    ] = None,
+    handed_back: Annotated[
+        bool, typer.Option("--handed-back", help="Start with the hitch handed back (a restart mid-session).")
+    ] = False,
     listen: ListenOption = None,
     connect: ConnectOption = None,
     tractor: TractorOption = None,
@@ -194,7 +208,9 @@ def node_hitch(
     offers it (65033), after claiming an address (ISO 11783-5); the operator's
     lever, a NACK, the tractor's status or tlog's commands stopping hand the
     hitch back with an event. Exits 1, saying why, where the tractor does not
-    offer the command: the hitch stays on the voltage valve."""
+    offer the command: the hitch stays on the voltage valve. Its bus, map and
+    NAME come from the configuration's [isobus] table unless given here;
+    `tlog record` starts it itself where [isobus] hitch_command is true."""
     import can
 
     from logger.runtime.bus import open_session
@@ -204,12 +220,19 @@ def node_hitch(
     from processing.hitchmap import HitchMap
 
     cfg = load_config(config)
+    iso = cfg.isobus
     t = tractor or tractor_id(cfg)
+    map_path = hitch_map if hitch_map is not None else hitch_map_path(cfg, config)
+    if map_path is None:
+        typer.echo("tlog node hitch: no --hitch-map and no [isobus] hitch_map in the configuration", err=True)
+        raise typer.Exit(EXIT_USAGE)
     try:
-        hm = HitchMap.from_plain(json.loads(hitch_map.read_text(encoding="utf-8")))
+        hm = HitchMap.from_plain(json.loads(map_path.read_text(encoding="utf-8")))
     except (OSError, ValueError, KeyError, AssertionError) as exc:
-        typer.echo(f"--hitch-map {hitch_map}: {exc}", err=True)
+        typer.echo(f"--hitch-map {map_path}: {exc}", err=True)
         raise typer.Exit(EXIT_USAGE) from None
+    interface = interface or iso.interface
+    channel = channel or iso.channel
     try:
         bus = can.Bus(interface=interface, channel=channel)
     except (can.CanError, OSError, ValueError, ImportError) as exc:
@@ -218,8 +241,11 @@ def node_hitch(
     stop = threading.Event()
     _serve(stop)
     session = open_session(tractor_bus_config(t, listen, connect, None, None, None))
+    name = Name(identity=identity if identity is not None else iso.identity)
     try:
-        cmd, node = open_hitch_node(session, cfg, t, bus, hm.pct_for_alpha, Name(identity=identity), address)
+        cmd, node = open_hitch_node(session, cfg, t, bus, hm.pct_for_alpha, name,
+                                    address if address is not None else iso.address,
+                                    engaged=not handed_back)  # fmt: skip
     except RuntimeError as exc:
         typer.echo(f"tlog node hitch: {exc}", err=True)
         bus.shutdown()
@@ -236,8 +262,19 @@ def node_hitch(
         session.close()
     typer.echo(
         f"{describe(node)}; 65090: {cmd.sent} sent at address {cmd.claim.address}, "
-        f"{cmd.guard.handbacks} hand-back(s)"
+        f"{cmd.guard.handbacks} hand-back(s); the sender {cmd.scheduling}"
     )
+
+
+def hitch_map_path(cfg: Any, config: Path | None) -> Path | None:
+    """[isobus] hitch_map as a path: relative to the configuration file's folder."""
+    text = cfg.isobus.hitch_map
+    if not text:
+        return None
+    p = Path(text).expanduser()
+    if not p.is_absolute() and config is not None:
+        p = config.parent / p
+    return p
 
 
 def _drive_wire(session: Any, tractor: str, sim: Any, watchdog_ms: float, clock: Any) -> tuple[Any, threading.Event]:

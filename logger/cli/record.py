@@ -170,7 +170,7 @@ def record(
             fsync, write_summary, list(listen or ()), list(connect or ()), names, list(source_option or ()),
             {"seed": seed, "passes": passes, "length": length, "hitch": hitch, "fault": fault, "stop": stop_at,
              "lift": lift, "field_variation": field_variation},
-            speed, duration, tractor_name,
+            speed, duration, tractor_name, hitch=names != ["sim"] and cfg.isobus.hitch_command,
         )  # fmt: skip
         record_processes(run, cfg, no_display, log_every, info, _watch, print_summary)
         return
@@ -195,6 +195,7 @@ def record(
             info,
             tractor_name,
             (user, sync_every),
+            config,
         )
         return
     stop = threading.Event()
@@ -362,16 +363,28 @@ def _record_hardware(
     info: bool,
     tractor: str,
     fleet: tuple[str | None, float],
+    config_path: Path | None = None,
 ) -> None:
-    """`tlog record` on real inputs: receipt times from the UTC wall clock."""
+    """`tlog record` on real inputs: receipt times from the UTC wall clock.
+    With [isobus] hitch_command, `tlog node hitch` (the valve side on the
+    tractor's implement bus) runs beside it, supervised: restarted handed
+    back when it dies, stopped first at the end, never outliving this process."""
     from logger.runtime.clock import UtcClock
     from logger.runtime.record import RecordSession
     from logger.runtime.session import LiveSession, open_sources
 
+    endpoint = ""
+    if cfg.isobus.hitch_command:
+        if bc.mode != "peer" or bc.extra:
+            typer.echo("tlog record: [isobus] hitch_command with the fleet's bus (--user): run `tlog node hitch` "
+                       "beside it on the appliance's bus", err=True)  # fmt: skip
+            raise typer.Exit(EXIT_USAGE)
+        endpoint, bc = _own_endpoint(bc)
     sources = open_sources(cfg, names, cli_opts)  # a SourceError: the app's handler, exit 2
     stop = threading.Event()
     restore = stop_on_signals(stop)
     console = log_console()
+    hitch: Any = None
     try:
         with LiveSession(cfg, sources, bus_config=bc, tractor=tractor) as live:
             try:
@@ -381,6 +394,8 @@ def _record_hardware(
                 raise typer.Exit(EXIT_FAILED) from None
             agent = start_fleet_agent(live.sessions[0], tractor, rs, *fleet)
             rs.start()
+            if endpoint:
+                hitch = _start_hitch(live.sessions[0], tractor, config_path, endpoint, Path(opts.out_dir), console)
             live.start()
             t_end = time.monotonic() + duration if duration is not None else None
 
@@ -388,12 +403,16 @@ def _record_hardware(
                 return live.finished() or (t_end is not None and time.monotonic() >= t_end)
 
             _watch(live, rs, stop, console, not no_display and console.is_terminal, log_every, finished)
+            if hitch is not None:
+                hitch.stop()  # the valve side first: the sources' end is no dead controller to it
             live.stop_sources()
             time.sleep(0.05)
             summary = rs.stop()
             stop_fleet_agent(agent, console)
             error = live.error
     finally:
+        if hitch is not None and not hitch.stopped:
+            hitch.stop()
         restore()
     print_summary(console, summary)
     if info:
@@ -402,6 +421,55 @@ def _record_hardware(
     if summary.error or error is not None or summary.stop_reason:
         typer.echo(f"tlog record: {summary.error or summary.stop_reason or repr(error)}", err=True)
         raise typer.Exit(EXIT_FAILED)
+
+
+def _own_endpoint(bc: Any) -> tuple[str, Any]:
+    """A TCP endpoint this process's session listens on (one of --listen's, else a free loopback port
+    added), for a node process to connect to; and the bus configuration with it."""
+    import dataclasses
+    import socket
+
+    for ep in bc.listen:
+        if ep.startswith("tcp/") and not ep.endswith(":0"):
+            return str(ep), bc
+    with socket.socket() as sk:
+        sk.bind(("127.0.0.1", 0))
+        ep = f"tcp/127.0.0.1:{sk.getsockname()[1]}"
+    return ep, dataclasses.replace(bc, listen=(*bc.listen, ep))
+
+
+def _start_hitch(session: Any, tractor: str, config: Path | None, endpoint: str, out: Path, console: Any) -> Any:
+    """`tlog node hitch` under the supervisor, its deaths and restarts on ``tlog/<t>/event/supervisor``
+    (so the recording shows them) and as log lines; its output in ``OUT/nodes/hitch.log``."""
+    import schemas
+    from logger.cli.supervised import hitch_spec
+    from logger.runtime import bus
+    from logger.runtime.clock import UtcClock
+    from logger.runtime.supervisor import Supervisor, SupervisorEvent
+    from schemas import pb
+
+    rundir = out / "nodes"
+    rundir.mkdir(parents=True, exist_ok=True)
+    events = bus.data_publisher(session, bus.event_key(tractor, "supervisor"))
+    clock = UtcClock()
+    seq = [0]
+    lock = threading.Lock()
+
+    def on_event(ev: SupervisorEvent) -> None:
+        kind = pb.NODE_EXITED if ev.kind == "exited" else pb.NODE_RESTARTED
+        with lock:
+            e = pb.Event(tractor=tractor, seq=seq[0], t_ns=clock.now_ns(), kind=kind, channel=ev.node, text=ev.text())
+            seq[0] += 1
+        with contextlib.suppress(Exception):
+            events.put(schemas.encode(e))
+        console.print(f"supervisor: {ev.text()} (its output: {rundir / 'hitch.log'})", highlight=False)
+
+    sup = Supervisor([hitch_spec(config, endpoint, tractor, rundir)], on_event=on_event,
+                     status_file=rundir / "status.json")  # fmt: skip
+    sup.start()
+    console.print(f"the hitch command: `tlog node hitch` (pid {sup.pid('hitch')}), its output in "
+                  f"{rundir / 'hitch.log'}", highlight=False)  # fmt: skip
+    return sup
 
 
 def _health(rs: Any, meter: Any, t0: float, pace: Pace | None = None) -> Any:

@@ -1,7 +1,8 @@
 """``tlog record --processes``: the live loop's nodes as processes of their
 own under the supervisor (:mod:`logger.runtime.supervisor`): the recorder,
 the controller, the valve side (the simulated tractor's) and a sensor node
-per source, each started again when it dies while the others go on. This
+per source (and on a stock tractor whose configuration says [isobus]
+hitch_command, ``tlog node hitch``), each started again when it dies while the others go on. This
 process listens on the bus, shows the display or the log lines from it,
 publishes each death and restart on ``tlog/<t>/event/supervisor`` (so the
 recording shows the gap) and stops the nodes in order at the end: valve,
@@ -49,6 +50,8 @@ class SupervisedRun:
     speed: float
     duration: float | None
     tractor: str | None = None
+    #: [isobus] hitch_command on hardware: `tlog node hitch` as the valve side
+    hitch: bool = False
 
 
 def _flag(name: str) -> str:
@@ -63,6 +66,21 @@ def _opt(args: list[str], name: str, value: Any) -> None:
             args += [_flag(name), str(v)]
     else:
         args += [_flag(name), str(value)]
+
+
+def hitch_spec(config: Path | None, endpoint: str, tractor: str, rundir: Path) -> Any:
+    """``tlog node hitch`` as a supervised node ([isobus] hitch_command): its
+    bus, map and NAME from the configuration's [isobus]; restarted handed back
+    (the operator re-enables). No ready file: where the tractor does not offer
+    the command it exits, saying why in its log, and is tried again (the
+    supervisor's back-off, up to 10 s): the recording goes on meanwhile."""
+    from logger.runtime.supervisor import NodeSpec
+
+    argv = [sys.executable, "-P", "-m", "logger.cli", "node", "hitch", "--connect", endpoint,
+            "--listen", "tcp/127.0.0.1:0", "--tractor", tractor]  # fmt: skip
+    if config is not None:
+        argv += ["--config", str(config)]
+    return NodeSpec("hitch", argv, log_file=rundir / "hitch.log", restart_args=("--handed-back",))
 
 
 def node_specs(run: SupervisedRun, endpoint: str, tractor: str, mono0: int, session_id: str, rundir: Path) -> list[Any]:
@@ -113,6 +131,8 @@ def node_specs(run: SupervisedRun, endpoint: str, tractor: str, mono0: int, sess
             extra = ["--source", name, *[x for o in mine for x in ("--source-option", o)]]
             first = not specs[-1].name.startswith("sensors")
             specs.append(spec(f"sensors-{name}", "sources", extra, may_finish=True, after_ready=first))
+    if run.hitch:
+        specs.append(hitch_spec(run.config, endpoint, tractor, rundir))
     return specs
 
 
@@ -224,6 +244,8 @@ def record_processes(
         except RuntimeError as exc:
             err.print(f"tlog record: {exc}")
             raise typer.Exit(EXIT_FAILED) from None
+        if not sim and run.duration is not None:  # hardware: --duration on the wall clock, from the nodes' start
+            t_end = time.monotonic() + run.duration
         live = SimpleNamespace(sessions=[session], tractor=tractor, config=cfg)
         started = time.time()
         rs = SimpleNamespace(
@@ -239,7 +261,8 @@ def record_processes(
         watch(live, rs, stop, console, not no_display and console.is_terminal, log_every, finished)
         status = {s.name: s for s in sup.status()}
         # the valve first (its watchdog would take the sensors' end for a dead controller), the recorder last
-        order = [n for n in ("valve",) if n in status] + [s.name for s in specs if s.name.startswith("sensors")]
+        order: list[str] = [n for n in ("valve", "hitch") if n in status]
+        order += [s.name for s in specs if s.name.startswith("sensors")]
         order += [n for n in ("controller", "recorder") if n in status]
         sup.stop(order)
     finally:

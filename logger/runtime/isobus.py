@@ -666,12 +666,14 @@ def open_hitch_node(
     name: Name | None = None,
     preferred_address: int = 0x80,
     facilities_timeout_s: float = 2.0,
+    engaged: bool = True,
 ) -> tuple[HitchCommander, Any]:
     """The valve side on a real tractor's implement bus: the commander
     started (address claimed, 65033 read) and a valve node on tlog's valve
     commands driving it. Raises RuntimeError, with the reason, when the
     tractor does not offer the command (the hitch stays on the voltage valve)
-    or no address could be claimed; the commander is closed then."""
+    or no address could be claimed; the commander is closed then. ``engaged=False``:
+    the valve node starts handed back (a restart mid-session waits for the operator)."""
     from logger.runtime.valve import ValveNode
 
     lk = config.linkage
@@ -689,6 +691,6 @@ def open_hitch_node(
         raise RuntimeError(cmd.events[-1][1] if cmd.events else "the hitch command could not start")
     holder: list[Any] = []
     apply, handback = on_valve(cmd, lambda: holder[0] if holder else None)
-    node = ValveNode(session, tractor, apply, handback, config.valve.watchdog_ms)
+    node = ValveNode(session, tractor, apply, handback, config.valve.watchdog_ms, engaged=engaged)
     holder.append(node)
     return cmd, node
