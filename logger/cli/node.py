@@ -202,6 +202,9 @@ def node_hitch(
     tractor: TractorOption = None,
     config: ConfigOption = None,
     ready_file: ReadyOption = None,
+    user: UserOption = None,
+    password_file: PasswordFileOption = None,
+    tls_root_ca: TlsRootOption = None,
 ) -> None:
     """The valve side on a stock tractor's implement bus: tlog's valve commands
     as the rear hitch position command (65090, every 100 ms) where the tractor
@@ -240,7 +243,7 @@ def node_hitch(
         raise typer.Exit(EXIT_FAILED) from None
     stop = threading.Event()
     _serve(stop)
-    session = open_session(tractor_bus_config(t, listen, connect, None, None, None))
+    session = open_session(tractor_bus_config(t, listen, connect, user, password_file, tls_root_ca))
     name = Name(identity=identity if identity is not None else iso.identity)
     try:
         cmd, node = open_hitch_node(session, cfg, t, bus, hm.pct_for_alpha, name,

@@ -670,7 +670,8 @@ def open_hitch_node(
 ) -> tuple[HitchCommander, Any]:
     """The valve side on a real tractor's implement bus: the commander
     started (address claimed, 65033 read) and a valve node on tlog's valve
-    commands driving it. Raises RuntimeError, with the reason, when the
+    commands driving it, the commander's events the node's (``REJECTED_INPUT``
+    for a refusal, ``VALVE_FALLBACK`` for a hand-back). Raises RuntimeError, with the reason, when the
     tractor does not offer the command (the hitch stays on the voltage valve)
     or no address could be claimed; the commander is closed then. ``engaged=False``:
     the valve node starts handed back (a restart mid-session waits for the operator)."""
@@ -686,11 +687,14 @@ def open_hitch_node(
         timeout_ms=config.valve.watchdog_ms,
         realtime_priority=config.isobus.realtime_priority,
     )
-    if not cmd.start(facilities_timeout_s):
-        cmd.close()
-        raise RuntimeError(cmd.events[-1][1] if cmd.events else "the hitch command could not start")
+    # the valve node first: what the commander says while it starts (no address, not offered, a refused
+    # real-time priority) is the valve side's event, in the recording
     holder: list[Any] = []
     apply, handback = on_valve(cmd, lambda: holder[0] if holder else None)
     node = ValveNode(session, tractor, apply, handback, config.valve.watchdog_ms, engaged=engaged)
     holder.append(node)
+    if not cmd.start(facilities_timeout_s):
+        cmd.close()
+        node.close()
+        raise RuntimeError(cmd.events[-1][1] if cmd.events else "the hitch command could not start")
     return cmd, node

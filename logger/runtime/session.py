@@ -251,6 +251,7 @@ class LiveSim(LiveSession):
             alpha_for_volts=alpha_for_volts_of(self.config.valve.lower_v, lk.alpha_min_deg, lk.alpha_max_deg),
             timeout_ms=self.config.valve.watchdog_ms,
             clock=lambda: int(src.sim_t_ns),
+            realtime_priority=self.config.isobus.realtime_priority,
         )
         self.valve_output = on_valve(cmd, lambda: self.valve)
 

@@ -488,3 +488,33 @@ def test_a_refused_realtime_priority_says_why() -> None:
     assert out.returncode == 0, out.stderr
     assert "realtime priority 50 refused" in out.stdout and "CAP_SYS_NICE" in out.stdout
     assert "realtime_priority = 0" in out.stdout
+
+
+def test_a_tractor_without_the_facility_is_the_valve_sides_event(preset) -> None:  # type: ignore[no-untyped-def]
+    """What the commander says while it starts (here: 65033 without the facility) reaches the valve
+    side's events (REJECTED_INPUT on tlog/<t>/event/valve, so the recording says why), and the node
+    refuses to start."""
+    import schemas
+    from logger.runtime import bus as zbus
+    from logger.runtime.isobus import open_hitch_node
+    from schemas import pb
+
+    ch = _loopback()
+    tb, mine = can.Bus(interface="tlog_udp", channel=ch), can.Bus(interface="tlog_udp", channel=ch)
+    ecu = EcuNode(tb, preset, EcuSpec(hitch_command_supported=False)).start()
+    s = zbus.open_session(zbus.BusConfig())
+    events: list[pb.Event] = []
+    sub = s.declare_subscriber(zbus.event_key("nf", "valve"), lambda x: events.append(
+        schemas.decode(pb.Event, x.payload.to_bytes())))  # fmt: skip
+    try:
+        with pytest.raises(RuntimeError, match="does not offer"):
+            open_hitch_node(s, preset, "nf", mine, pct_for_alpha=lambda a: a)
+        assert _wait(lambda: any(e.kind == pb.REJECTED_INPUT for e in events), 2.0)
+        assert "does not offer the rear hitch position command" in events[-1].text
+        assert ecu.commands == []
+    finally:
+        sub.undeclare()
+        s.close()
+        ecu.close()
+        tb.shutdown()
+        mine.shutdown()
