@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import re
 import signal
@@ -246,3 +247,8 @@ def test_a_second_simulated_run_into_the_same_folder_keeps_the_first(tmp_path: P
     assert files[1].name == first.name.replace("_0000.mcap", "_run02_0000.mcap")
     seeds = [describe(f).metadata["tlog.recording"]["sim_seed"] for f in files]
     assert seeds == ["1", "2"]
+    import sqlite3
+
+    with contextlib.closing(sqlite3.connect(out / "tlog.sqlite")) as db:
+        rows = db.execute("SELECT name, session_id FROM recording ORDER BY id").fetchall()
+    assert [r[0] for r in rows] == [f.name for f in files] and rows[0][1] != rows[1][1]  # two sessions, kept apart
