@@ -313,7 +313,8 @@ class TractorEcu:
 
 
 #: the calibration drive's stops, from the top down (%)
-CALIBRATION_STOPS_PCT = tuple(float(x) for x in range(95, 0, -5))
+#: the drive's stops (%): fully raised (the transport position, which the headland turns use), then 95 to 5
+CALIBRATION_STOPS_PCT = (100.0, *(float(x) for x in range(95, 0, -5)))
 
 
 def calibration_drive(

@@ -331,7 +331,8 @@ class RadiusTracker:
 def with_radius_tracker(core: Any) -> Any:
     """The controller core with a :class:`RadiusTracker` of its configuration
     (``core.radius_tracker``; off where the configuration turns it off)."""
-    core.radius_tracker = RadiusTracker(core.config)
+    # the isobus profile: no wheel encoders; its slip is the tractor's own wheel- against ground-based speed
+    core.radius_tracker = None if core.config.tractor.profile == "isobus" else RadiusTracker(core.config)
     return core
 
 

@@ -144,7 +144,38 @@ def _get(db: str | None, ids: list[int]) -> list[dict[str, Any]]:
         raise typer.Exit(EXIT_FAILED)
     out = [rows[i] for i in ids]
     _slip_basis(db, out)
+    _profile(db, out)
     return out
+
+
+def _profile(db: str | None, rows: list[dict[str, Any]]) -> None:
+    """Each pass's tractor profile from its recording's metadata (``tractor_profile``; retrofit
+    before there was one) and, on the isobus profile, the figures it could not compute and why."""
+    from sqlalchemy import text
+
+    from processing.isobus_inputs import NOT_COMPUTED, NOT_COMPUTED_LABELS
+    from storage.mcap_io import META_RECORDING, read_metadata
+
+    with open_engine(db).connect() as conn:
+        for r in rows:
+            path = conn.execute(
+                text("SELECT r.path FROM recording r JOIN pass p ON p.session_id = r.session_id "
+                     "WHERE p.id = :i ORDER BY r.file_index LIMIT 1"), {"i": r["id"]},
+            ).scalar()  # fmt: skip
+            profile = "retrofit"
+            try:
+                profile = read_metadata(str(path)).get(META_RECORDING, {}).get("tractor_profile", "retrofit")
+            except (OSError, TypeError, ValueError):
+                profile = "unknown (its recording is not here)"
+            except Exception:  # a damaged file: said, never a crash
+                profile = "unknown (its recording does not read)"
+            r["tractor_profile"] = profile
+            r["not_computed"] = ""
+            if profile == "isobus":
+                r["not_computed"] = "; ".join(
+                    f"{lab}: {NOT_COMPUTED[k]}" for k, lab in NOT_COMPUTED_LABELS.items() if k != "dzr_kn"
+                )
+                r["slip_basis"] = "the tractor's 65096 wheel-based against its 65097 ground-based speed"
 
 
 def _slip_basis(db: str | None, rows: list[dict[str, Any]]) -> None:
@@ -175,6 +206,7 @@ _SHOW: list[tuple[str, list[tuple[str, str, str]]]] = [
         ("area ha", "area_ha", "{:.4f}"), ("mean speed m/s", "speed_mean_m_s", "{:.2f}"),
         ("start lat, lon", "start", "pos"), ("end lat, lon", "end", "pos"), ("GNSS fixes", "gnss_fixes", "{}"),
         ("ended by", "ended_by", "{}"), ("file", "file", "{}"),
+        ("tractor profile", "tractor_profile", "{}"), ("not computed", "not_computed", "{}"),
     ]),
     ("the study's statistics, steady state (the plots' statistics: lowering and lifting left out)", [
         ("steady distance m", "steady_distance_m", "{:.1f}"), ("steady samples", "steady_samples", "{}"),

@@ -116,6 +116,14 @@ def record(
             "tlog's hitch command sent as 65090 where the tractor offers it (in this process).",
         ),
     ] = None,
+    profile: Annotated[
+        Optional[str],
+        typer.Option(
+            "--profile",
+            help="Tractor profile ([tractor] profile): retrofit (the study's sensors) or isobus (the tractor's own "
+            "65093/65096/65097 alone, with --tractor-bus isobus; the hitch map from the simulated calibration drive).",
+        ),
+    ] = None,
     processes: Annotated[
         bool,
         typer.Option(
@@ -139,7 +147,7 @@ def record(
     from logger.runtime.record import RecordSession
     from logger.runtime.session import LiveSim, tractor_id
 
-    cfg = with_control(load_config(config), mode, set_depth)
+    cfg = with_profile(with_control(load_config(config), mode, set_depth), profile)
     tractor_name = tractor or tractor_id(cfg)
     bc = tractor_bus_config(tractor_name, listen, connect, user, password_file, tls_root_ca)
     # the sources: --source, else those the configuration has [inputs] for, else the simulated tractor
@@ -153,6 +161,12 @@ def record(
                                  "season without it", param_hint="--start-utc")  # fmt: skip
     if tractor_bus is not None and tractor_bus != "isobus":
         raise typer.BadParameter(f"--tractor-bus {tractor_bus!r}: the simulated tractor offers isobus")
+    if cfg.tractor.profile == "isobus" and (tractor_bus != "isobus" if names == ["sim"] else "can" not in names):
+        raise typer.BadParameter(
+            "the isobus profile runs on the tractor's own messages: --source sim --tractor-bus isobus, "
+            "or on a tractor --source can (and nmea) with [tractor] profile = \"isobus\" and its hitch map",
+            param_hint="--profile",
+        )
     if tractor_bus is not None and (processes or names != ["sim"]):
         raise typer.BadParameter("--tractor-bus: the simulated tractor in this process (no --processes)")
     if processes:
@@ -216,7 +230,7 @@ def record(
             try:
                 rs = RecordSession(
                     live.sessions[0],
-                    cfg,
+                    live.config,  # the isobus profile's: with the hitch map of the simulated calibration drive
                     live.tractor,
                     opts,
                     clock,
@@ -266,6 +280,17 @@ def record(
     if summary.stop_reason:
         err.print(f"tlog record: {summary.stop_reason}")
         raise typer.Exit(EXIT_FAILED)
+
+
+def with_profile(cfg: Any, profile: str | None) -> Any:
+    """The configuration with ``[tractor] profile`` from ``--profile`` (None: as configured)."""
+    import dataclasses
+
+    if profile is None:
+        return cfg
+    if profile not in ("retrofit", "isobus"):
+        raise typer.BadParameter(f"{profile!r}: retrofit or isobus", param_hint="--profile")
+    return dataclasses.replace(cfg, tractor=dataclasses.replace(cfg.tractor, profile=profile))
 
 
 def _isobus_metadata(live: Any) -> dict[str, str]:

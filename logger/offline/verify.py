@@ -36,6 +36,8 @@ from processing.config import Config, ConfigError, as_plain, config_from_plain
 from processing.control import band_mm, band_target_mm
 from processing.controller import ControllerCore, Outputs
 from processing.errors import TlogError
+from processing.isobus_inputs import GROUPS as ISOBUS_GROUPS
+from processing.isobus_inputs import IsobusInputs, signals_of
 from processing.rolling import feed_calibrated, with_radius_tracker
 from schemas import pb
 from schemas.codec import command_to_msg, decode_values, derived_to_msg, engine_signals
@@ -192,7 +194,7 @@ def recording_config(path: str | os.PathLike[str]) -> Config:
 #: chain blocks fed to the controller at a time (bounded memory over a long file)
 FEED_BLOCKS = 2048
 
-_CHAIN, _REQUEST, _VALVE, _DERIVED, _ENGINE = 1, 2, 3, 4, 5
+_CHAIN, _REQUEST, _VALVE, _DERIVED, _ENGINE, _ISOBUS = 1, 2, 3, 4, 5, 6
 
 
 def feed(core: ControllerCore, blocks: list[ChainBlock]) -> list[Outputs]:
@@ -219,6 +221,8 @@ def _kind(topic: str) -> tuple[int, str, str]:
         return _DERIVED, "", parts[1]
     if rest == ["can", "EEC1"]:  # the engine's own power for PDE, as the live controller takes it
         return _ENGINE, "", parts[1]
+    if len(rest) == 2 and rest[0] == "can" and rest[1] in ISOBUS_GROUPS:  # the isobus profile's inputs
+        return _ISOBUS, rest[1], parts[1]
     return 0, "", parts[1]
 
 
@@ -274,6 +278,7 @@ def _recompute(paths: Paths, config: Config) -> Run:
             if state["core"] is None:
                 state["tractor"] = tractor
                 state["core"] = with_radius_tracker(ControllerCore(config, tractor))
+                state["isobus"] = IsobusInputs(config, tractor) if state["core"].isobus else None
             core = state["core"]
             try:
                 if kind == _CHAIN:
@@ -302,6 +307,15 @@ def _recompute(paths: Paths, config: Config) -> Run:
                     flush()  # a message that is not a block ends the run, as in the node
                     core.engine(*engine_signals(m))
                     run.engine_messages += 1
+                elif kind == _ISOBUS:
+                    if state["isobus"] is not None:
+                        m = schemas.decode(pb.J1939Message, data)
+                        ib = state["isobus"].take(chain, m.t_ns, signals_of(m))
+                        if ib is not None:
+                            pending.append(ib)
+                            if len(pending) >= FEED_BLOCKS:
+                                flush()
+                            run.sensor_messages += 1
                 elif kind == _VALVE:
                     run.recorded_command_data.append(data)
                 elif kind == _DERIVED:

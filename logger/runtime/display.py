@@ -145,9 +145,24 @@ def key_request(key: str, recorder: Recorder) -> dict[str, Any] | None:
     return None
 
 
+def not_computed_line(recorder: Recorder) -> str:
+    """On the isobus profile (the recording's ``tractor_profile``): the figures it
+    cannot compute and why, as one line ("" on the retrofit)."""
+    if recorder.metadata.get("tractor_profile", "") != "isobus":
+        return ""
+    from processing.isobus_inputs import NOT_COMPUTED, NOT_COMPUTED_LABELS
+
+    by_why: dict[str, list[str]] = {}
+    for k, why in NOT_COMPUTED.items():
+        by_why.setdefault(why, []).append(NOT_COMPUTED_LABELS.get(k, k))
+    return "; ".join(f"{', '.join(dict.fromkeys(v))}: {why}" for why, v in by_why.items())
+
+
 def slip_basis(recorder: Recorder) -> str:
     """Which rolling radius and ground-speed source slip uses: the controller's
     latest ``rolling_radius`` event, else the session's start (its metadata)."""
+    if recorder.metadata.get("tractor_profile", "") == "isobus":
+        return "the tractor's 65096 wheel-based against its 65097 ground-based speed"
     for _key, e in reversed(list(recorder.events)):
         if e.channel == "rolling_radius":
             st = RadiusState.parse(e.text)
@@ -189,6 +204,9 @@ def render(recorder: Recorder, health: Health, title: str) -> Group:
         if d.no_depth_wheel:
             ctl.add_row("depth wheel", Text("none: depth from IID and the last compliance", style="yellow"), "", "")
         ctl.add_row("pitch", _f(d.pitch_deg, "{:+.2f}", "°"), "sinkage", _f(d.sinkage_mm, "{:.0f}", "mm"))
+        missing = not_computed_line(recorder)
+        if missing:
+            ctl.add_row("isobus profile", Text(f"not computed: {missing}", style="yellow"), "", "")
         ctl.add_row(
             "slip front / rear",
             f"{_f(100 * d.slip_front, '{:.1f}')} / {_f(100 * d.slip_rear, '{:.1f}')} %",

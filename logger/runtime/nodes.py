@@ -21,6 +21,8 @@ from logger.runtime.valve import ValveNode
 from processing.blocks import ChainBlock, ChainCalibrator, RawBlock
 from processing.config import Config
 from processing.controller import CommandOut, ControllerCore, EventOut, Outputs
+from processing.isobus_inputs import GROUPS as ISOBUS_GROUPS
+from processing.isobus_inputs import IsobusInputs, signals_of
 from processing.rolling import feed_calibrated, with_radius_tracker
 from schemas import pb
 from schemas.codec import (
@@ -214,6 +216,9 @@ class ControllerNode:
         self._chain_of = {bus.chain_key(tractor, c): c for c in schemas.CHAIN_TYPES}
         self._request_key = bus.request_key(tractor)
         self._engine_key = f"tlog/{tractor}/can/EEC1"  # the CAN source's decoded J1939 group
+        #: the isobus profile: the tractor's hitch status and speeds make the core's linkage blocks
+        self.isobus = IsobusInputs(config, tractor) if self.core.isobus else None
+        self._isobus_keys = {f"tlog/{tractor}/can/{g}": g for g in ISOBUS_GROUPS} if self.isobus else {}
         self._thread: threading.Thread | None = None
         #: called once a sample (or a run) is through and its outputs are out (the node process's collector)
         self.after_sample: Callable[[], None] | None = None
@@ -229,7 +234,7 @@ class ControllerNode:
             # the inputs alone: a subscriber on all of the tractor's keys would have every valve command, derived
             # state and event this node puts delivered back to it inside the put, on the way to the valve. Each
             # sample still comes in the delivering thread, one after the other whatever its subscriber, in order.
-            keys = (bus.chain_data_keys(tractor), self._request_key, self._engine_key)
+            keys = (bus.chain_data_keys(tractor), self._request_key, self._engine_key, *self._isobus_keys)
             self._subs = [
                 session.declare_subscriber(k, zenoh.handlers.Callback(self._on_sample, indirect=False)) for k in keys
             ]
@@ -285,6 +290,17 @@ class ControllerNode:
                 self._feed(blocks)
                 blocks = []
                 self.engine(sample.payload.to_bytes(), key)
+            elif key in self._isobus_keys and self.isobus is not None:
+                try:
+                    m = schemas.decode(pb.J1939Message, sample.payload.to_bytes())
+                except schemas.DecodeError as exc:
+                    self._feed(blocks)
+                    blocks = []
+                    self._reject(key, str(exc))
+                    continue
+                b = self.isobus.take(self._isobus_keys[key], m.t_ns, signals_of(m))
+                if b is not None:
+                    blocks.append(b)
         self._feed(blocks)
         if self.after_sample is not None:
             self.after_sample()

@@ -107,6 +107,7 @@ def recording_metadata(
         "config_identity": config.identity(),
         "config_source": config.source,
         "source": source,
+        "tractor_profile": config.tractor.profile,
         "work_mode": config.control.work_mode,
         "set_depth_mm": f"{config.control.set_depth_mm:g}",
         "pass_break_s": f"{options.pass_break_s:g}",

@@ -30,6 +30,29 @@ def _sim_clock(src: Any) -> FollowClock:
     return FollowClock(0, lambda: int(src.sim_t_ns))
 
 
+def with_hitch_map(config: Config, hitch_map: HitchMap) -> Config:
+    """The configuration with its hitch map (``[tractor] hitch_map_*``; its TOML text too)."""
+    import dataclasses
+    import re as _re
+
+    tr = dataclasses.replace(
+        config.tractor,
+        hitch_map_coeffs=tuple(float(c) for c in hitch_map.coeffs),
+        hitch_map_pct_min=float(hitch_map.pct_min),
+        hitch_map_pct_max=float(hitch_map.pct_max),
+    )
+    text = config.text
+    if text:
+        # the TOML attached to the recording says it too (the JSON is what verification loads)
+        lines = "".join(f"{k} = {v!r}\n" for k, v in (
+            ("hitch_map_coeffs", list(tr.hitch_map_coeffs)),
+            ("hitch_map_pct_min", tr.hitch_map_pct_min), ("hitch_map_pct_max", tr.hitch_map_pct_max),
+        ))  # fmt: skip
+        text = _re.sub(r"(?m)^\s*hitch_map_(coeffs|pct_min|pct_max)\s*=.*\n", "", text)
+        text = _re.sub(r"(?m)^\[tractor\]\s*\n", lambda m: m.group(0) + lines, text, count=1)
+    return dataclasses.replace(config, tractor=tr, text=text)
+
+
 def tractor_id(config: Config) -> str:
     """The tractor's name as a key-expression segment (``MF 8480`` -> ``mf8480``)."""
     return re.sub(r"[^a-z0-9_-]+", "", config.tractor.name.lower()) or "tractor"
@@ -211,15 +234,27 @@ class LiveSim(LiveSession):
                 spec = with_hitch(spec, "position", spec.hitch.dial)  # the tractor's own control until commanded
             # a group and port of its own: another session on the machine never hears this tractor
             channel = f"239.74.{random.randrange(256)}.{random.randrange(1, 255)}:{random.randrange(45000, 46000)}"
+            if config.tractor.profile == "isobus" and hitch_map is None:
+                from trials.hitchmap import calibrate_on_sim
+
+                # the documented drive through the hitch's range, on the simulated tractor: its map configured
+                self.hitch_map = hitch_map = calibrate_on_sim(config, spec)
+            if config.tractor.profile == "isobus":
+                assert hitch_map is not None
+                config = with_hitch_map(config, hitch_map)
             self.source = SimSource(
                 config, spec, speed=speed, clock=clock or WallClock(),
                 isobus_interface="tlog_udp", isobus_channel=channel,
+                # the isobus profile: a GNSS receiver beside the tractor's own messages, nothing of the retrofit
+                only_chains=("gnss",) if config.tractor.profile == "isobus" else None,
             )  # fmt: skip
             src = self.source
             # the frames stamped on the simulated tractor's sample clock, as its chains are
             can_clock = FollowClock(src.t0_ns, lambda: int(src.sim_t_ns))
             sources = [self.source, open_source("can", config, interface="tlog_udp", channel=channel, clock=can_clock)]
         else:
+            if config.tractor.profile == "isobus":
+                raise SourceError("the isobus profile needs the tractor's own messages: --tractor-bus isobus")
             self.source = SimSource(config, spec, speed=speed, clock=clock or WallClock())
             sources = [self.source]
         self.spec = spec

@@ -413,6 +413,9 @@ def _cross_checks(parts: dict[str, Any], errors: list[str]) -> None:
             )
         elif imp.tines not in imp.tine_counts:
             errors.append(f"implement.tines: {imp.tines} is not one of tine_options {list(imp.tine_counts)}")
+    tr: TractorConfig = parts["tractor"]
+    if tr.profile == "isobus" and len(tr.hitch_map_coeffs) < 2:
+        errors.append("tractor.hitch_map_coeffs: the isobus profile needs the hitch map (tlog can hitch-map)")
     ctl: ControlConfig = parts["control"]
     if ctl.smoothing_step_ms > ctl.smoothing_window_ms:
         errors.append("control.smoothing_step_ms: must not exceed smoothing_window_ms")

@@ -26,6 +26,9 @@ ImplementType = Literal["narrow", "winged"]
 WORK_MODES: tuple[str, ...] = ("work-rate", "fuel", "depth")
 #: the controller's laws: ``tracking`` (integral trim of the estimated depth), ``study`` (the published law)
 ControlLawName = Literal["tracking", "study"]
+#: where the linkage, draught and speeds come from: the study's retrofit (pins, links, pots, axle heights, depth
+#: wheel, encoders) or the tractor's own ISO 11783-7 messages alone (65093, 65096, 65097; ``processing.isobus_inputs``)
+TractorProfile = Literal["retrofit", "isobus"]
 CONTROL_LAWS: tuple[str, ...] = ("tracking", "study")
 
 CHAINS: tuple[str, ...] = ("pins", "links", "pots", "encoders", "fuel", "gnss")
@@ -109,6 +112,13 @@ class TractorConfig:
     rolling_radius_calibration: bool = True
     #: rolling resistance of the tractor and its vertical load, per kN of weight (advice)
     motion_resistance: float = num(0.0, 0.3, "", default=0.05)
+    #: "isobus": the controller, display, summaries and maps run on the tractor's own messages alone
+    profile: TractorProfile = "retrofit"
+    #: the hitch map (65093 position % -> alpha deg, ascending coefficients; ``tlog can hitch-map``) and the
+    #: positions it was fitted over; needed by the isobus profile
+    hitch_map_coeffs: tuple[float, ...] = ()
+    hitch_map_pct_min: float = num(0.0, 100.0, "%", default=0.0)
+    hitch_map_pct_max: float = num(0.0, 100.0, "%", default=100.0)
 
     @property
     def geometry(self) -> TractorGeometry:

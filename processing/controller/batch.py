@@ -16,6 +16,9 @@ from processing.blocks import ChainBlock
 from processing.chain import Channels, Derived, depth_inputs, evaluate
 from processing.controller.outputs import PLAUSIBLE_MM
 from processing.controller.window import _means, _piece_sums
+from processing.isobus_inputs import ISOBUS_CHANNELS
+from processing.isobus_inputs import depth_inputs as isobus_depth_inputs
+from processing.isobus_inputs import evaluate as isobus_evaluate
 
 _DISPLAY_FIELDS = (
     "fx_kn", "fy_kn", "dzf_kn", "dzr_kn", "pitch_deg", "sinkage_mm", "aid_corr_mm", "iid_pred_mm",
@@ -51,9 +54,12 @@ class _Batch:
         for b in self.pots:
             self.off.append(self.off[-1] + b.n)
         self._next = 0
-        pv = {name: self._cat(name) for name in ("ELP", "FAH", "RAH", "AID")}
+        pv = {name: self._cat(name) for name in ("ELP", "FAH", "RAH", "AID", *(ISOBUS_CHANNELS if core.isobus else ()))}
         self.pv = pv
-        iid, iid_pred, aid_corr = depth_inputs(pv["ELP"], pv["FAH"], pv["RAH"], pv["AID"], core.params)
+        if core.isobus:
+            iid, iid_pred, aid_corr = isobus_depth_inputs(pv["ELP"], core.params)
+        else:
+            iid, iid_pred, aid_corr = depth_inputs(pv["ELP"], pv["FAH"], pv["RAH"], pv["AID"], core.params)
         self.iid_pred, self.aid_corr = iid_pred, aid_corr
         depth = aid_corr if core.has_aid else iid_pred
         ff = iid_pred - iid
@@ -204,6 +210,9 @@ class _Batch:
         for name, a in self.pv.items():
             parts = [a[self.off[j] : self.off[j + 1]] for j in evs]
             v[name] = parts[0] if len(parts) == 1 else np.concatenate(parts)
+        if core.isobus:
+            d: Derived[Any] = isobus_evaluate(v, core.params)
+            return self._display_means(d, v, evs, eoff, "VG")
         for chain, names in _CHAINS_HELD:
             v.update(self._held_values(chain, names, times))
         ch = Channels(
@@ -223,7 +232,13 @@ class _Batch:
             sog_m_s=v["SOG"],
             fuel_l_h=v["FUEL"],
         )
-        d: Derived[Any] = evaluate(ch, core.params)
+        d = evaluate(ch, core.params)
+        return self._display_means(d, v, evs, eoff, "SOG")
+
+    def _display_means(
+        self, d: Derived[Any], v: dict[str, np.ndarray], evs: list[int], eoff: list[int], speed: str
+    ) -> list[dict[str, float]]:
+        core = self.core
         where = {j: k for k, j in enumerate(evs)}
         starts, stops = [], []
         for (j, e), _slot in sorted(self.due.items(), key=lambda kv: kv[1]):
@@ -233,5 +248,5 @@ class _Batch:
             stops.append(base + e + 1)
         cols = {f: _means(getattr(d, f), starts, stops) for f in _DISPLAY_FIELDS}
         cols["alpha_deg"] = _means(v["ELP"], starts, stops)
-        cols["speed_m_s"] = _means(v["SOG"], starts, stops)
+        cols["speed_m_s"] = _means(v[speed], starts, stops)
         return [{f: c[k] for f, c in cols.items()} for k in range(len(starts))]

@@ -67,6 +67,7 @@ from processing.controller.outputs import (
 )
 from processing.controller.preview import Preview
 from processing.controller.window import _Window
+from processing.isobus_inputs import is_isobus, linkage_chain
 from processing.smoothing import samples_for_ms
 from processing.stats import RunningStats
 from processing.traction import eec1_engine_power_kw
@@ -97,7 +98,10 @@ class ControllerCore:
         self.work_mode: str = c.work_mode
         self.set_depth_mm: float = c.set_depth_mm
         self.enabled: bool = c.enabled
-        pots = config.chains["pots"]
+        #: the isobus profile: the linkage, draught and speeds from the tractor's own messages
+        #: (processing.isobus_inputs builds the linkage blocks; the retrofit's chains are absent)
+        self.isobus = is_isobus(config)
+        pots = linkage_chain(config)
         self.rate_hz = pots.rate_hz
         self.step = samples_for_ms(c.smoothing_step_ms, pots.rate_hz)
         self.window = samples_for_ms(c.smoothing_window_ms, pots.rate_hz)
@@ -115,7 +119,7 @@ class ControllerCore:
         # one-step means (the estimator's inputs): depth wheel, predicted IID, IID(alpha), FAH, RAH
         self._win1 = tuple(_Window(1) for _ in range(5))
         self.latest: dict[str, ChainBlock] = {}
-        self.has_aid = config.has("AID")
+        self.has_aid = config.has("AID") and not self.isobus
         # windows are whole control steps (the published law: a value every 10 ms)
         self._win_d = _Window(round(self.window / self.step))
         self._win_p = _Window(round(self.window / self.step))
@@ -143,6 +147,7 @@ class ControllerCore:
         self._stale_limits = [
             (c, c.upper(), max(3 * cc.block_samples * cc.period_ns, STALE_NS) + cc.block_samples * cc.period_ns)
             for c, cc in ((c, config.chains[c]) for c in ("pins", "links", "encoders", "fuel"))
+            if not self.isobus
         ]
         self._last_pred = math.nan
         self._last_pred_t = 0
@@ -392,7 +397,7 @@ class ControllerCore:
             self.preview.reset()
         # the wheel is always tested against the estimate (while it is out of the gate it is not used, and
         # the fault is held open; back inside it, the fault clears after CLEAR_NS as any other)
-        pins = self._held_mean("pins", ("LLP", "RLP"))
+        pins = self._held_mean("pots", ("DRAFT",)) if self.isobus else self._held_mean("pins", ("LLP", "RLP"))
         # the compliance is not learnt from inputs a fault holds the law on
         est = self.estimator.step(q1, p1, a1 if self.has_aid else math.nan, pins,
                                   learn=self.lowered and not self.law_fault(t_ns))

@@ -236,8 +236,11 @@ def _nanmean(a: np.ndarray) -> float:
 
 
 def _integral(v: np.ndarray, dt: np.ndarray) -> float:
-    """Sum of value x interval over the finite values."""
+    """Sum of value x interval over the finite values; NaN when none is (not
+    measured: a tractor without a fuel flowmeter has no fuel, not 0 L)."""
     m = np.isfinite(v)
+    if not m.any():
+        return math.nan
     return float(np.sum(v[m] * dt[m]))
 
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from fieldsim import SimSpec
-from fieldsim.ecu import EcuSpec, position_pct
+from fieldsim.ecu import CALIBRATION_STOPS_PCT, EcuSpec, position_pct
 from processing.hitchmap import HitchMapError, fit_hitch_map
 from trials.hitchmap import calibrate_on_sim
 
@@ -21,7 +21,7 @@ def test_the_fitted_map_matches_the_simulators_own_within_a_third_of_a_degree(pr
     pct = position_pct(alpha, spec, lk.alpha_min_deg, lk.alpha_max_deg)
     err = hm.alpha_deg(pct) - alpha
     assert np.nanmax(np.abs(err)) < 0.35
-    assert hm.holdout_max_deg < 0.5 and hm.points == 19
+    assert hm.holdout_max_deg < 0.5 and hm.points == len(CALIBRATION_STOPS_PCT)
     for a in (-10.0, 0.0, 13.0):  # the inverse the hitch command uses
         p = hm.pct_for_alpha(a)
         assert float(hm.alpha_deg(p)) == pytest.approx(a, abs=0.02)

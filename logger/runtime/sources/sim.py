@@ -64,9 +64,13 @@ class SimSource(Source):
         isobus_interface: str | None = None,
         isobus_channel: str | None = None,
         ecu: EcuSpec | None = None,
+        only_chains: tuple[str, ...] | None = None,
         **options: Any,
     ) -> None:
+        """``only_chains``: the chains delivered (the isobus profile: ``("gnss",)``, the
+        retrofit's sensors absent; the simulator's physics runs whole either way)."""
         super().__init__(config, **options)
+        self._only = None if only_chains is None else frozenset(only_chains)
         self.spec = spec or SimSpec()
         self.rig = SimRig(config, self.spec, t0_ns, chunk=sim_chunk(config, self.spec))
         #: the simulated tractor's own ECU on a python-can bus (``isobus_interface``): its frames as ticks are
@@ -147,7 +151,11 @@ class SimSource(Source):
             self._isobus(tick.t_end_ns + self.t0_ns)
         if self.on_tick is not None:
             self.on_tick(tick.t_end_ns)
-        return tick.blocks
+        return tick.blocks if self._only is None else [b for b in tick.blocks if b.chain in self._only]
+
+    @property
+    def chains(self) -> list[str]:
+        return [c for c in self.config.chains if self._only is None or c in self._only]
 
     def _isobus(self, upto_ns: int) -> None:
         """The tractor ECU's frames due by ``upto_ns`` onto its bus; what came from the bus into it."""
@@ -187,7 +195,7 @@ class SimSource(Source):
         """Once per simulator run: every block of it, in delivery order, the
         ones not yet delivered included (their publishers calibrate them together)."""
         fresh, self._fresh = self._fresh, []
-        return fresh
+        return fresh if self._only is None else [b for b in fresh if b.chain in self._only]
 
     def _wait_for_commands(self) -> None:
         """Before a simulator run: the commands that act within it, those of

@@ -31,7 +31,7 @@ def test_the_stops_of_a_drive_fit_the_simulators_map(tmp_path: Path, preset) -> 
     assert r.exit_code == 0, r.output
     assert "2 row(s) left out (lines 21, 22)" in r.output
     hm = HitchMap.from_plain(json.loads(out.read_text()))
-    assert hm.points == 19
+    assert hm.points == len(CALIBRATION_STOPS_PCT)
     lk = preset.linkage
     a = np.linspace(-15.0, 20.0, 36)
     err = hm.alpha_deg(position_pct(a, EcuSpec(), lk.alpha_min_deg, lk.alpha_max_deg)) - a
