@@ -20,6 +20,7 @@ from typing import Any
 
 from logger.agronomy.exports import write_geopackage, write_geotiffs, write_taskdata, write_variogram_png
 from logger.agronomy.samples import read_recordings, recording_files
+from processing.isobus_inputs import NOT_COMPUTED_LABELS, not_computed
 from processing.maps import FieldMaps, MapParams, map_field
 from processing.maps.resistance import CONTROLS
 
@@ -91,6 +92,13 @@ def export_field(
         control, how = control_of(rf.metadata, rf.config)
         p = replace(p, control=control)
         rf.warnings.append(f"hitch control: {control} ({how})")
+    missing = not_computed(rf.config) if rf.config is not None else {}
+    if missing:
+        # the isobus profile: the maps' depth is IID from the hitch map less the compliance; no pitch, sinkage, ...
+        rf.warnings.append(
+            "tractor profile isobus: not computed: "
+            + "; ".join(f"{NOT_COMPUTED_LABELS.get(k, k)} ({why})" for k, why in missing.items() if k != "dzr_kn")
+        )
     maps = map_field(rf.samples, p)
     field_name = name or rf.metadata.get("field", "") or "field"
     out = Path(out_dir)
@@ -119,6 +127,8 @@ def export_field(
             for z in (maps.zones.stats if maps.zones else [])
         ],
         "field": field_name,
+        "tractor_profile": rf.config.tractor.profile if rf.config is not None else "",
+        "not_computed": missing,
         "passes": rep.passes,
         "samples": rep.samples,
     }
