@@ -90,8 +90,9 @@ def _cells(ex: Path) -> dict[str, np.ndarray]:
     info = pyogrio.read_info(gpkg, layer="cells")
     _m, _f, _g, data = read(gpkg, layer="cells")
     col = dict(zip(info["fields"], data, strict=True))
+    epsg = np.array([int(info["crs"].split(":")[1])])
     return {"e_m": np.asarray(col["e_m"], float), "n_m": np.asarray(col["n_m"], float),
-            "k": np.asarray(col["resistance_kn"], float), "epsg": np.array([int(info["crs"].split(":")[1])])}  # fmt: skip
+            "k": np.asarray(col["resistance_kn"], float), "epsg": epsg}  # fmt: skip
 
 
 def truth_r(work: Path, seed: int, passes: int, length: float, cells: dict[str, np.ndarray]) -> float:

@@ -277,8 +277,9 @@ def _recompute(paths: Paths, config: Config) -> Run:
             kind, chain, tractor = kinds[cid]
             if state["core"] is None:
                 state["tractor"] = tractor
-                state["core"] = with_radius_tracker(ControllerCore(config, tractor))
-                state["isobus"] = IsobusInputs(config, tractor) if state["core"].isobus else None
+                new = ControllerCore(config, tractor)
+                state["core"] = with_radius_tracker(new)
+                state["isobus"] = IsobusInputs(config, tractor) if new.isobus else None
             core = state["core"]
             try:
                 if kind == _CHAIN:

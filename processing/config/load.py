@@ -135,6 +135,10 @@ def config_from_plain(data: dict[str, Any], source: str = "<json>") -> Config:
 
     data = _legacy_speed_term(drop(data))
     tr = data.get("tractor")
+    if isinstance(tr, dict) and tr.get("hitch_map_coeffs") == []:
+        # no hitch map (the retrofit's): as_plain writes the empty default, which a TOML file never holds
+        tr = {k: v for k, v in tr.items() if k != "hitch_map_coeffs"}
+        data = {**data, "tractor": tr}
     if isinstance(tr, dict) and "rolling_radius_calibration" not in tr:
         # made before the live calibration: its slip used the configured radius throughout
         data = {**data, "tractor": {**tr, "rolling_radius_calibration": False}}
