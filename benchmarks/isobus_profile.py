@@ -16,8 +16,12 @@ Figures:
   resistance and its r against the truth;
 - ``<figure>_rel_diff_seed<N>``: |isobus - retrofit| / |retrofit| of the
   passes' means (target <= 10 %);
-- ``map_rel_diff_seed<N>``: the cells' mean |isobus - retrofit| / retrofit
-  where both profiles mapped the same cell (target <= 10 %).
+- ``map_rel_diff_<profile>_seed<N>``: the cells' mean |isobus - retrofit| /
+  retrofit where both mapped the same cell (target <= 10 %), for the isobus
+  profile with the preset's assumed tine compliance (0.85 mm/kN) and with
+  the compliance a depth check would give (``isobus_calibrated``: fitted on
+  the retrofit's depth wheel of the *other* seed, through zero at its mean
+  draught; with one seed, its own).
 
 The live loop is not deterministic across runs (the 65090 stream's timing
 is wall-clock), so a rerun moves the figures a little. Nothing was tuned on
@@ -59,16 +63,29 @@ def _run(*cmd: str) -> str:
     return r.stdout
 
 
-def record(work: Path, seed: int, profile: str, passes: int, length: float) -> dict[str, Any]:
-    """One profile's recording: its passes' means, its map's cells and r against the truth."""
+def record(
+    work: Path, seed: int, profile: str, passes: int, length: float, compliance_mm_kn: float | None = None
+) -> dict[str, Any]:
+    """One profile's recording: its passes' means, its map's cells and r against the truth;
+    ``compliance_mm_kn``: ``[implement] tine_compliance_mm_kn`` in place of the preset's."""
+    import re
+
+    from processing.config import preset_text
     from storage.summary_db import PassFilter, list_passes, open_db
 
-    rec = work / f"{profile}_{seed}"
+    name = f"{profile}_{seed}" + ("" if compliance_mm_kn is None else "_calibrated")
+    rec = work / name
     rec.mkdir()
     db = rec / "s.sqlite"
+    extra: list[str] = []
+    if compliance_mm_kn is not None:
+        cfg = work / f"{name}.toml"
+        cfg.write_text(re.sub(r"(?m)^tine_compliance_mm_kn\s*=.*$", f"tine_compliance_mm_kn = {compliance_mm_kn:.4f}",
+                              preset_text("mf8480")))  # fmt: skip
+        extra = ["--config", str(cfg)]
     _run("record", "--source", "sim", "--tractor-bus", "isobus", "--profile", profile, "--speed", "0",
          "--seed", str(seed), "--passes", str(passes), "--length", f"{length:g}", "--out", str(rec),
-         "--db", str(db), "--no-display", "--no-info")  # fmt: skip
+         "--db", str(db), "--no-display", "--no-info", *extra)  # fmt: skip
     rows = list_passes(open_db(str(db)), PassFilter())
     out: dict[str, Any] = {"passes": len(rows)}
     for f in FIGS:
@@ -76,10 +93,24 @@ def record(work: Path, seed: int, profile: str, passes: int, length: float) -> d
         v = np.array([np.nan if r[f] is None else r[f] for r in rows], dtype=float)
         ok = np.isfinite(v) & (w > 0)
         out[f] = float(np.sum(v[ok] * w[ok]) / np.sum(w[ok])) if ok.any() else float("nan")
-    ex = work / f"exp_{profile}_{seed}"
+    ex = work / f"exp_{name}"
     _run("export", str(rec), "--out", str(ex), "--format", "gpkg", "--zones", "0")
     out["cells"] = _cells(ex)
+    out["compliance_mm_kn"] = _through_zero(ex, out["fx_kn_mean"])
     return out
+
+
+def _through_zero(ex: Path, fx_kn: float) -> float:
+    """The map's compliance fitted on the field's depth-wheel samples, ``a + b F``, as one
+    figure through zero at the passes' mean draught (mm/kN; NaN where it was not fitted)."""
+    import re
+
+    prov = json.loads((ex / "provenance.json").read_text())
+    for v in prov.values():
+        m = re.search(r"IID - \((-?[\d.]+) mm \+ (-?[\d.]+) mm/kN x draught\), fitted", str(v))
+        if m:
+            return (float(m.group(1)) + float(m.group(2)) * fx_kn) / fx_kn
+    return float("nan")
 
 
 def _cells(ex: Path) -> dict[str, np.ndarray]:
@@ -144,21 +175,32 @@ def main() -> None:
     notes: list[str] = []
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(tmp)
-        for seed in seeds:
-            res = {p: record(work, seed, p, passes, length) for p in ("retrofit", "isobus")}
+        retro = {seed: record(work, seed, "retrofit", passes, length) for seed in seeds}
+        for i, seed in enumerate(seeds):
+            a = retro[seed]
+            # the compliance a depth check would give: fitted on the retrofit's depth wheel of another seed
+            other = seeds[(i + 1) % len(seeds)]
+            res = {
+                "retrofit": a,
+                "isobus": record(work, seed, "isobus", passes, length),
+                "isobus_calibrated": record(work, seed, "isobus", passes, length, retro[other]["compliance_mm_kn"]),
+            }
+            notes.append(f"seed {seed}: isobus_calibrated uses tine_compliance_mm_kn "
+                         f"{retro[other]['compliance_mm_kn']:.3f}, fitted on seed {other}'s retrofit depth wheel")
             for p, r in res.items():
                 rt = truth_r(work, seed, passes, length, r["cells"])
                 rows.append((f"r_{p}_seed{seed}", rt, "reported", ""))
                 notes.append(f"seed {seed} {p}: {r['passes']} passes, " + ", ".join(
                     f"{f} {r[f]:.4g}" for f in FIGS) + f", map mean {np.nanmean(r['cells']['k']):.2f} kN")  # fmt: skip
-            a, b = res["retrofit"], res["isobus"]
+            b = res["isobus"]
             for f in FIGS:
                 d = abs(b[f] - a[f]) / abs(a[f]) if a[f] else float("nan")
                 rows.append((f"{f}_rel_diff_seed{seed}", d, "<= 0.1", "ok" if d <= 0.1 else "MISS"))
-            md, mr, n = map_diff(a["cells"], b["cells"])
-            rows.append((f"map_rel_diff_seed{seed}", md, "<= 0.1", "ok" if md <= 0.1 else "MISS"))
-            rows.append((f"map_r_between_profiles_seed{seed}", mr, "reported", ""))
-            notes.append(f"seed {seed}: {n} cells mapped by both profiles")
+            for p in ("isobus", "isobus_calibrated"):
+                md, mr, n = map_diff(a["cells"], res[p]["cells"])
+                rows.append((f"map_rel_diff_{p}_seed{seed}", md, "<= 0.1", "ok" if md <= 0.1 else "MISS"))
+                rows.append((f"map_r_{p}_vs_retrofit_seed{seed}", mr, "reported", ""))
+                notes.append(f"seed {seed} {p}: {n} cells mapped by both it and the retrofit")
     from _common import report
 
     report("The ISOBUS-only profile against the retrofit (same seed, 65090 hitch command in both)", rows, args.json)

@@ -7,7 +7,12 @@ takes, and the models that can be worked out from them.
 - **Draught** from 65093's rear draft (N): the net horizontal force the
   tractor's own pins report, taken as tlog's Fx.
 - **Speeds** from 65096 (wheel-based) and 65097 (ground-based); rear slip is
-  ``1 - ground / wheel``.
+  ``1 - ground / wheel``. The wheel-based speed carries the tractor's own
+  tyre radius: on each headland (the implement out of the ground, both
+  speeds above 0.5 m/s, for 5 s or more) the ratio of the two is taken as
+  zero slip, as the retrofit's rolling-radius calibration does, and the
+  wheel-based speed is corrected by it from the next sample on (``VWC``;
+  uncorrected until the first headland).
 
 Each 65093 makes one sample of the core's linkage chain (``"pots"`` inside
 the core, at ``RATE_HZ``) with channels ``ELP`` (alpha, deg), ``DRAFT`` (kN),
@@ -51,8 +56,13 @@ LINKAGE_CHAIN = ChainConfig(rate_hz=RATE_HZ, block_samples=1)
 #: the tractor's groups the profile takes (the CAN source's names, ``schemas/can/j1939_tractor.dbc``)
 HITCH, WHEEL, GROUND = "RHS", "WBSD", "GBSD"
 GROUPS = (HITCH, WHEEL, GROUND)
-#: the channels of the core's linkage block on this profile (alpha deg, draft kN, wheel and ground speed m/s)
-ISOBUS_CHANNELS = ("ELP", "DRAFT", "VW", "VG")
+#: the channels of the core's linkage block on this profile (alpha deg, draft kN, wheel and ground speed m/s, the
+#: wheel-based speed corrected on the headlands m/s)
+ISOBUS_CHANNELS = ("ELP", "DRAFT", "VW", "VG", "VWC")
+#: the wheel-based speed's correction: samples (65093s) of a headland with the implement out of the ground
+#: (IID below 0) and both speeds above ``HEADLAND_MIN_M_S`` before it is used
+HEADLAND_SAMPLES = 50
+HEADLAND_MIN_M_S = 0.5
 POSITION, DRAFT_N = "RearHitchPosition", "RearHitchDraft"
 WHEEL_SPEED, GROUND_SPEED = "WheelBasedMachineSpeed", "GroundBasedMachineSpeed"
 #: a wheel or ground speed older than this (sample time) is not used
@@ -117,6 +127,11 @@ class IsobusInputs:
         #: newest (value m/s, flag bits, sample time) of the wheel- and ground-based speeds
         self._speed: dict[str, tuple[float, int, int]] = {}
         self._period = LINKAGE_CHAIN.period_ns
+        self._iid = config.linkage.iid_mm
+        #: the wheel-based speed's correction (ground / wheel on the latest headland), and that headland's sums
+        self.wheel_factor = 1.0
+        self.headlands = 0
+        self._hl: list[float] = [0.0, 0.0, 0.0]  # samples, sum of ground, sum of wheel speeds
 
     def take(self, group: str, t_ns: int, signals: Mapping[str, tuple[float, int]]) -> ChainBlock | None:
         """One decoded group (its name, sample time ns, {signal: (value, flag bits)}):
@@ -145,11 +160,30 @@ class IsobusInputs:
             if t_ns - ts > SPEED_FRESH_NS:
                 fl |= MISSING
             chans[ch] = self._channel(ch, "m/s", v, fl)
+        vw, vg = float(chans["VW"].value[0]), float(chans["VG"].value[0])
+        chans["VWC"] = ChannelData("VWC", "m/s", "m/s", 1.0, 0.0, np.zeros(1, dtype=np.int64),
+                                   np.array([vw * self.wheel_factor]), np.zeros(1, dtype=np.uint32))  # fmt: skip
+        self._headland(alpha, vw, vg)
         flagged = any(int(x.flags[0]) for x in chans.values())
         block = ChainBlock("pots", self.seq, int(t_ns), self._period, 1, "isobus", self.tractor, chans,
                            flagged=flagged)  # fmt: skip
         self.seq += 1
         return block
+
+    def _headland(self, alpha: float, vw: float, vg: float) -> None:
+        """Sum the speeds while the implement is out of the ground; at the
+        end of a long enough headland, the correction for the next pass."""
+        h = self._hl
+        out = math.isfinite(alpha) and float(polyval(self._iid, alpha)) < 0.0
+        if out and vw > HEADLAND_MIN_M_S and vg > HEADLAND_MIN_M_S:
+            h[0] += 1
+            h[1] += vg
+            h[2] += vw
+        elif not out and h[0]:
+            if h[0] >= HEADLAND_SAMPLES and h[2] > 0.0:
+                self.wheel_factor = h[1] / h[2]
+                self.headlands += 1
+            h[0], h[1], h[2] = 0.0, 0.0, 0.0
 
     def _channel(self, name: str, unit: str, value: float, flags: int) -> ChannelData:
         if flags:
@@ -174,11 +208,11 @@ def depth_inputs(alpha_deg: FloatArray, p: ModelParams) -> tuple[FloatArray, Flo
 
 def evaluate(v: Mapping[str, FloatArray], p: ModelParams) -> Derived[Any]:
     """The derived figures from the profile's channels (``ELP``, ``DRAFT``,
-    ``VW``, ``VG``, arrays): Fx the tractor's draft, rear slip from the two
-    speeds, drawbar power and work rate; NaN for ``NOT_COMPUTED``."""
+    ``VWC``, ``VG``, arrays): Fx the tractor's draft, rear slip from the two
+    speeds (the wheel-based one corrected on the headlands), drawbar power and work rate; NaN for ``NOT_COMPUTED``."""
     alpha = np.asarray(v["ELP"], dtype=np.float64)
     fx = np.asarray(v["DRAFT"], dtype=np.float64)
-    vw = np.asarray(v["VW"], dtype=np.float64)
+    vw = np.asarray(v["VWC"], dtype=np.float64)
     vg = np.asarray(v["VG"], dtype=np.float64)
     nan = np.full(alpha.shape, np.nan)
     iid = np.asarray(polyval(p.iid, alpha), dtype=np.float64)

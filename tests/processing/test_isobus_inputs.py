@@ -120,3 +120,27 @@ def test_a_flagged_position_holds_the_law(cfg: Config) -> None:
     out = core.feed(b)
     assert [e.channel for e in out.events if e.kind == "fault_raised"] == ["ELP"]
     assert out.commands[-1].holding and core.law_fault()
+
+
+def test_the_wheel_based_speed_is_corrected_on_a_headland(cfg: Config) -> None:
+    a = IsobusInputs(cfg, "t")
+    t = 0
+
+    def step(pct: float, vw: float, vg: float) -> float:
+        nonlocal t
+        t += 100_000_000
+        a.take(WHEEL, t, {WHEEL_SPEED: (vw, 0)})
+        a.take(GROUND, t, {GROUND_SPEED: (vg, 0)})
+        b = a.take(HITCH, t, {POSITION: (pct, 0), DRAFT_N: (0.0, 0)})
+        assert b is not None
+        return float(b.channels["VWC"].value[0])
+
+    assert step(30.0, 1.6, 1.44) == 1.6  # uncorrected before the first headland
+    for _ in range(30):  # a short headland (3 s) teaches nothing
+        step(90.0, 2.0, 1.9)
+    assert step(30.0, 1.6, 1.44) == 1.6 and a.headlands == 0
+    for _ in range(60):  # implement out of the ground (IID < 0 at 90 %), both speeds up: zero slip
+        step(90.0, 2.0, 1.9)
+    step(30.0, 1.6, 1.44)  # back in work: the correction holds from the next sample
+    assert a.headlands == 1 and a.wheel_factor == pytest.approx(0.95)
+    assert step(30.0, 1.6, 1.44) == pytest.approx(1.6 * 0.95)

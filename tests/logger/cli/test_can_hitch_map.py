@@ -29,8 +29,8 @@ def test_the_stops_of_a_drive_fit_the_simulators_map(tmp_path: Path, preset) -> 
     out = tmp_path / "map.json"
     r = runner.invoke(app, ["can", "hitch-map", str(csv), "--out", str(out)])
     assert r.exit_code == 0, r.output
-    n = len(rows) + 2  # the header, the stops, then the two bad rows
-    assert f"2 row(s) left out (lines {n - 1}, {n})" in r.output
+    bad = len(rows) + 2  # line 1 the header, then the stops, then the two bad rows
+    assert f"2 row(s) left out (lines {bad}, {bad + 1})" in r.output
     hm = HitchMap.from_plain(json.loads(out.read_text()))
     assert hm.points == len(CALIBRATION_STOPS_PCT)
     lk = preset.linkage
