@@ -19,9 +19,10 @@ Figures:
 - ``map_rel_diff_<profile>_seed<N>``: the cells' mean |isobus - retrofit| /
   retrofit where both mapped the same cell (target <= 10 %), for the isobus
   profile with the preset's assumed tine compliance (0.85 mm/kN) and with
-  the compliance a depth check would give (``isobus_calibrated``: fitted on
-  the retrofit's depth wheel of the *other* seed, through zero at its mean
-  draught; with one seed, its own).
+  the compliance a depth check would give (``isobus_calibrated``: IID(alpha),
+  uncorrected for attitude as the profile has it, less the retrofit's depth
+  wheel against the draught, through zero, on the *other* seed; with one
+  seed, its own).
 
 The live loop is not deterministic across runs (the 65090 stream's timing
 is wall-clock), so a rerun moves the figures a little. Nothing was tuned on
@@ -96,21 +97,30 @@ def record(
     ex = work / f"exp_{name}"
     _run("export", str(rec), "--out", str(ex), "--format", "gpkg", "--zones", "0")
     out["cells"] = _cells(ex)
-    out["compliance_mm_kn"] = _through_zero(ex, out["fx_kn_mean"])
+    out["compliance_mm_kn"] = depth_check(rec)
     return out
 
 
-def _through_zero(ex: Path, fx_kn: float) -> float:
-    """The map's compliance fitted on the field's depth-wheel samples, ``a + b F``, as one
-    figure through zero at the passes' mean draught (mm/kN; NaN where it was not fitted)."""
-    import re
+def depth_check(rec: Path) -> float:
+    """The compliance a depth check gives the isobus profile: IID(alpha) (no attitude
+    correction, as the profile has it) less the depth wheel, against the draught, least
+    squares through zero over the samples in work (mm/kN; NaN without a depth wheel)."""
+    import schemas
+    from processing.config import load_preset
+    from schemas import pb
+    from storage.mcap_io import read_messages
 
-    prov = json.loads((ex / "provenance.json").read_text())
-    for v in prov.values():
-        m = re.search(r"IID - \((-?[\d.]+) mm \+ (-?[\d.]+) mm/kN x draught\), fitted", str(v))
-        if m:
-            return (float(m.group(1)) + float(m.group(2)) * fx_kn) / fx_kn
-    return float("nan")
+    iid = load_preset("mf8480").linkage.iid_mm
+    x, y = [], []
+    for f in sorted(rec.glob("*.mcap")):
+        for m in read_messages(f):
+            if m.topic.endswith("/derived/state"):
+                d = schemas.decode(pb.DerivedState, m.data)
+                if d.lowered and np.isfinite(d.aid_mm) and np.isfinite(d.alpha_deg) and np.isfinite(d.fx_kn):
+                    x.append(d.fx_kn)
+                    y.append(float(np.polynomial.polynomial.polyval(d.alpha_deg, iid)) - d.aid_mm)
+    xa, ya = np.array(x), np.array(y)
+    return float(np.sum(xa * ya) / np.sum(xa * xa)) if xa.size > 100 else float("nan")
 
 
 def _cells(ex: Path) -> dict[str, np.ndarray]:
@@ -178,7 +188,7 @@ def main() -> None:
         retro = {seed: record(work, seed, "retrofit", passes, length) for seed in seeds}
         for i, seed in enumerate(seeds):
             a = retro[seed]
-            # the compliance a depth check would give: fitted on the retrofit's depth wheel of another seed
+            # the compliance a depth check would give: from the retrofit's depth wheel on another seed
             other = seeds[(i + 1) % len(seeds)]
             res = {
                 "retrofit": a,
