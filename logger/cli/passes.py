@@ -175,7 +175,8 @@ def _profile(db: str | None, rows: list[dict[str, Any]]) -> None:
                 r["not_computed"] = "; ".join(
                     f"{lab}: {NOT_COMPUTED[k]}" for k, lab in NOT_COMPUTED_LABELS.items() if k != "dzr_kn"
                 )
-                r["slip_basis"] = "the tractor's 65096 wheel-based speed (its radius corrected at zero slip on the headlands) against its 65097 ground-based speed"
+                r["slip_basis"] = ("the tractor's 65096 wheel-based speed (its radius corrected at zero slip on "
+                                   "the headlands) against its 65097 ground-based speed")
 
 
 def _slip_basis(db: str | None, rows: list[dict[str, Any]]) -> None:

@@ -162,7 +162,8 @@ def slip_basis(recorder: Recorder) -> str:
     """Which rolling radius and ground-speed source slip uses: the controller's
     latest ``rolling_radius`` event, else the session's start (its metadata)."""
     if recorder.metadata.get("tractor_profile", "") == "isobus":
-        return "the tractor's 65096 wheel-based speed (its radius corrected at zero slip on the headlands) against its 65097 ground-based speed"
+        return ("the tractor's 65096 wheel-based speed (its radius corrected at zero slip on the headlands) "
+                "against its 65097 ground-based speed")
     for _key, e in reversed(list(recorder.events)):
         if e.channel == "rolling_radius":
             st = RadiusState.parse(e.text)
