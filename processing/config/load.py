@@ -137,6 +137,10 @@ def config_from_plain(data: dict[str, Any], source: str = "<json>") -> Config:
 
     data = _legacy_speed_term(drop(data))
     tr = data.get("tractor")
+    if isinstance(tr, dict) and tr.get("hitch_map_coeffs") == []:
+        # no hitch map (the retrofit's): as_plain writes the empty default, which a TOML file never holds
+        tr = {k: v for k, v in tr.items() if k != "hitch_map_coeffs"}
+        data = {**data, "tractor": tr}
     if isinstance(tr, dict) and "rolling_radius_calibration" not in tr:
         # made before the live calibration: its slip used the configured radius throughout
         data = {**data, "tractor": {**tr, "rolling_radius_calibration": False}}
@@ -418,6 +422,9 @@ def _cross_checks(parts: dict[str, Any], errors: list[str]) -> None:
     iso: IsobusConfig | None = parts.get("isobus")
     if iso is not None and iso.hitch_command and not iso.hitch_map:
         errors.append("isobus.hitch_map: hitch_command needs the fitted map (`tlog can hitch-map`'s JSON)")
+    tr: TractorConfig = parts["tractor"]
+    if tr.profile == "isobus" and len(tr.hitch_map_coeffs) < 2:
+        errors.append("tractor.hitch_map_coeffs: the isobus profile needs the hitch map (tlog can hitch-map)")
     ctl: ControlConfig = parts["control"]
     if ctl.smoothing_step_ms > ctl.smoothing_window_ms:
         errors.append("control.smoothing_step_ms: must not exceed smoothing_window_ms")
