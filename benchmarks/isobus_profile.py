@@ -18,16 +18,25 @@ Figures:
   passes' means (target <= 10 %);
 - ``map_rel_diff_<profile>_seed<N>``: the cells' mean |isobus - retrofit| /
   retrofit where both mapped the same cell (target <= 10 %), for the isobus
-  profile with the preset's assumed tine compliance (0.85 mm/kN) and with
-  the compliance a depth check would give (``isobus_calibrated``: IID(alpha),
-  uncorrected for attitude as the profile has it, less the retrofit's depth
-  wheel against the draught, through zero, on the *other* seed; with one
-  seed, its own).
+  profile with the preset's assumed tine compliance (0.85 mm/kN) and
+  (``isobus_depth_check``) the same recording mapped again with the
+  compliance its depth check gives: the simulated technician's probe
+  (``tlog record --sim-depth-check 8 --sim-depth-check-passes 2``: 8 readings
+  on the first pass and 8 on the way back, the simulator's tine depth with a
+  probe error uniform within +-10 mm) fitted by ``tlog can depth-check``
+  (through zero) and passed to ``tlog export --tine-compliance``;
+- ``map_mean_rel_diff_<profile>_seed<N>``: |mean isobus - mean retrofit| /
+  mean retrofit of the cells both mapped (the map's level, without the
+  cells' scatter);
+- ``depth_check_compliance_mm_kn_seed<N>`` and its standard error.
 
 The live loop is not deterministic across runs (the 65090 stream's timing
 is wall-clock), so a rerun moves the figures a little. Nothing was tuned on
 any seed: the profile has no parameter of its own beyond the hitch map,
-which is fitted on the simulated calibration drive.
+which is fitted on the simulated calibration drive; the depth check's
+procedure (both directions of the first two passes, 8 spots each) was chosen
+on seed 71 with 2 passes of 100 m (one direction alone gave -0.25 mm/kN
+there: the profile's IID is not corrected for the tractor's pitch).
 --quick: seed 71, 2 passes of 100 m.
 """
 
@@ -64,26 +73,16 @@ def _run(*cmd: str) -> str:
     return r.stdout
 
 
-def record(
-    work: Path, seed: int, profile: str, passes: int, length: float, compliance_mm_kn: float | None = None
-) -> dict[str, Any]:
-    """One profile's recording: its passes' means, its map's cells and r against the truth;
-    ``compliance_mm_kn``: ``[implement] tine_compliance_mm_kn`` in place of the preset's."""
-    import re
-
-    from processing.config import preset_text
+def record(work: Path, seed: int, profile: str, passes: int, length: float) -> dict[str, Any]:
+    """One profile's recording: its passes' means, its map's cells and r against the truth; on the
+    isobus profile, its depth check's fit and the map again with the fitted compliance."""
     from storage.summary_db import PassFilter, list_passes, open_db
 
-    name = f"{profile}_{seed}" + ("" if compliance_mm_kn is None else "_calibrated")
+    name = f"{profile}_{seed}"
     rec = work / name
     rec.mkdir()
     db = rec / "s.sqlite"
-    extra: list[str] = []
-    if compliance_mm_kn is not None:
-        cfg = work / f"{name}.toml"
-        cfg.write_text(re.sub(r"(?m)^tine_compliance_mm_kn\s*=.*$", f"tine_compliance_mm_kn = {compliance_mm_kn:.4f}",
-                              preset_text("mf8480")))  # fmt: skip
-        extra = ["--config", str(cfg)]
+    extra = ["--sim-depth-check", "8", "--sim-depth-check-passes", "2"] if profile == "isobus" else []
     _run("record", "--source", "sim", "--tractor-bus", "isobus", "--profile", profile, "--speed", "0",
          "--seed", str(seed), "--passes", str(passes), "--length", f"{length:g}", "--out", str(rec),
          "--db", str(db), "--no-display", "--no-info", *extra)  # fmt: skip
@@ -97,30 +96,14 @@ def record(
     ex = work / f"exp_{name}"
     _run("export", str(rec), "--out", str(ex), "--format", "gpkg", "--zones", "0")
     out["cells"] = _cells(ex)
-    out["compliance_mm_kn"] = depth_check(rec)
+    if profile == "isobus":
+        fit = json.loads(_run("can", "depth-check", str(rec), str(rec / "depth-check.csv"), "--json"))
+        out["depth_check"] = fit
+        ex2 = work / f"exp_{name}_depth_check"
+        _run("export", str(rec), "--out", str(ex2), "--format", "gpkg", "--zones", "0",
+             "--tine-compliance", f"{fit['compliance_mm_kn']:.4f}")  # fmt: skip
+        out["cells_depth_check"] = _cells(ex2)
     return out
-
-
-def depth_check(rec: Path) -> float:
-    """The compliance a depth check gives the isobus profile: IID(alpha) (no attitude
-    correction, as the profile has it) less the depth wheel, against the draught, least
-    squares through zero over the samples in work (mm/kN; NaN without a depth wheel)."""
-    import schemas
-    from processing.config import load_preset
-    from schemas import pb
-    from storage.mcap_io import read_messages
-
-    iid = load_preset("mf8480").linkage.iid_mm
-    x, y = [], []
-    for f in sorted(rec.glob("*.mcap")):
-        for m in read_messages(f):
-            if m.topic.endswith("/derived/state"):
-                d = schemas.decode(pb.DerivedState, m.data)
-                if d.lowered and np.isfinite(d.aid_mm) and np.isfinite(d.alpha_deg) and np.isfinite(d.fx_kn):
-                    x.append(d.fx_kn)
-                    y.append(float(np.polynomial.polynomial.polyval(d.alpha_deg, iid)) - d.aid_mm)
-    xa, ya = np.array(x), np.array(y)
-    return float(np.sum(xa * ya) / np.sum(xa * xa)) if xa.size > 100 else float("nan")
 
 
 def _cells(ex: Path) -> dict[str, np.ndarray]:
@@ -160,21 +143,22 @@ def truth_r(work: Path, seed: int, passes: int, length: float, cells: dict[str, 
     return float(np.corrcoef(cells["k"][ok], tv[ok])[0, 1])
 
 
-def map_diff(a: dict[str, np.ndarray], b: dict[str, np.ndarray]) -> tuple[float, float, int]:
-    """(mean |b - a| / a, r between them, cells) over the cells both mapped: each of ``b``'s
+def map_diff(a: dict[str, np.ndarray], b: dict[str, np.ndarray]) -> tuple[float, float, int, float]:
+    """(mean |b - a| / a, r between them, cells, |mean b - mean a| / mean a) over the cells both mapped: each of ``b``'s
     cells against ``a``'s nearest, where its centre is within 2.5 m (half a cell)."""
     from scipy.spatial import cKDTree
 
     oka, okb = np.isfinite(a["k"]) & (a["k"] > 0), np.isfinite(b["k"])
     if oka.sum() < 3 or okb.sum() < 3:
-        return float("nan"), float("nan"), 0
+        return float("nan"), float("nan"), 0, float("nan")
     tree = cKDTree(np.c_[a["e_m"][oka], a["n_m"][oka]])
     dist, idx = tree.query(np.c_[b["e_m"][okb], b["n_m"][okb]])
     near = dist <= 2.5
     x, y = a["k"][oka][idx[near]], b["k"][okb][near]
     if x.size < 3:
-        return float("nan"), float("nan"), int(x.size)
-    return float(np.mean(np.abs(y - x) / x)), float(np.corrcoef(x, y)[0, 1]), int(x.size)
+        return float("nan"), float("nan"), int(x.size), float("nan")
+    rel = float(abs(np.mean(y) - np.mean(x)) / np.mean(x))
+    return float(np.mean(np.abs(y - x) / x)), float(np.corrcoef(x, y)[0, 1]), int(x.size), rel
 
 
 def main() -> None:
@@ -185,30 +169,28 @@ def main() -> None:
     notes: list[str] = []
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(tmp)
-        retro = {seed: record(work, seed, "retrofit", passes, length) for seed in seeds}
-        for i, seed in enumerate(seeds):
-            a = retro[seed]
-            # the compliance a depth check would give: from the retrofit's depth wheel on another seed
-            other = seeds[(i + 1) % len(seeds)]
-            res = {
-                "retrofit": a,
-                "isobus": record(work, seed, "isobus", passes, length),
-                "isobus_calibrated": record(work, seed, "isobus", passes, length, retro[other]["compliance_mm_kn"]),
-            }
-            notes.append(f"seed {seed}: isobus_calibrated uses tine_compliance_mm_kn "
-                         f"{retro[other]['compliance_mm_kn']:.3f}, fitted on seed {other}'s retrofit depth wheel")
-            for p, r in res.items():
-                rt = truth_r(work, seed, passes, length, r["cells"])
+        for seed in seeds:
+            a = record(work, seed, "retrofit", passes, length)
+            b = record(work, seed, "isobus", passes, length)
+            fit = b["depth_check"]
+            res = {"retrofit": a["cells"], "isobus": b["cells"], "isobus_depth_check": b["cells_depth_check"]}
+            rows.append((f"depth_check_compliance_mm_kn_seed{seed}", fit["compliance_mm_kn"], "reported", ""))
+            rows.append((f"depth_check_se_mm_kn_seed{seed}", fit["se_mm_kn"], "reported", ""))
+            notes.append(f"seed {seed}: the depth check: {fit['readings']} readings, {fit['toml']} "
+                         f"+- {fit['se_mm_kn']:.3f} (residual RMS {fit['residual_rms_mm']:.1f} mm)")  # fmt: skip
+            for p, cells in res.items():
+                rt = truth_r(work, seed, passes, length, cells)
                 rows.append((f"r_{p}_seed{seed}", rt, "reported", ""))
-                notes.append(f"seed {seed} {p}: {r['passes']} passes, " + ", ".join(
-                    f"{f} {r[f]:.4g}" for f in FIGS) + f", map mean {np.nanmean(r['cells']['k']):.2f} kN")  # fmt: skip
-            b = res["isobus"]
+                notes.append(f"seed {seed} {p}: map mean {np.nanmean(cells['k']):.2f} kN")
+            for p, r in (("retrofit", a), ("isobus", b)):
+                notes.append(f"seed {seed} {p}: {r['passes']} passes, " + ", ".join(f"{f} {r[f]:.4g}" for f in FIGS))
             for f in FIGS:
                 d = abs(b[f] - a[f]) / abs(a[f]) if a[f] else float("nan")
                 rows.append((f"{f}_rel_diff_seed{seed}", d, "<= 0.1", "ok" if d <= 0.1 else "MISS"))
-            for p in ("isobus", "isobus_calibrated"):
-                md, mr, n = map_diff(a["cells"], res[p]["cells"])
+            for p in ("isobus", "isobus_depth_check"):
+                md, mr, n, ml = map_diff(a["cells"], res[p])
                 rows.append((f"map_rel_diff_{p}_seed{seed}", md, "<= 0.1", "ok" if md <= 0.1 else "MISS"))
+                rows.append((f"map_mean_rel_diff_{p}_seed{seed}", ml, "reported", ""))
                 rows.append((f"map_r_{p}_vs_retrofit_seed{seed}", mr, "reported", ""))
                 notes.append(f"seed {seed} {p}: {n} cells mapped by both it and the retrofit")
     from _common import report

@@ -193,3 +193,75 @@ def can_hitch_map(
         f"wrote {out}: {hm.points} stops, {hm.pct_min:.1f}-{hm.pct_max:.1f} %, held-out error "
         f"RMS {hm.holdout_rms_deg:.3f} deg, largest {hm.holdout_max_deg:.3f} deg"
     )
+
+
+@app.command("depth-check")
+def can_depth_check(
+    recording: Annotated[Path, typer.Argument(help="The recording (an .mcap file or a folder of them).")],
+    checks: Annotated[Path, typer.Argument(help="CSV of the depth check: t_ns or utc, and depth_mm, per reading.")],
+    model: Annotated[
+        str, typer.Option(help="zero: IID - depth = c Fx (the maps' model); offset: IID - depth = d0 + c Fx.")
+    ] = "zero",
+    window_s: Annotated[float, typer.Option(help="Each reading matched to the recording within +- this, s.")] = 0.5,
+    min_readings: Annotated[int, typer.Option(help="Fewest usable readings to fit on.")] = 5,
+    as_json: Annotated[
+        bool, typer.Option("--json", help="One JSON object: the fit, the readings, the rows left out.")
+    ] = False,
+) -> None:
+    """Fit the tine's compliance (mm/kN) from a depth check: the tine's depth
+    measured with a probe or a rule at a few spots of a pass, against the
+    recording's predicted depth IID (on the isobus profile, from the hitch
+    map) and draught at those moments (see docs/technician/isobus.md). Prints
+    the value with its standard error and the line for [implement]
+    tine_compliance_mm_kn. Rows that cannot be used are reported by line and
+    left out; too few readings, or no spread of draught, is refused saying why."""
+    import json
+
+    import numpy as np
+
+    from logger.offline.depthcheck import DepthCheckFileError, match
+    from processing.depthcheck import DepthCheckError, fit_compliance
+
+    for p in (recording, checks):
+        if not p.exists():
+            typer.echo(f"{p}: no such file", err=True)
+            raise typer.Exit(EXIT_USAGE)
+    try:
+        got = match(recording, checks, window_s)
+    except DepthCheckFileError as exc:
+        typer.echo(f"{checks}: {exc}", err=True)
+        raise typer.Exit(EXIT_USAGE) from None
+    except (OSError, ValueError) as exc:
+        typer.echo(f"{recording}: cannot read: {exc}", err=True)
+        raise typer.Exit(EXIT_FAILED) from None
+    for line, why in got.rejected:
+        typer.echo(f"{checks}:{line}: left out: {why}", err=True)
+    rd = got.readings
+    try:
+        fit = fit_compliance(
+            np.array([r.iid_mm for r in rd]), np.array([r.fx_kn for r in rd]), np.array([r.depth_mm for r in rd]),
+            model, min_readings,
+        )  # fmt: skip
+    except DepthCheckError as exc:
+        typer.echo(f"{checks}: cannot fit the compliance: {exc}", err=True)
+        raise typer.Exit(EXIT_FAILED) from None
+    toml = f"tine_compliance_mm_kn = {fit.compliance_mm_kn:.3f}"
+    if as_json:
+        typer.echo(json.dumps({
+            **fit.as_plain(), "toml": toml, "rejected": [{"line": n, "why": w} for n, w in got.rejected],
+            "readings_detail": [{"line": r.line, "t_ns": r.t_ns, "depth_mm": r.depth_mm, "iid_mm": r.iid_mm,
+                                 "fx_kn": r.fx_kn, "samples": r.samples} for r in rd],
+        }))  # fmt: skip
+        return
+    typer.echo(f"{checks}: {fit.readings} readings used, {len(got.rejected)} left out")
+    typer.echo("  line  depth mm  IID mm  draught kN  IID - depth mm")
+    for r in rd:
+        typer.echo(f"  {r.line:4d}  {r.depth_mm:8.0f}  {r.iid_mm:6.1f}  {r.fx_kn:10.1f}  {r.iid_mm - r.depth_mm:14.1f}")
+    off = "" if model == "zero" else f", offset {fit.offset_mm:.1f} +- {fit.offset_se_mm:.1f} mm"
+    typer.echo(
+        f"tine compliance {fit.compliance_mm_kn:.3f} +- {fit.se_mm_kn:.3f} mm/kN (standard error; "
+        f"{'through zero' if model == 'zero' else 'with an offset'}{off}; draught {fit.draught_min_kn:.1f}-"
+        f"{fit.draught_max_kn:.1f} kN, residual RMS {fit.residual_rms_mm:.1f} mm)"
+    )
+    typer.echo("in the configuration's [implement] table:")
+    typer.echo(f"    {toml}")

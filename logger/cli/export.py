@@ -42,6 +42,13 @@ def export_cmd(
     tine_right_m: Annotated[
         Optional[float], typer.Option(help="Tine right of the antenna, m (default: the configuration's).")
     ] = None,
+    tine_compliance: Annotated[
+        Optional[float],
+        typer.Option(
+            help="The tine's compliance, mm/kN, where the field has no depth wheel (default: the configuration's "
+            "[implement] tine_compliance_mm_kn; `tlog can depth-check` fits it)."
+        ),
+    ] = None,
     seed: Annotated[int, typer.Option(help="Seed of the variogram sample and the zones.")] = 0,
     isoxml_period_s: Annotated[float, typer.Option(help="ISOXML: one time-log record per this many seconds.")] = 1.0,
 ) -> None:
@@ -62,7 +69,14 @@ def export_cmd(
         control=control, cell_m=cell_m, grid_m=grid_m, zones=zones, seed=seed, method=method,
         cleaning=CleaningRules(rtk_only=rtk_only, local_trim=not global_trim),
     )  # fmt: skip
-    lever = {k: v for k, v in (("tine_behind_m", tine_behind_m), ("tine_right_m", tine_right_m)) if v is not None}
+    lever: dict[str, float] = {
+        k: v
+        for k, v in (
+            ("tine_behind_m", tine_behind_m), ("tine_right_m", tine_right_m),
+            ("tine_compliance_mm_kn", tine_compliance),
+        )
+        if v is not None
+    }  # fmt: skip
     rep = export_field(recordings, out, params, fmts, field or "", isoxml_period_s, lever)
     for w in rep.warnings:
         typer.echo(w, err=True)

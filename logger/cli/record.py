@@ -124,6 +124,21 @@ def record(
             "65093/65096/65097 alone, with --tractor-bus isobus; the hitch map from the simulated calibration drive).",
         ),
     ] = None,
+    sim_depth_check: Annotated[
+        int,
+        typer.Option(
+            "--sim-depth-check",
+            help="Simulated tractor: a simulated depth check of N probe readings on each of the first "
+            "--sim-depth-check-passes passes (the simulator's depth, with --sim-probe-error-mm), written as "
+            "OUT/depth-check.csv for `tlog can depth-check`.",
+        ),
+    ] = 0,
+    sim_depth_check_passes: Annotated[
+        int, typer.Option(help="Simulated depth check: on this many of the first passes.")
+    ] = 1,
+    sim_probe_error_mm: Annotated[
+        float, typer.Option(help="Simulated depth check: the probe's error, uniform within +- this, mm.")
+    ] = 10.0,
     processes: Annotated[
         bool,
         typer.Option(
@@ -167,6 +182,9 @@ def record(
             "or on a tractor --source can (and nmea) with [tractor] profile = \"isobus\" and its hitch map",
             param_hint="--profile",
         )
+    if sim_depth_check and (processes or names != ["sim"] or sim_depth_check < 2):
+        raise typer.BadParameter("the simulated tractor in this process (no --processes), 2 readings or more",
+                                 param_hint="--sim-depth-check")  # fmt: skip
     if tractor_bus is not None and (processes or names != ["sim"]):
         raise typer.BadParameter("--tractor-bus: the simulated tractor in this process (no --processes)")
     if processes:
@@ -217,7 +235,10 @@ def record(
     console = log_console()
     err = log_console(stderr=True)
     # the fleet's bus (credentials, a client of the appliance's router) keeps every node on this session
-    one_process = in_process or user is not None or bc.mode != "peer" or bool(bc.extra) or tractor_bus is not None
+    one_process = (
+        in_process or user is not None or bc.mode != "peer" or bool(bc.extra) or tractor_bus is not None
+        or sim_depth_check > 0
+    )  # fmt: skip
     live_cm: Any = (
         LiveSim(cfg, spec, speed=speed, bus_config=bc, tractor=tractor_name, tractor_bus=tractor_bus)
         if one_process
@@ -252,6 +273,12 @@ def record(
             rs.start()
             if duration is not None and one_process:
                 live.source.duration_ns = int(duration * 1e9)
+            if sim_depth_check:
+                from fieldsim.depthprobe import DepthProbe
+
+                live.source.probe = DepthProbe(
+                    length, sim_depth_check, sim_probe_error_mm, seed, tuple(range(max(sim_depth_check_passes, 1)))
+                )
             live.start()
             display = not no_display and console.is_terminal
             pace = Pace(speed, lambda: live.sim_t_ns, lambda: live.fell_behind)
@@ -261,6 +288,8 @@ def record(
             time.sleep(0.05)  # the controller's last outputs
             summary = rs.stop()
             stop_fleet_agent(agent, console)
+            if sim_depth_check:
+                _write_depth_check(out, live.source.probe, console)
             sensor_error = live.error or None
     except RuntimeError as exc:  # a node that did not start
         err.print(f"tlog record: {exc}")
@@ -281,6 +310,14 @@ def record(
     if summary.stop_reason:
         err.print(f"tlog record: {summary.stop_reason}")
         raise typer.Exit(EXIT_FAILED)
+
+
+def _write_depth_check(out: Path, probe: Any, console: Any) -> None:
+    """The simulated depth check's readings as ``OUT/depth-check.csv``; says how many were taken."""
+    path = out / "depth-check.csv"
+    path.write_text(probe.csv_text(), encoding="utf-8")
+    short = f" (of {probe.expected}: the run ended before the rest)" if len(probe.readings) < probe.expected else ""
+    console.print(f"simulated depth check: {len(probe.readings)} readings{short} -> {path}", highlight=False)
 
 
 def with_profile(cfg: Any, profile: str | None) -> Any:

@@ -183,7 +183,7 @@ class ImplementConfig:
     max_speed_km_h: float = num(1.0, 40.0, "km/h", default=8.0)
     #: the tine's compliance: the tip rides this much shallower per kN of draught than the predicted IID (the maps
     #: use it where the field has no depth wheel to fit it on)
-    tine_compliance_mm_kn: float = num(0.0, 20.0, "mm/kN", default=0.85)
+    tine_compliance_mm_kn: float = num(-5.0, 20.0, "mm/kN", default=0.85)
     #: the implement's type ("narrow" or "winged" point): its ASABE D497 speed term, the one tlog uses everywhere
     type: ImplementType = "narrow"
 

@@ -112,6 +112,8 @@ class SimSource(Source):
         self.isobus_send_errors = 0
         #: called with the simulated time of each tick as it is delivered
         self.on_tick: Any = None
+        #: a simulated depth check (fieldsim.depthprobe.DepthProbe) reading the simulator's depth, or None
+        self.probe: Any = None
 
     def start_clock(self) -> None:
         """Simulated time 0 is now on the clock (pacing starts here)."""
@@ -129,6 +131,8 @@ class SimSource(Source):
                 truth, ticks = self.rig.advance_ticks()
             self.stats.add(truth)
             self.last_truth = truth
+            if self.probe is not None:
+                self.probe.add(truth, self.t0_ns)
             if self.ecu is not None:
                 self._ecu_truth, self._ecu_k = truth, 0
             self._ticks.extend(ticks)
