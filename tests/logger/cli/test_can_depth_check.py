@@ -108,3 +108,21 @@ def test_too_few_readings_and_a_csv_without_its_columns_are_refused(recording: P
     cols.write_text("time,depth\n1,400\n")
     r = runner.invoke(app, ["can", "depth-check", str(recording), str(cols)])
     assert r.exit_code == 2 and "the header must name depth_mm and t_ns or utc" in r.stderr
+
+
+def test_export_maps_the_recording_again_with_the_fitted_compliance(recording: Path, tmp_path: Path) -> None:
+    """`tlog export --tine-compliance`: a larger compliance reads the tine shallower, so the index is higher."""
+    import pyogrio
+    from pyogrio.raw import read
+
+    means = {}
+    for c in ("0.0", "1.5"):
+        r = runner.invoke(app, ["export", str(recording), "--out", str(tmp_path / c), "--format", "gpkg", "--zones",
+                                "0", "--tine-compliance", c])  # fmt: skip
+        assert r.exit_code == 0, r.output
+        gpkg = tmp_path / c / "field.gpkg"
+        info = pyogrio.read_info(gpkg, layer="cells")
+        col = dict(zip(info["fields"], read(gpkg, layer="cells")[3], strict=True))
+        means[c] = float(np.nanmean(np.asarray(col["resistance_kn"], float)))
+        assert f"{float(c):.3f} mm/kN" in (tmp_path / c / "provenance.json").read_text()
+    assert means["1.5"] > means["0.0"] * 1.05
