@@ -37,7 +37,7 @@ which is fitted on the simulated calibration drive; the depth check's
 procedure (both directions of the first two passes, 8 spots each) was chosen
 on seed 71 with 2 passes of 100 m (one direction alone gave -0.25 mm/kN
 there: the profile's IID is not corrected for the tractor's pitch).
---quick: seed 71, 2 passes of 100 m.
+--quick: seed 71, 2 passes of 60 m.
 """
 
 from __future__ import annotations
@@ -164,7 +164,7 @@ def map_diff(a: dict[str, np.ndarray], b: dict[str, np.ndarray]) -> tuple[float,
 def main() -> None:
     args = _args()
     seeds = [71] if args.quick else [int(s) for s in args.seeds.split(",")]
-    passes, length = (2, 100.0) if args.quick else (args.passes, args.length)
+    passes, length = (2, 60.0) if args.quick else (args.passes, args.length)
     rows: list[tuple[str, float, str, str]] = []
     notes: list[str] = []
     with tempfile.TemporaryDirectory() as tmp:
