@@ -55,7 +55,7 @@ from processing.passes import Cell, PassResult, PassSummary
 from processing.track import from_wkt
 
 DEFAULT_DB_NAME = "tlog.sqlite"
-HEAD = "0006"
+HEAD = "0007_compliance"
 
 metadata = MetaData()
 
@@ -172,6 +172,24 @@ rolling_radius_t = Table(
     Column("written_utc", String(32), nullable=False),
     Index("ix_rolling_radius_tractor", "tractor", "id"),
     Index("ix_rolling_radius_session", "session_id", "t_ns"),
+)
+
+tine_compliance_t = Table(
+    "tine_compliance",
+    metadata,
+    Column("id", Integer, primary_key=True),
+    Column("tractor", String(100), nullable=False),
+    Column("implement", String(100), nullable=False),
+    Column("session_id", String(64), nullable=False),
+    Column("t_ns", BigInteger, nullable=False),
+    Column("basis", String(16), nullable=False),
+    Column("compliance_mm_kn", Float, nullable=False),
+    Column("compliance_sd_mm_kn", Float, nullable=False),
+    Column("lag_s", Float, nullable=False),
+    Column("lag_sd_s", Float, nullable=False),
+    Column("taught_s", Float, nullable=False),
+    Column("written_utc", String(32), nullable=False),
+    Index("ix_tine_compliance_tractor", "tractor", "implement", "id"),
 )
 
 SUMMARY_COLUMNS = tuple(PassSummary.__dataclass_fields__)
@@ -663,3 +681,52 @@ def radius_at(engine: Engine, session_id: str, t_ns: int) -> RadiusRow | None:
     with engine.connect() as conn:
         r = conn.execute(q).first()
     return None if r is None else _radius(r)
+
+
+# --- the depth estimator's compliance and climb lag -----------------------------
+
+
+@dataclass(frozen=True)
+class ComplianceRow:
+    """The compliance (mm/kN on the lower-link pins) and climb lag (s) the depth estimator held at ``t_ns``
+    (sample clock) of a session, with their standard deviations, where they came from (configured, stored
+    or learnt) and how long a trusted depth wheel had taught them (s)."""
+
+    tractor: str
+    implement: str
+    session_id: str
+    t_ns: int
+    basis: str
+    compliance_mm_kn: float
+    compliance_sd_mm_kn: float
+    lag_s: float
+    lag_sd_s: float
+    taught_s: float
+    written_utc: str = ""
+
+
+def write_compliance(conn: Connection, row: ComplianceRow) -> None:
+    """One compliance the estimator held (the time written is now, UTC)."""
+    import datetime
+
+    d = {k: _clean(v) for k, v in asdict(row).items()}
+    d["written_utc"] = row.written_utc or datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
+    conn.execute(tine_compliance_t.insert().values(**d))
+
+
+def latest_learnt_compliance(engine: Engine, tractor: str, implement: str) -> ComplianceRow | None:
+    """The latest compliance learnt beside a trusted depth wheel for this tractor and implement (None: none)."""
+    t = tine_compliance_t
+    q = (
+        select(t)
+        .where((t.c.tractor == tractor) & (t.c.implement == implement) & (t.c.basis == "learnt"))
+        .order_by(t.c.id.desc())
+        .limit(1)
+    )
+    with engine.connect() as conn:
+        r = conn.execute(q).first()
+    if r is None:
+        return None
+    m = dict(r._mapping)
+    m.pop("id", None)
+    return ComplianceRow(**m)

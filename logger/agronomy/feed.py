@@ -29,6 +29,7 @@ import schemas
 from logger.runtime import bus
 from logger.runtime.record import RecordOptions
 from processing.config import Config
+from processing.controller.estimator import Learnt, config_with_learnt
 from processing.passes import DERIVED_FIELDS, PassParams, PassResult, PassTracker
 from processing.rolling import RadiusState
 from schemas import pb
@@ -243,6 +244,8 @@ class PassLog:
         self._radius_started = False
         #: the rolling radius slip uses now (None before the first message)
         self.radius: RadiusState | None = None
+        #: the depth estimator's compliance and climb lag, as last recorded
+        self.compliance: Learnt | None = None
         self._spans: list[FileSpan] = []
         self._q: queue.Queue[Callable[[], None] | None] = queue.Queue(maxsize=256)
         self._thread: threading.Thread | None = None
@@ -289,12 +292,19 @@ class PassLog:
             start = RadiusState.parse(self.metadata.get("rolling_radius", ""), log_ns)
             if start is not None:
                 self._radius(start)
+            learnt = Learnt.parse(self.metadata.get("tine_compliance", ""), log_ns)
+            if learnt is not None:
+                self._compliance(learnt)
         if key == self._controller_events:
             ev = msg if msg is not None else pb.Event.FromString(payload)
             if ev.channel == "rolling_radius":
                 st = RadiusState.parse(ev.text, log_ns)  # on the recorder's clock, the passes' own
                 if st is not None:
                     self._radius(st)
+            elif ev.channel == "tine_compliance":
+                learnt = Learnt.parse(ev.text, log_ns)
+                if learnt is not None:
+                    self._compliance(learnt)
         f = self.feed
         rt = self._routes.get(key)
         if rt is None:
@@ -324,6 +334,19 @@ class PassLog:
         def job() -> None:
             with db.transaction(self.engine) as conn:
                 db.write_radius(conn, row)
+
+        self._submit(job)
+
+    def _compliance(self, st: Learnt) -> None:
+        """The depth estimator's compliance and lag (at the start, and learnt), into the database."""
+        row = db.ComplianceRow(self.tractor, self.metadata.get("implement", ""), self.metadata.get("session_id", ""),
+                               st.t_ns, st.basis, st.compliance_mm_kn, st.compliance_sd_mm_kn, st.lag_s, st.lag_sd_s,
+                               st.taught_s)  # fmt: skip
+        self.compliance = st
+
+        def job() -> None:
+            with db.transaction(self.engine) as conn:
+                db.write_compliance(conn, row)
 
         self._submit(job)
 
@@ -443,3 +466,26 @@ def start_radius(config: Config, db_path: str | None, tractor: str) -> tuple[Con
     tr = dataclasses.replace(t, rear_static_radius_mm=row.rear_mm, front_static_radius_mm=row.front_mm)
     st = RadiusState(row.rear_mm, row.front_mm, "stored", row.headlands, row.rel_std, row.confidence, row.ground_speed)
     return dataclasses.replace(config, tractor=tr), st
+
+
+def start_compliance(config: Config, db_path: str | None, tractor: str) -> tuple[Config, Learnt]:
+    """The configuration a recording starts from, with the depth estimator's
+    compliance and climb lag learnt beside a trusted depth wheel for this
+    tractor and implement (the summary database's latest) in place of the
+    configured ones, where the database holds one; and that start (its
+    ``text()`` goes into the recording's metadata as ``tine_compliance``)."""
+    from storage.summary_db import latest_learnt_compliance, open_db
+
+    i = config.implement
+    configured = Learnt(i.pin_compliance_mm_kn, i.pin_compliance_sd_mm_kn, i.tine_lag_s, i.tine_lag_sd_s, "configured")
+    if not db_path:
+        return config, configured
+    try:
+        row = latest_learnt_compliance(open_db(db_path), tractor, i.name)
+    except Exception as exc:  # the recording goes on from the configured compliance; the pass log reports the database
+        log.warning("no stored tine compliance read from %s: %s", db_path, exc)
+        return config, configured
+    if row is None:
+        return config, configured
+    st = Learnt(row.compliance_mm_kn, row.compliance_sd_mm_kn, row.lag_s, row.lag_sd_s, "stored", row.taught_s)
+    return config_with_learnt(config, st), st

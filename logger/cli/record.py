@@ -178,10 +178,12 @@ def record(
         out, split_size, split_duration, min_free, flush_interval, fsync, field, operator, db, write_summary, cell_m,
         pass_break,
     )  # fmt: skip
-    from logger.agronomy.feed import start_radius
+    from logger.agronomy.feed import start_compliance, start_radius
 
     # the tractor's latest stored rolling-radius calibration, where the database holds one: slip starts from it
     cfg, radius = start_radius(cfg, opts.db, tractor_name)
+    # and the depth estimator from the compliance a depth wheel last taught for this tractor and implement
+    cfg, compliance = start_compliance(cfg, opts.db, tractor_name)
     if names != ["sim"]:
         _record_hardware(
             cfg,
@@ -195,6 +197,7 @@ def record(
             info,
             tractor_name,
             (user, sync_every),
+            {"tine_compliance": compliance.text()},
         )
         return
     stop = threading.Event()
@@ -228,6 +231,7 @@ def record(
                         "sim_hitch": hitch,
                         **_isobus_metadata(live),
                         "rolling_radius": radius.text(),
+                        "tine_compliance": compliance.text(),
                     },
                 )
             except (RuntimeError, OSError) as exc:
@@ -362,6 +366,7 @@ def _record_hardware(
     info: bool,
     tractor: str,
     fleet: tuple[str | None, float],
+    extra: dict[str, str] | None = None,
 ) -> None:
     """`tlog record` on real inputs: receipt times from the UTC wall clock."""
     from logger.runtime.clock import UtcClock
@@ -375,7 +380,7 @@ def _record_hardware(
     try:
         with LiveSession(cfg, sources, bus_config=bc, tractor=tractor) as live:
             try:
-                rs = RecordSession(live.sessions[0], cfg, tractor, opts, UtcClock(), "+".join(names))
+                rs = RecordSession(live.sessions[0], cfg, tractor, opts, UtcClock(), "+".join(names), extra)
             except (RuntimeError, OSError) as exc:
                 typer.echo(f"tlog record: {exc}", err=True)
                 raise typer.Exit(EXIT_FAILED) from None

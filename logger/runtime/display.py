@@ -26,6 +26,7 @@ from rich.text import Text
 from logger.runtime.recorder import Recorder, RecorderNode
 from processing.config import WORK_MODES
 from processing.control import band_mm
+from processing.controller.estimator import Learnt
 from processing.rolling import RadiusState
 from schemas import pb
 
@@ -157,6 +158,18 @@ def slip_basis(recorder: Recorder) -> str:
     return st.describe() if st is not None else "r as configured"
 
 
+def compliance_basis(recorder: Recorder) -> str:
+    """Which compliance and climb lag the depth estimator uses: the controller's
+    latest ``tine_compliance`` event (learnt), else the session's start (its metadata)."""
+    for _key, e in reversed(list(recorder.events)):
+        if e.channel == "tine_compliance":
+            st = Learnt.parse(e.text)
+            if st is not None:
+                return st.describe()
+    st = Learnt.parse(recorder.metadata.get("tine_compliance", ""))
+    return st.describe() if st is not None else "compliance as configured"
+
+
 def render(recorder: Recorder, health: Health, title: str) -> Group:
     """The whole screen as a rich renderable."""
     d = _latest(recorder, pb.DerivedState)
@@ -188,6 +201,8 @@ def render(recorder: Recorder, health: Health, title: str) -> Group:
         )
         if d.no_depth_wheel:
             ctl.add_row("depth wheel", Text("none: depth from IID and the last compliance", style="yellow"), "", "")
+        if d.no_depth_wheel or d.depth_std_mm > 0.0:  # the tracking law (its estimator gives a spread)
+            ctl.add_row("depth uses", compliance_basis(recorder), "", "")
         ctl.add_row("pitch", _f(d.pitch_deg, "{:+.2f}", "°"), "sinkage", _f(d.sinkage_mm, "{:.0f}", "mm"))
         ctl.add_row(
             "slip front / rear",

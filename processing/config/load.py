@@ -138,6 +138,10 @@ def config_from_plain(data: dict[str, Any], source: str = "<json>") -> Config:
     if isinstance(tr, dict) and "rolling_radius_calibration" not in tr:
         # made before the live calibration: its slip used the configured radius throughout
         data = {**data, "tractor": {**tr, "rolling_radius_calibration": False}}
+    imp = data.get("implement")
+    if isinstance(imp, dict) and "tine_lag_sd_s" not in imp:
+        # made before the estimator's climb term: its estimator had none
+        data = {**data, "implement": {**imp, "tine_lag_sd_s": 0.0}}
     return build_config(data, source=source)
 
 

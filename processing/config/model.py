@@ -170,6 +170,17 @@ class ImplementConfig:
     #: the tine's compliance: the tip rides this much shallower per kN of draught than the predicted IID (the maps
     #: use it where the field has no depth wheel to fit it on)
     tine_compliance_mm_kn: float = num(0.0, 20.0, "mm/kN", default=0.85)
+    #: the depth estimator's start (the tracking law): the tip rides this much shallower per kN on the lower-link
+    #: pins than the predicted IID (the study's IID excess over its depth wheel: 27 mm at about 63 kN on the pins),
+    #: and its standard deviation; a recording starts from the one learnt beside a trusted depth wheel where the
+    #: summary database holds one for this tractor and implement
+    pin_compliance_mm_kn: float = num(0.0, 20.0, "mm/kN", default=0.43)
+    pin_compliance_sd_mm_kn: float = num(0.0, 20.0, "mm/kN", default=0.2)
+    #: the tine follows the tractor's climb this late (s): climbing, it works lag x the climb rate deeper than IID
+    #: says; learnt beside a trusted depth wheel from this start (assumed: none known) and standard deviation
+    #: (0: no climb term, as recordings made before it)
+    tine_lag_s: float = num(0.0, 10.0, "s", default=0.0)
+    tine_lag_sd_s: float = num(0.0, 10.0, "s", default=1.0)
     #: the implement's type ("narrow" or "winged" point): its ASABE D497 speed term, the one tlog uses everywhere
     type: ImplementType = "narrow"
 

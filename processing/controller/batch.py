@@ -98,7 +98,6 @@ class _Batch:
                 ends.append(False)
         self.piece_ends = ends
         self._pieces = (starts, stops)
-        self._depth_arrays = (aid_corr, iid_pred, iid)
         #: the tracking law's one-step means (depth wheel, predicted IID, IID(alpha), FAH, RAH) over the run
         self.steps1: tuple[list[float], ...] | None = None
         self.sum_d, self.cnt_d = _piece_sums(depth, starts, stops)
@@ -111,11 +110,16 @@ class _Batch:
         self._at: dict[str, list[int]] | None = None  #: each chain's block positions in the run
 
     def sums1(self) -> list[tuple[list[float], list[int]]]:
-        """The pieces' (sums, counts) of the estimator's inputs (the same five as ``steps1``)."""
+        """The pieces' (sums, counts) of the estimator's inputs (the same five as ``steps1``): the depth
+        wheel's, the predicted IID's and IID(alpha)'s are the smoothing's own; the axle heights are summed
+        only for the preview (nothing else reads them: with it off their means are NaN)."""
         starts, stops = self._pieces
-        aid, pred, iid = self._depth_arrays
-        arrays = (aid, pred, iid, self.pv["FAH"], self.pv["RAH"])
-        return [_piece_sums(a, starts, stops) for a in arrays]
+        none = ([0.0] * len(starts), [0] * len(starts))
+        aid = (self.sum_d, self.cnt_d) if self.core.has_aid else none
+        arms = [none, none]
+        if self.core.preview_gain:
+            arms = [_piece_sums(self.pv[n], starts, stops) for n in ("FAH", "RAH")]
+        return [aid, (self.sum_p, self.cnt_p), (self.sum_q, self.cnt_q), *arms]
 
     def _cat(self, name: str) -> np.ndarray:
         parts = [b.channels[name].value if name in b.channels else np.full(b.n, np.nan) for b in self.pots]

@@ -46,12 +46,14 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from processing.advice import AdviceParams, advise
+from processing.attitude import pitch_deg
 from processing.blocks import ChainBlock
 from processing.chain import ModelParams
 from processing.config import CHANNELS, WORK_MODES, Config
 from processing.control import ControlInputs, ControlOutput
 from processing.controller.batch import _Batch
-from processing.controller.estimator import DepthEstimator, Estimate
+from processing.controller.climb import ClimbRate
+from processing.controller.estimator import LEARNT_MIN_S, DepthEstimator, Estimate, EstimatorParams
 from processing.controller.law import LawState, control_step, make_law, new_state, settle_s
 from processing.controller.outputs import (
     CLEAR_NS,
@@ -106,7 +108,9 @@ class ControllerCore:
         self.state: LawState = new_state(self.law)
         dt_s = self.step / self.rate_hz
         #: the tracking law's estimator and preview, stepped once per control step
-        self.estimator = DepthEstimator(dt_s=dt_s)
+        self.estimator = DepthEstimator(EstimatorParams.from_config(config), dt_s=dt_s)
+        #: the climb rate from GNSS altitude (the estimator's lag term; none where its sd is 0)
+        self.climb = ClimbRate() if config.implement.tine_lag_sd_s > 0.0 or config.implement.tine_lag_s else None
         self.preview = Preview(dt_s=dt_s)
         self.preview_gain = c.preview_gain
         self.estimate: Estimate | None = None
@@ -227,6 +231,8 @@ class ControllerCore:
                     f"{block.seq - prev.seq - 1} message(s) lost on chain {block.chain}",
                 )
             self.latest[block.chain] = block
+            if block.gnss is not None and self.climb is not None:
+                self.climb.push(block.t0_ns, block.gnss.alt_m, block.gnss.fix_quality, block.gnss.flags)
             self._chain_flags(block, out)
             if batch is not None and block.chain == "pots" and block.n:
                 self._control(batch, block, out)
@@ -390,12 +396,15 @@ class ControllerCore:
             # out of work: each pass starts afresh (the compliance learned is kept)
             self.estimator.restart()
             self.preview.reset()
+            if self.climb is not None:
+                self.climb.reset()
         # the wheel is always tested against the estimate (while it is out of the gate it is not used, and
         # the fault is held open; back inside it, the fault clears after CLEAR_NS as any other)
         pins = self._held_mean("pins", ("LLP", "RLP"))
         # the compliance is not learnt from inputs a fault holds the law on
+        climb = self.climb.rate_mm_s(t_ns) if self.climb is not None else math.nan
         est = self.estimator.step(q1, p1, a1 if self.has_aid else math.nan, pins,
-                                  learn=self.lowered and not self.law_fault(t_ns))
+                                  learn=self.lowered and not self.law_fault(t_ns), climb_mm_s=climb)
         self.estimate = est
         self._linkage1_mm = q1
         if self.has_aid and self.lowered and est.implausible:
@@ -404,8 +413,7 @@ class ControllerCore:
                         f"depth wheel {a1:.0f} mm against estimated {est.depth_mm:.0f} +- {est.depth_std_mm:.0f} mm")
         prev = 0.0
         if self.preview_gain:
-            sin_p = ((p.rah_static - rah1) - (p.fah_static - fah1)) / p.wheelbase
-            pitch = math.degrees(math.asin(sin_p)) if -1.0 < sin_p < 1.0 else math.nan
+            pitch = pitch_deg(p.fah_static - fah1, p.rah_static - rah1, p.wheelbase)
             prev = -self.preview_gain * self.preview.step(self._held_mean("encoders", ("SOG",)), pitch)
         return est.depth_mm, est.depth_std_mm, prev
 
@@ -570,7 +578,7 @@ class ControllerCore:
                     self.pass_id += 1
                     self._pass_stats = {}
                     # each pass starts from the set depth: no correction carried over the headland
-                    self.state = new_state(self.law, settle_s(self.law))
+                    self.state = new_state(self.law, settle_s(self.law), self.state)
                     out.events.append(self._pass_event(t_ns, "pass_started"))
             else:
                 self._lowered_since = None
@@ -578,6 +586,10 @@ class ControllerCore:
             self.lowered = False
             self._lowered_since = None
             out.events.append(self._pass_event(t_ns, "pass_ended"))
+            learnt = self.estimator.learnt(t_ns)
+            if self.tracking and learnt.taught_s >= LEARNT_MIN_S:
+                # what the depth wheel taught so far: the summary database keeps it for runs without one
+                out.events.append(EventOut(t_ns, "settings_changed", channel="tine_compliance", text=learnt.text()))
 
     def _pass_event(self, t_ns: int, kind: str) -> EventOut:
         return EventOut(t_ns, kind, pass_id=self.pass_id, work_mode=self.work_mode, set_depth_mm=self.set_depth_mm,

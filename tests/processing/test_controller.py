@@ -69,12 +69,14 @@ def test_tracking_fuel_mode_spends_the_band_toward_its_floor(preset) -> None:  #
     assert all(c.band_lo_mm == 320.0 and c.band_hi_mm == 400.0 for c in cmds if c.active)
 
 
-@pytest.mark.xfail(strict=True, reason="issue 25: depth_spread_mm (15 mm) is tighter than the true depth's spread "
-                   "(about 17 mm): only 92.9 % of this pass is no shallower than the floor, not 95 %")  # fmt: skip
+@pytest.mark.slow
 def test_tracking_fuel_mode_keeps_its_guarantee(preset) -> None:  # type: ignore[no-untyped-def]
-    """The guarantee the fuel mode spends the band by: 95 % of the distance no shallower than the floor."""
-    d, _active, _cmds = _work(_law(preset, "tracking"), "fuel", 1, 150.0)
-    assert np.mean(d >= 320.0) >= 0.95, np.mean(d >= 320.0)
+    """The guarantee the fuel mode spends the band by: 95 % of the distance no shallower than the floor, on a
+    150 m pass of seed 3 (where planning for the configured 15 mm spread gave 92.9 %) and of each held-out seed
+    201-205. The law plans for the spread it measures (15 % wider), not the configured one."""
+    for seed in (3, 201, 202, 203, 204, 205):
+        d, _active, _cmds = _work(_law(preset, "tracking"), "fuel", 1, 150.0, seed=seed)
+        assert np.mean(d >= 320.0) >= 0.95, (seed, np.mean(d >= 320.0))
 
 
 def _fault_run(preset, kind: str, start: float = 40.0, dur: float = 4.0):  # type: ignore[no-untyped-def]
@@ -160,15 +162,35 @@ def _no_wheel_depth(cfg, seed: int, length_m: float) -> np.ndarray:  # type: ign
     return np.concatenate(d)
 
 
-@pytest.mark.xfail(strict=True, reason="issue 25: without a depth wheel the tracking law's compliance prior puts "
-                   "single 200 m passes 4-27 mm deep (seeds 1-5: 404, 406, 427, 405, 425 mm)")  # fmt: skip
+def _learning_run(cfg, seed: int):  # type: ignore[no-untyped-def]
+    """Four 200 m passes with the depth wheel: what it taught (the last ``tine_compliance`` event)."""
+    from processing.controller.estimator import Learnt
+
+    spec = _tlog_spec(cfg, seed=seed, field=FieldSpec(passes=4, length_m=200.0))
+    texts = [e.text for step in run(fast_config(cfg), spec, True, derived=False) for e in step.outputs.events
+             if e.channel == "tine_compliance"]  # fmt: skip
+    assert len(texts) == 4, texts  # one at the end of each pass
+    learnt = Learnt.parse(texts[-1])
+    assert learnt is not None and learnt.basis == "learnt"
+    return learnt
+
+
 @pytest.mark.slow
 def test_tracking_without_a_depth_wheel_works_at_the_set_depth(preset) -> None:  # type: ignore[no-untyped-def]
-    """Without a depth wheel the tracking law runs on IID and its compliance estimate: each pass's mean true
-    depth within 10 mm of the set depth (the issue's target), seeds 1-5."""
-    cfg = replace(_law(preset, "tracking"), sensors={k: v for k, v in preset.sensors.items() if k != "AID"})
-    means = [float(_no_wheel_depth(cfg, seed, 200.0).mean()) for seed in (1, 2, 3, 4, 5)]
-    assert all(abs(m - 400.0) <= 10.0 for m in means), means
+    """Without a depth wheel the tracking law runs on IID and the compliance and climb lag a run with the wheel
+    taught it (learnt on tuning seed 101): each single 200 m pass's mean true depth within 10 mm of the set
+    depth (the issue's target), on the fair seeds 1-5 and the held-out 201-205. Seeds 3 and 5 climb about
+    3.4 m along their pass: from the configured start (no lag) they run 25-27 mm deep."""
+    from processing.controller.estimator import config_with_learnt
+
+    cfg = _law(preset, "tracking")
+    learnt = _learning_run(cfg, 101)
+    blind = config_with_learnt(replace(cfg, sensors={k: v for k, v in cfg.sensors.items() if k != "AID"}), learnt)
+    means = {seed: float(_no_wheel_depth(blind, seed, 200.0).mean()) for seed in (1, 2, 3, 4, 5, 201, 202, 203,
+                                                                                  204, 205)}  # fmt: skip
+    assert all(abs(m - 400.0) <= 10.0 for m in means.values()), means
+    # the configured start, nothing learnt: the climbing seed runs deep (what the learning fixes)
+    assert float(_no_wheel_depth(replace(blind, implement=cfg.implement), 3, 200.0).mean()) > 410.0
 
 
 @given(

@@ -32,9 +32,9 @@ def _run(config, faults=(), seed=37, law="tracking"):  # type: ignore[no-untyped
     rows: list[tuple[float, ...]] = []
     orig = ctrl.estimator.step
 
-    def step(iid, pred, aid, pins, learn=True):  # type: ignore[no-untyped-def]
-        est = orig(iid, pred, aid, pins, learn)
-        rows.append((ctrl._last_step_ns, iid, pred, aid, pins, est.depth_mm, float(ctrl.lowered)))
+    def step(iid, pred, aid, pins, learn=True, climb_mm_s=math.nan):  # type: ignore[no-untyped-def]
+        est = orig(iid, pred, aid, pins, learn, climb_mm_s)
+        rows.append((ctrl._last_step_ns, iid, pred, aid, pins, est.depth_mm, float(ctrl.lowered), climb_mm_s))
         return est
 
     ctrl.estimator.step = step  # type: ignore[method-assign]
@@ -83,17 +83,16 @@ def test_without_a_depth_wheel_the_mean_is_within_10_mm_once_the_compliance_is_l
     # learn on the first half of the pass with the wheel, then run the second half on IID alone
     learner = DepthEstimator()
     for row in r[:half]:
-        learner.step(row[1], row[2], row[3], row[4])
-    blind = DepthEstimator()
-    blind.reset_compliance(learner.s.compliance_mm_kn)
-    out = [blind.step(row[1], row[2], math.nan, row[4]) for row in r[half:]]
+        learner.step(row[1], row[2], row[3], row[4], climb_mm_s=row[7])
+    blind = DepthEstimator(learner.learnt().params(learner.p))
+    out = [blind.step(row[1], row[2], math.nan, row[4], climb_mm_s=row[7]) for row in r[half:]]
     est = np.array([e.depth_mm for e in out])
     assert abs(float(est.mean() - truth[half:].mean())) <= 10.0
     # and it says how uncertain it is: no narrower than with the wheel
-    assert out[-1].depth_std_mm > learner.step(r[-1, 1], r[-1, 2], r[-1, 3], r[-1, 4]).depth_std_mm
+    assert out[-1].depth_std_mm > learner.step(r[-1, 1], r[-1, 2], r[-1, 3], r[-1, 4], climb_mm_s=r[-1, 7]).depth_std_mm
     # the prior alone (nothing learned) is what the learning improves on
     prior = DepthEstimator()
-    est0 = np.array([prior.step(row[1], row[2], math.nan, row[4]).depth_mm for row in r[half:]])
+    est0 = np.array([prior.step(row[1], row[2], math.nan, row[4], climb_mm_s=row[7]).depth_mm for row in r[half:]])
     assert abs(float(est.mean() - truth[half:].mean())) <= abs(float(est0.mean() - truth[half:].mean())) + 2.0
 
 

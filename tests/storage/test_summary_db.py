@@ -202,3 +202,46 @@ def test_a_recording_starts_from_the_stored_calibration(tmp_path: Path) -> None:
     assert st.basis == "stored" and st.confidence == 0.96 and "stored calibration" in st.describe()
     other, st2 = start_radius(cfg, path, "t2")  # another tractor's calibration is not this one's
     assert other is cfg and st2.basis == "configured"
+
+
+def test_the_tine_compliance_is_kept_per_tractor_and_implement(url: str) -> None:
+    engine = db.open_db(url)
+    rows = [
+        db.ComplianceRow("t1", "ss", "s1", 100, "configured", 0.43, 0.2, 0.0, 1.0, 0.0),
+        db.ComplianceRow("t1", "ss", "s1", 200, "learnt", 0.39, 0.012, 0.88, 0.07, 150.0),
+        db.ComplianceRow("t1", "ss", "s1", 300, "learnt", 0.40, 0.011, 0.89, 0.06, 300.0),
+        db.ComplianceRow("t1", "other", "s2", 400, "learnt", 0.60, 0.02, 0.5, 0.1, 90.0),
+        db.ComplianceRow("t1", "ss", "s3", 500, "stored", 0.40, 0.011, 0.89, 0.06, 300.0),
+    ]
+    with db.transaction(engine) as c:
+        for r in rows:
+            db.write_compliance(c, r)
+    latest = db.latest_learnt_compliance(engine, "t1", "ss")
+    assert latest is not None and (latest.compliance_mm_kn, latest.lag_s, latest.taught_s) == (0.40, 0.89, 300.0)
+    assert latest.written_utc.endswith("Z")
+    other = db.latest_learnt_compliance(engine, "t1", "other")
+    assert other is not None and other.compliance_mm_kn == 0.60
+    assert db.latest_learnt_compliance(engine, "t2", "ss") is None
+
+
+def test_a_recording_starts_from_the_stored_compliance(tmp_path: Path) -> None:
+    from logger.agronomy.feed import start_compliance
+    from processing.config import load_preset
+
+    cfg = load_preset("mf8480")
+    path = str(tmp_path / "c.sqlite")
+    same, st = start_compliance(cfg, path, "t1")
+    assert same is cfg and st.basis == "configured" and st.compliance_mm_kn == cfg.implement.pin_compliance_mm_kn
+    with db.transaction(db.open_db(path)) as c:
+        db.write_compliance(c, db.ComplianceRow("t1", cfg.implement.name, "s1", 300, "learnt", 0.39, 0.012, 0.88,
+                                                0.07, 150.0))  # fmt: skip
+        db.write_compliance(c, db.ComplianceRow("t1", "another implement", "s1", 300, "learnt", 0.9, 0.01, 0.1,
+                                                0.07, 150.0))  # fmt: skip
+    started, st = start_compliance(cfg, path, "t1")
+    assert st.basis == "stored" and (st.compliance_mm_kn, st.lag_s) == (0.39, 0.88)
+    i = started.implement
+    assert (i.pin_compliance_mm_kn, i.pin_compliance_sd_mm_kn, i.tine_lag_s, i.tine_lag_sd_s) == (0.39, 0.012, 0.88,
+                                                                                                  0.07)  # fmt: skip
+    assert "stored" in st.describe() and "0.39" in st.describe()
+    # another tractor: the configured start
+    assert start_compliance(cfg, path, "t2")[1].basis == "configured"
