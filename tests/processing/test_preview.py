@@ -9,6 +9,7 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 
 from processing.controller.preview import Preview, PreviewGeometry
 
@@ -33,7 +34,11 @@ def test_the_preview_predicts_the_tines_ground_from_pitch_and_distance_alone() -
         want.append(zt - (zr + (zr - zf) / g.wheelbase_m * (g.tine_behind_mid_m - 0.5 * g.wheelbase_m)))
     a, b = np.array(got[1500:]), np.array(want[1500:])
     b = b - b.mean()
-    assert np.corrcoef(a, b)[0, 1] > 0.4  # the rebuild's damped start and today's slope cost the rest
+    # the rebuild's damped start and today's slope cost the rest: measured 0.52, a regression slope of 0.41 and
+    # an error of 13.8 mm rms against the 15.6 mm it predicts (it predicts better than nothing, little more)
+    assert np.corrcoef(a, b)[0, 1] > 0.45
+    assert 0.3 < float(np.polyfit(b, a, 1)[0]) < 1.2
+    assert float(np.std(a - b)) < float(np.std(b))
     # without pitch there is nothing to preview
     flat = Preview(g)
     assert max(abs(flat.step(v, 0.0)) for _ in range(2000)) < 1e-9
@@ -80,10 +85,27 @@ def step(v, pitch):
 core.preview.step = step
 for b in sorted(blocks, key=lambda b: (b.t0_ns, b.chain == "pots")):
     core.feed(b)
-print(len(got), sum(1 for g in got if g != 0.0), core.preview.distance_m)
+print(len(got), sum(1 for g in got if g != 0.0), repr(sum(abs(g) for g in got)), repr(core.preview.distance_m))
 """
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    n, acting, distance_m = r.stdout.split()
+    n, acting, total, distance_m = r.stdout.split()
     assert int(n) > 3000  # stepped at every control step of the pass
-    assert int(acting) > 1000  # and predicted a depth change over most of it
-    assert 60.0 < float(distance_m) < 140.0  # from the ground speed alone: the pass and its lead-in
+    assert int(acting) > 0.7 * int(n)  # predicted a depth change over most of it (76 %: out of work it rebuilds afresh)
+    # the same blocks where the simulator is importable: the same predictions, bit for bit
+    from processing.controller import ControllerCore
+
+    core = ControllerCore(cfg, derived=False)
+    got: list[float] = []
+    orig = core.preview.step
+
+    def step(v: float, pitch: float) -> float:
+        got.append(orig(v, pitch))
+        return got[-1]
+
+    core.preview.step = step  # type: ignore[method-assign]
+    for b in sorted(blocks, key=lambda b: (b.t0_ns, b.chain == "pots")):
+        core.feed(b)
+    assert (len(got), float(total), float(distance_m)) == (int(n), sum(abs(g) for g in got), core.preview.distance_m)
+    # the distance is the ground speed's: the simulator's own distance travelled over the same time, within 1 %
+    travelled = sum(float(np.sum(step_.truth.speed_m_s)) * 1e-3 for step_ in run(cfg, spec, False))
+    assert float(distance_m) == pytest.approx(travelled, rel=0.01)
