@@ -1,7 +1,8 @@
-"""The depth estimator of the tracking law: a three-state Kalman filter of the
-tine's depth (mm), the tine's compliance under draught (mm of depth per kN
-of lower-link pin force) and the tine's lag behind the tractor's climb (s),
-stepped once per control step (10 ms).
+"""The depth estimator of the tracking law: a Kalman filter of the tine's
+depth (mm), with the predicted IID's bias, the tine's compliance under
+draught (mm of depth per kN of lower-link pin force) and its lag behind the
+tractor's climb (s), fitted beside a trusted depth wheel; stepped once per
+control step (10 ms).
 
 - Prediction: the depth moves with the linkage's own movement, IID(alpha)
   (the potentiometer: precise); everything else (the ground under the tine,
