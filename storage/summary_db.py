@@ -55,7 +55,7 @@ from processing.passes import Cell, PassResult, PassSummary
 from processing.track import from_wkt
 
 DEFAULT_DB_NAME = "tlog.sqlite"
-HEAD = "0007_compliance"
+HEAD = "0007"
 
 metadata = MetaData()
 

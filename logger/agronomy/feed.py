@@ -488,20 +488,26 @@ def start_radius(
     return dataclasses.replace(config, tractor=tr), st
 
 
-def start_compliance(config: Config, db_path: str | None, tractor: str) -> tuple[Config, Learnt]:
+def start_compliance(
+    config: Config, db_path: str | None, tractor: str, migrate: bool = True
+) -> tuple[Config, Learnt]:
     """The configuration a recording starts from, with the depth estimator's
     compliance and climb lag learnt beside a trusted depth wheel for this
     tractor and implement (the summary database's latest) in place of the
     configured ones, where the database holds one; and that start (its
-    ``text()`` goes into the recording's metadata as ``tine_compliance``)."""
-    from storage.summary_db import latest_learnt_compliance, open_db
+    ``text()`` goes into the recording's metadata as ``tine_compliance``).
+    ``migrate`` False: only read, as in ``start_radius``."""
+    from storage.summary_db import db_url, latest_learnt_compliance, make_engine, open_db
 
     i = config.implement
     configured = Learnt(i.pin_compliance_mm_kn, i.pin_compliance_sd_mm_kn, i.tine_lag_s, i.tine_lag_sd_s, "configured")
     if not db_path:
         return config, configured
+    url = db_url(db_path)
+    if not migrate and url.startswith("sqlite:///") and not Path(url[len("sqlite:///") :]).exists():
+        return config, configured
     try:
-        row = latest_learnt_compliance(open_db(db_path), tractor, i.name)
+        row = latest_learnt_compliance(open_db(db_path) if migrate else make_engine(db_path), tractor, i.name)
     except Exception as exc:  # the recording goes on from the configured compliance; the pass log reports the database
         log.warning("no stored tine compliance read from %s: %s", db_path, exc)
         return config, configured

@@ -106,7 +106,7 @@ def node_controller(
 ) -> None:
     """The linkage controller alone: subscribes to the chains, publishes valve
     commands, derived state and events, until SIGTERM or Ctrl-C."""
-    from logger.agronomy.feed import start_radius
+    from logger.agronomy.feed import start_compliance, start_radius
     from logger.runtime.bus import open_session
     from logger.runtime.heap import IdleCollector, freeze_startup_heap
     from logger.runtime.nodes import ControllerNode
@@ -116,7 +116,8 @@ def node_controller(
     name = tractor or tractor_id(cfg)
     # only read: the recorder makes and upgrades the database
     cfg, radius = start_radius(cfg, db, name, migrate=False)
-    typer.echo(f"controller: slip uses {radius.describe()}")
+    cfg, compliance = start_compliance(cfg, db, name, migrate=False)
+    typer.echo(f"controller: slip uses {radius.describe()}; depth uses {compliance.describe()}")
     bc = tractor_bus_config(name, listen, connect, user, password_file, tls_root_ca)
     stop = threading.Event()
     _serve(stop)
@@ -380,12 +381,17 @@ def node_recorder(
     )  # fmt: skip
     if session_id:
         opts = dataclasses.replace(opts, session_id=session_id)
-    from logger.agronomy.feed import start_radius
+    from logger.agronomy.feed import start_compliance, start_radius
 
-    # the start the controller node takes from the same database (`tlog node controller --db`)
+    # the starts the controller node takes from the same database (`tlog node controller --db`)
     cfg, radius = start_radius(cfg, opts.db, tractor)
+    cfg, compliance = start_compliance(cfg, opts.db, tractor)
     clock: Any = UtcClock() if not sim_speed else ScaledClock(UTC_EPOCH_NS, sim_speed, session_mono0)
-    extra = {"rolling_radius": radius.text(), **dict(kv.split("=", 1) for kv in meta or [] if "=" in kv)}
+    extra = {
+        "rolling_radius": radius.text(),
+        "tine_compliance": compliance.text(),
+        **dict(kv.split("=", 1) for kv in meta or [] if "=" in kv),
+    }
     bc = tractor_bus_config(tractor, listen, connect, user, password_file, tls_root_ca)
     stop = threading.Event()
     restore = stop_on_signals(stop)

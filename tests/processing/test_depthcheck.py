@@ -82,7 +82,7 @@ def test_refuses_too_few_readings_saying_how_many() -> None:
 
 def test_refuses_readings_without_a_spread_of_draught() -> None:
     iid, _fx, d = _readings(np.random.default_rng(2), 0.3, 10, 10.0, 5.0)
-    with pytest.raises(DepthCheckError, match="draught spreads 0.00 kN"):
+    with pytest.raises(DepthCheckError, match=r"draught spreads 0\.00 kN"):
         fit_compliance(iid, np.full(10, 42.0), d)
     with pytest.raises(DepthCheckError, match="below 1 kN"):
         fit_compliance(iid, 42.0 + np.linspace(-0.5, 0.5, 10), d)

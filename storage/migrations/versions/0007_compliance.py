@@ -5,7 +5,7 @@ depth wheel has taught them, with their standard deviations and how long
 they were taught. ``tlog record`` starts from the latest learnt row of the
 tractor and implement.
 
-Revision ID: 0007_compliance
+Revision ID: 0007
 Revises: 0006
 """
 
@@ -14,7 +14,7 @@ from __future__ import annotations
 import sqlalchemy as sa
 from alembic import op
 
-revision = "0007_compliance"
+revision = "0007"
 down_revision: str | None = "0006"
 branch_labels = None
 depends_on = None

@@ -79,8 +79,11 @@ def test_bad_rows_are_reported_by_line_and_never_used(recording: Path, tmp_path:
     s = _states(recording)
     lifted = int(s[(s[:, 3] == 0) & (s[:, 0] > s[0, 0] + 2e9)][0, 0])  # the implement out of work
     utc = "1970-01-01T00:00:" + f"{t0 / 1e9:09.6f}"  # the simulated recording's sample clock starts at 0
-    rows = ["# a technician's sheet", "utc,t_ns,depth_mm", f",{good[1]}", f"{utc},,410", ",abc,400", f",{t0},deep",
-            f",{t0},-20", f",{int(s[-1, 0]) + 10**10},400", f",{lifted},400", "yesterday,,400", *[f",{g}" for g in good[2:]]]  # fmt: skip
+    rows = [
+        "# a technician's sheet", "utc,t_ns,depth_mm", f",{good[1]}", f"{utc},,410", ",abc,400", f",{t0},deep",
+        f",{t0},-20", f",{int(s[-1, 0]) + 10**10},400", f",{lifted},400", "yesterday,,400",
+        *[f",{g}" for g in good[2:]],
+    ]  # fmt: skip
     csv = tmp_path / "checks.csv"
     csv.write_text("\n".join(rows) + "\n")
     r = runner.invoke(app, ["can", "depth-check", str(recording), str(csv), "--json"])
