@@ -5,4 +5,4 @@ import of ``logger`` or ``storage``. Every model takes a float or a numpy
 array alike.
 """
 
-__version__ = "0.2.0"  # the same as pyproject.toml's (a test holds them together)
+__version__ = "0.3.0"  # the same as pyproject.toml's (a test holds them together)

@@ -43,7 +43,7 @@ def _build(cwd: Path, site: Path) -> subprocess.CompletedProcess[str]:
 def _copy_docs(tmp_path: Path) -> Path:
     tree = tmp_path / "tree"
     shutil.copytree(ROOT / "docs", tree / "docs")
-    for f in ("mkdocs.yml", "CHANGELOG.md"):
+    for f in ("mkdocs.yml", "CHANGELOG.md", "README.md"):
         shutil.copy(ROOT / f, tree / f)
     return tree
 

@@ -121,7 +121,8 @@ def match(recording: Path, checks: Path, window_s: float = 0.5) -> DepthCheckInp
         raise DepthCheckFileError(f"{recording}: no derived state (tlog/<t>/derived/state) in it")
     w = int(window_s * 1e9)
     for line, t_ns, depth in rows:
-        a, b = np.searchsorted(t, [t_ns - w, t_ns + w], side="left")
+        # within +- w, both ends included
+        a, b = np.searchsorted(t, t_ns - w, side="left"), np.searchsorted(t, t_ns + w, side="right")
         sel = slice(int(a), int(b))
         ok = low[sel] & np.isfinite(iid[sel]) & np.isfinite(fx[sel])
         if b == a:
