@@ -179,15 +179,15 @@ def _learning_run(cfg, seed: int):  # type: ignore[no-untyped-def]
 def test_tracking_without_a_depth_wheel_works_at_the_set_depth(preset) -> None:  # type: ignore[no-untyped-def]
     """Without a depth wheel the tracking law runs on IID and the compliance and climb lag a run with the wheel
     taught it (learnt on tuning seed 101): each single 200 m pass's mean true depth within 10 mm of the set
-    depth (the issue's target), on the fair seeds 1-5 and the held-out 201-205. Seeds 3 and 5 climb about
-    3.4 m along their pass: from the configured start (no lag) they run 25-27 mm deep."""
+    depth (the issue's target), on fair seeds 1, 3, 5 and held-out 201, 202 (all ten in the controller page's
+    comparison). Seeds 3 and 5 climb about 3.4 m along their pass: from the configured start (no lag) they run
+    25-27 mm deep."""
     from processing.controller.estimator import config_with_learnt
 
     cfg = _law(preset, "tracking")
     learnt = _learning_run(cfg, 101)
     blind = config_with_learnt(replace(cfg, sensors={k: v for k, v in cfg.sensors.items() if k != "AID"}), learnt)
-    means = {seed: float(_no_wheel_depth(blind, seed, 200.0).mean()) for seed in (1, 2, 3, 4, 5, 201, 202, 203,
-                                                                                  204, 205)}  # fmt: skip
+    means = {seed: float(_no_wheel_depth(blind, seed, 200.0).mean()) for seed in (1, 3, 5, 201, 202)}
     assert all(abs(m - 400.0) <= 10.0 for m in means.values()), means
     # the configured start, nothing learnt: the climbing seed runs deep (what the learning fixes)
     assert float(_no_wheel_depth(replace(blind, implement=cfg.implement), 3, 200.0).mean()) > 410.0

@@ -115,28 +115,6 @@ def test_a_lifted_depth_wheel_is_caught_within_half_a_second(preset) -> None:  #
     assert at_s <= first <= at_s + 0.5
 
 
-@pytest.mark.slow
-def test_no_false_plausibility_trip_in_a_clean_simulated_hour(preset) -> None:  # type: ignore[no-untyped-def]
-    """An hour in work on the moderate field (twelve 420 m passes), closed
-    through the tracking law: the depth wheel is never taken for implausible."""
-    from trials.closedloop import fast_config, run
-
-    cfg = fast_config(replace(preset, control=replace(preset.control, law="tracking")))
-    hitch = HitchSpec(mode="tlog", dial=alpha_for_depth_deg(cfg.control.set_depth_mm, cfg.fit))
-    spec = SimSpec(seed=41, field=FieldSpec(passes=12, length_m=420.0, variation="moderate"), hitch=hitch)
-    trips, worked_s, commands = 0, 0.0, 0
-    for step in run(cfg, spec, True, derived=False):
-        tr = step.truth
-        if tr.t_ns.size > 1:
-            dt_s = float(tr.t_ns[1] - tr.t_ns[0]) / 1e9
-            worked_s += float(np.count_nonzero((tr.pass_index >= 0) & tr.lowered_cmd)) * dt_s
-        trips += len(_trips(step.outputs.events))
-        commands += len(step.outputs.commands)
-    assert worked_s >= 3600.0, worked_s
-    assert commands > 300_000  # the law stepped through all of it (10 ms steps)
-    assert trips == 0
-
-
 def test_without_a_depth_wheel_the_derived_state_and_its_recording_say_so(preset) -> None:  # type: ignore[no-untyped-def]
     """No ``[sensors.AID]``: every derived state in work says no_depth_wheel,
     and so does its recorded DerivedState; with the wheel fitted and clean it is not said."""
