@@ -514,4 +514,11 @@ def start_compliance(
     if row is None:
         return config, configured
     st = Learnt(row.compliance_mm_kn, row.compliance_sd_mm_kn, row.lag_s, row.lag_sd_s, "stored", row.taught_s)
-    return config_with_learnt(config, st), st
+    cfg = config_with_learnt(config, st)
+    ci = cfg.implement
+    held = Learnt(ci.pin_compliance_mm_kn, ci.pin_compliance_sd_mm_kn, ci.tine_lag_s, ci.tine_lag_sd_s, "stored",
+                  row.taught_s)  # fmt: skip
+    if held != st:
+        log.warning("the stored tine compliance %s is outside [implement]'s ranges: starting from %s",
+                    st.text(), held.text())  # fmt: skip
+    return cfg, held

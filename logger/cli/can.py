@@ -265,3 +265,5 @@ def can_depth_check(
     )
     typer.echo("in the configuration's [implement] table:")
     typer.echo(f"    {toml}")
+    typer.echo("(the maps read it; the tracking law's depth estimator starts from pin_compliance_mm_kn, "
+               "which only a depth wheel teaches)")  # fmt: skip

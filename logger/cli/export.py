@@ -65,6 +65,10 @@ def export_cmd(
         raise typer.BadParameter(f"{control!r}: auto, tlog, position, draught or mixed", param_hint="--control")
     if method not in ("auto", "idw"):
         raise typer.BadParameter(f"{method!r}: auto or idw", param_hint="--method")
+    # the range [implement] tine_compliance_mm_kn takes; NaN would leave every cell without a value
+    if tine_compliance is not None and not -5.0 <= tine_compliance <= 20.0:
+        raise typer.BadParameter(f"{tine_compliance:g}: a compliance from -5 to 20 mm/kN",
+                                 param_hint="--tine-compliance")  # fmt: skip
     params = MapParams(
         control=control, cell_m=cell_m, grid_m=grid_m, zones=zones, seed=seed, method=method,
         cleaning=CleaningRules(rtk_only=rtk_only, local_trim=not global_trim),

@@ -31,8 +31,18 @@ def verify_cmd(
     recording) go through one controller in their order, its state carried
     from file to file. With --set: what the controller would have done with
     other settings, and the pass figures the models predict."""
-    from logger.offline.verify import ABS_TOL, REL_TOL, VerifyError, file_session, sessions, verify, what_if
+    from logger.offline.verify import (
+        ABS_TOL,
+        REL_TOL,
+        VerifyError,
+        file_session,
+        recorded_version,
+        sessions,
+        verify,
+        what_if,
+    )  # fmt: skip
     from logger.runtime.configfile import load_config_file
+    from processing import __version__
     from processing.config import ConfigError
 
     for f in files:
@@ -86,6 +96,13 @@ def verify_cmd(
                 continue
             typer.echo(f"  DIVERGES: {rep.diverging} of {max(rep.compared, 1)} messages differ ({tol})")
             typer.echo(f"  first: {rep.first}")
+            made_by = recorded_version(group[0])
+            if made_by and made_by != __version__:
+                typer.echo(
+                    f"  note: recorded by tlog {made_by}, verified by tlog {__version__}: a change to the controller "
+                    "between them shows as a difference (CHANGELOG.md); verify with the release that recorded it",
+                    err=True,
+                )
             failed = True
     except (VerifyError, ConfigError) as exc:
         typer.echo(str(exc), err=True)

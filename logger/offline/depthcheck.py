@@ -2,8 +2,10 @@
 recording's derived state, for ``processing.depthcheck.fit_compliance``.
 
 The CSV has a header naming ``t_ns`` (the recording's sample time, ns) or
-``utc`` (ISO 8601; without a zone, UTC), and ``depth_mm`` (the tine's measured
-depth, mm); ``#`` lines are comments. Each reading is matched to the
+``utc`` (ISO 8601; without a zone, UTC: the wall-clock time a technician
+notes, put on the sample clock through the recording's own receipt times,
+which are UTC, since a board's or the simulator's sample clock is not), and
+``depth_mm`` (the tine's measured depth, mm); ``#`` lines are comments. Each reading is matched to the
 recording's derived state in work (lowered) within ``window_s`` of its time:
 the mean predicted depth IID (mm) and draught Fx (kN) there. A row that
 cannot be used is reported with its line and why, and left out."""
@@ -52,9 +54,9 @@ def _parse_utc(text: str) -> int:
     return (d - datetime(1970, 1, 1, tzinfo=UTC)) // timedelta(microseconds=1) * 1000
 
 
-def read_checks(path: Path, rejected: list[tuple[int, str]]) -> list[tuple[int, int, float]]:
-    """The CSV's rows as (line, t_ns, depth_mm); bad rows into ``rejected``."""
-    rows: list[tuple[int, int, float]] = []
+def read_checks(path: Path, rejected: list[tuple[int, str]]) -> list[tuple[int, int, float, bool]]:
+    """The CSV's rows as (line, t_ns, depth_mm, the time is UTC); bad rows into ``rejected``."""
+    rows: list[tuple[int, int, float, bool]] = []
     header: list[str] | None = None
     with path.open(newline="", encoding="utf-8-sig", errors="replace") as fh:
         for n, row in enumerate(csv.reader(fh), start=1):
@@ -68,8 +70,9 @@ def read_checks(path: Path, rejected: list[tuple[int, str]]) -> list[tuple[int, 
                     )
                 continue
             cells = dict(zip(header, (c.strip() for c in row), strict=False))
+            is_utc = not cells.get("t_ns")
             try:
-                t_ns = int(cells["t_ns"]) if cells.get("t_ns") else _parse_utc(cells.get("utc", ""))
+                t_ns = _parse_utc(cells.get("utc", "")) if is_utc else int(cells["t_ns"])
             except (ValueError, OverflowError):
                 rejected.append((n, f"time {cells.get('t_ns') or cells.get('utc') or '(empty)'!r} is not a time"))
                 continue
@@ -81,14 +84,15 @@ def read_checks(path: Path, rejected: list[tuple[int, str]]) -> list[tuple[int, 
             if not math.isfinite(depth) or depth <= 0.0:
                 rejected.append((n, f"depth_mm {depth:g} is not a depth in the ground"))
                 continue
-            rows.append((n, t_ns, depth))
+            rows.append((n, t_ns, depth, is_utc))
     if header is None:
         raise DepthCheckFileError("no header and no readings")
     return rows
 
 
-def _states(recording: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
-    """(t_ns, iid_mm, fx_kn, lowered) of every derived state of the recording (a file or a folder of them)."""
+def _states(recording: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
+    """(t_ns, iid_mm, fx_kn, lowered, log_time_ns) of every derived state of the recording (a file or a
+    folder of them), in sample time's order."""
     import schemas
     from schemas import pb
     from storage.mcap_io import read_messages
@@ -98,6 +102,7 @@ def _states(recording: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.nda
     iid: list[float] = []
     fx: list[float] = []
     low: list[bool] = []
+    log: list[int] = []
     for f in files:
         for m in read_messages(f):
             if m.topic.endswith("/derived/state"):
@@ -106,28 +111,37 @@ def _states(recording: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.nda
                 iid.append(d.iid_mm)
                 fx.append(d.fx_kn)
                 low.append(d.lowered)
+                log.append(m.log_time_ns)
     order = np.argsort(np.asarray(t, dtype=np.int64), kind="stable")
     return (np.asarray(t, dtype=np.int64)[order], np.asarray(iid, dtype=np.float64)[order],
-            np.asarray(fx, dtype=np.float64)[order], np.asarray(low, dtype=bool)[order], len(files))  # fmt: skip
+            np.asarray(fx, dtype=np.float64)[order], np.asarray(low, dtype=bool)[order],
+            np.asarray(log, dtype=np.int64)[order], len(files))  # fmt: skip
 
 
 def match(recording: Path, checks: Path, window_s: float = 0.5) -> DepthCheckInput:
     """The CSV's readings with the recording's IID and draught around each (see the module docstring)."""
     out = DepthCheckInput()
     rows = read_checks(checks, out.rejected)
-    t, iid, fx, low, out.files = _states(recording)
+    t, iid, fx, low, log, out.files = _states(recording)
     out.states = int(t.size)
     if t.size == 0:
         raise DepthCheckFileError(f"{recording}: no derived state (tlog/<t>/derived/state) in it")
     w = int(window_s * 1e9)
-    for line, t_ns, depth in rows:
+    by_log = np.argsort(log, kind="stable")
+    for line, t_row, depth, is_utc in rows:
+        t_ns = t_row
+        if is_utc:
+            # onto the sample clock by the offset of the state received nearest that time
+            j = int(by_log[min(int(np.searchsorted(log[by_log], t_row)), log.size - 1)])
+            t_ns = t_row - int(log[j] - t[j])
         # within +- w, both ends included
         a, b = np.searchsorted(t, t_ns - w, side="left"), np.searchsorted(t, t_ns + w, side="right")
         sel = slice(int(a), int(b))
         ok = low[sel] & np.isfinite(iid[sel]) & np.isfinite(fx[sel])
         if b == a:
             where = "before" if t_ns < t[0] else ("after" if t_ns > t[-1] else "in a gap of")
-            out.rejected.append((line, f"t {t_ns} ns is {where} the recording ({t[0]}..{t[-1]} ns)"))
+            said = f"t {t_ns} ns" + (" (its utc on the recording's sample clock)" if is_utc else "")
+            out.rejected.append((line, f"{said} is {where} the recording ({t[0]}..{t[-1]} ns)"))
         elif not ok.any():
             out.rejected.append((line, f"the implement was not in work within {window_s:g} s of t {t_ns} ns"))
         else:

@@ -147,6 +147,17 @@ def file_session(path: str | os.PathLike[str]) -> tuple[str, int]:
     return "", 0
 
 
+def recorded_version(path: str | os.PathLike[str]) -> str:
+    """The tlog release that made the file (its ``tlog.recording`` metadata's ``tlog_version``; "" without)."""
+    rep = ScanReport(os.fspath(path))
+    try:
+        for _ in scan_raw(path, rep, lambda c: False):
+            break
+    except NotMcapError:
+        return ""
+    return next((m.metadata.get("tlog_version", "") for m in rep.metadata if m.name == META_RECORDING), "")
+
+
 def sessions(paths: Sequence[str | os.PathLike[str]]) -> list[list[str]]:
     """Files and folders (their ``*.mcap``) as sessions: each session's files
     in their order (file index, then name); sessions in the order first named."""

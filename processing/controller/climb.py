@@ -40,13 +40,17 @@ class ClimbRate:
         self._rate = math.nan
         self._t_ns: int | None = None
 
-    def push(self, t_ns: int, alt_m: float, quality: int, flags: int = 0) -> None:
-        """One fix at sample time ``t_ns``: its altitude (m), GGA quality and validity flags."""
+    def push(self, t_ns: int, alt_m: float, quality: int, flags: int = 0, now_ns: int | None = None) -> None:
+        """One fix at sample time ``t_ns`` (the receiver's clock: the slope's time): its altitude (m), GGA
+        quality and validity flags; ``now_ns`` the control step's time it arrived at (the clock
+        ``rate_mm_s`` is asked in; ``t_ns`` where both are one clock)."""
         if quality == RTK_FIXED and not flags and math.isfinite(alt_m):
             self._fixes.append((t_ns, alt_m))
         while self._fixes and self._fixes[0][0] < t_ns - self.window_ns:
             self._fixes.popleft()
-        self._t_ns = t_ns
+        # staleness in the control step's clock: on a retrofit the pots are stamped by the board's clock and
+        # the fixes in UTC, so comparing a step's time with a fix's would never find the fixes stale
+        self._t_ns = t_ns if now_ns is None else now_ns
         self._rate = self._slope()
 
     def reset(self) -> None:
@@ -56,7 +60,8 @@ class ClimbRate:
         self._rate = math.nan
 
     def rate_mm_s(self, t_ns: int) -> float:
-        """The climb (mm/s) as of the latest fix; NaN with too few fixes, or none for ``stale_s``."""
+        """The climb (mm/s) as of the latest fix; NaN with too few fixes, or none for ``stale_s`` (``t_ns`` in
+        the clock ``push`` was given as ``now_ns``)."""
         if self._t_ns is None or t_ns - self._t_ns > self.stale_ns:
             return math.nan
         return self._rate

@@ -237,7 +237,8 @@ class ControllerCore:
                 )
             self.latest[block.chain] = block
             if block.gnss is not None and self.climb is not None:
-                self.climb.push(block.t0_ns, block.gnss.alt_m, block.gnss.fix_quality, block.gnss.flags)
+                self.climb.push(block.t0_ns, block.gnss.alt_m, block.gnss.fix_quality, block.gnss.flags,
+                                now_ns=self._last_step_ns)  # fmt: skip
             self._chain_flags(block, out)
             if batch is not None and block.chain == "pots" and block.n:
                 self._control(batch, block, out)

@@ -33,7 +33,7 @@ same inputs give the same bits (``tlog verify``).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
@@ -213,7 +213,8 @@ class DepthEstimator:
         s, p = self.s, self.p
         f = pins_kn if math.isfinite(pins_kn) else 0.0
         # climbing, the tine works deeper than IID says
-        w = climb_mm_s if math.isfinite(climb_mm_s) and s.l_ll > 0.0 else 0.0
+        # (a lag configured with sd 0 is held: applied, never taught)
+        w = climb_mm_s if math.isfinite(climb_mm_s) and (s.l_ll > 0.0 or s.lag_s != 0.0) else 0.0
         bias = s.compliance_mm_kn * f - s.lag_s * w
         if not math.isfinite(s.depth_mm):
             # the first estimate: IID less its bias, with IID's uncertainty, so that a depth wheel
@@ -274,6 +275,8 @@ class DepthEstimator:
         s.l_cc = keep * s.l_cc + f_kn * f_kn * inv_r
         s.e_c = keep * s.e_c + f_kn * y_mm * inv_r
         if s.l_ll <= 0.0:
+            # the lag held (none, or configured with sd 0): the compliance alone, the held lag's share taken out
+            s.e_c += f_kn * (s.lag_s * w_mm_s) * inv_r
             s.compliance_mm_kn, s.p_cc = s.e_c / s.l_cc, 1.0 / s.l_cc
             return
         x_l = -w_mm_s
@@ -288,8 +291,17 @@ class DepthEstimator:
 
 def config_with_learnt(config: Config, learnt: Learnt) -> Config:
     """``config`` with its estimator's start (``[implement] pin_compliance_mm_kn``, ``tine_lag_s`` and their
-    standard deviations) replaced by ``learnt`` (a recording then carries it, and ``tlog verify`` replays it)."""
-    i = replace(config.implement, pin_compliance_mm_kn=learnt.compliance_mm_kn,
-                pin_compliance_sd_mm_kn=learnt.compliance_sd_mm_kn, tine_lag_s=learnt.lag_s,
-                tine_lag_sd_s=learnt.lag_sd_s)  # fmt: skip
+    standard deviations) replaced by ``learnt`` (a recording then carries it, and ``tlog verify`` replays it).
+    Each value is held within its key's range, so that the recording's configuration loads again: the fit has
+    no bounds of its own (a lag learnt below 0 s starts the next run at 0)."""
+    spec = {f.name: f.metadata for f in fields(config.implement)}
+
+    def held(key: str, v: float) -> float:
+        lo, hi = spec[key].get("min"), spec[key].get("max")
+        return min(max(v, lo if lo is not None else v), hi if hi is not None else v)
+
+    i = replace(config.implement, pin_compliance_mm_kn=held("pin_compliance_mm_kn", learnt.compliance_mm_kn),
+                pin_compliance_sd_mm_kn=held("pin_compliance_sd_mm_kn", learnt.compliance_sd_mm_kn),
+                tine_lag_s=held("tine_lag_s", learnt.lag_s),
+                tine_lag_sd_s=held("tine_lag_sd_s", learnt.lag_sd_s))  # fmt: skip
     return replace(config, implement=i)

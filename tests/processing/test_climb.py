@@ -65,3 +65,39 @@ def test_the_lag_is_learnt_beside_a_wheel_and_used_without_one() -> None:
     assert out[-1].depth_std_mm >= 25.0 * back.lag_sd_s
     # the configured start (no lag) is 22 mm out on the same climb
     assert DepthEstimator().step(400.0, iid, math.nan, 70.0, climb_mm_s=25.0).depth_mm < 380.0
+
+
+def test_staleness_is_judged_in_the_control_steps_clock_not_the_receivers() -> None:
+    """A retrofit stamps the pots by the board's clock (from power-up) and the fixes in UTC: a fix's time
+    says nothing of when the control step last heard one."""
+    c = ClimbRate(window_s=20.0, min_fixes=50)
+    utc0, board0 = 1_780_000_000 * 10**9, 5 * 10**9
+    for k in range(100):
+        c.push(utc0 + k * 100_000_000, 100.0 + 0.002 * k, 4, now_ns=board0 + k * 100_000_000)
+    last = board0 + 99 * 100_000_000
+    assert c.rate_mm_s(last + 500_000_000) == pytest.approx(20.0, rel=1e-6)
+    assert math.isnan(c.rate_mm_s(last + 2_000_000_000))  # the receiver silent for 2 s: stale
+
+
+def test_a_lag_configured_with_sd_0_is_held_applied_and_never_taught() -> None:
+    held = DepthEstimator(EstimatorParams(compliance0_mm_kn=0.0, lag0_s=1.0, lag0_sd_s=0.0))
+    level = DepthEstimator(EstimatorParams(compliance0_mm_kn=0.0, lag0_s=1.0, lag0_sd_s=0.0))
+    for _ in range(200):
+        up = held.step(400.0, 400.0, math.nan, 50.0, climb_mm_s=30.0)
+        flat = level.step(400.0, 400.0, math.nan, 50.0, climb_mm_s=0.0)
+    assert up.depth_mm - flat.depth_mm == pytest.approx(30.0, abs=1.0)  # climbing 30 mm/s, 1 s late: 30 mm deeper
+    # taught beside a wheel that reads IID less the held lag's share: the compliance stays 0, the lag 1 s
+    for _ in range(3000):
+        held.step(400.0, 400.0, 430.0, 50.0, climb_mm_s=30.0)
+    assert held.s.lag_s == 1.0 and abs(held.s.compliance_mm_kn) < 0.05
+
+
+def test_a_learnt_value_outside_its_keys_range_starts_the_next_run_within_it(preset) -> None:  # type: ignore[no-untyped-def]
+    """The fit has no bounds: a lag learnt below 0 s would make the recording's configuration unloadable."""
+    from processing.config import as_plain, config_from_plain
+    from processing.controller.estimator import config_with_learnt
+
+    cfg = config_with_learnt(preset, Learnt(-0.2, 0.05, -0.4, 0.3, "stored"))
+    assert cfg.implement.pin_compliance_mm_kn == 0.0 and cfg.implement.tine_lag_s == 0.0
+    assert cfg.implement.tine_lag_sd_s == 0.3
+    assert config_from_plain(as_plain(cfg)).implement == cfg.implement  # the recording's configuration loads again

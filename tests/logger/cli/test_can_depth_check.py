@@ -5,6 +5,7 @@ fitted against the recording's IID and draught, bad rows reported by line."""
 from __future__ import annotations
 
 import json
+from datetime import UTC, datetime, timedelta
 from pathlib import Path
 
 import numpy as np
@@ -78,7 +79,15 @@ def test_bad_rows_are_reported_by_line_and_never_used(recording: Path, tmp_path:
     t0 = int(good[0].split(",")[0])
     s = _states(recording)
     lifted = int(s[(s[:, 3] == 0) & (s[:, 0] > s[0, 0] + 2e9)][0, 0])  # the implement out of work
-    utc = "1970-01-01T00:00:" + f"{t0 / 1e9:09.6f}"  # the simulated recording's sample clock starts at 0
+    # a technician notes the wall clock: the UTC time the recording received the state at t0 (the simulator's
+    # sample clock starts at 0; its receipt times are UTC from the simulated start)
+    near = min(
+        ((abs(d.t_ns - t0), m.log_time_ns - d.t_ns) for f in recording.glob("*.mcap") for m in read_messages(f)
+         if m.topic.endswith("/derived/state") for d in [schemas.decode(pb.DerivedState, m.data)]),
+    )  # fmt: skip
+    log_t0 = t0 + near[1]
+    assert near[0] <= 20_000_000 and near[1] > 10**18  # a state within 20 ms; receipt times a real date
+    utc = (datetime(1970, 1, 1, tzinfo=UTC) + timedelta(microseconds=log_t0 // 1000)).isoformat()
     rows = [
         "# a technician's sheet", "utc,t_ns,depth_mm", f",{good[1]}", f"{utc},,410", ",abc,400", f",{t0},deep",
         f",{t0},-20", f",{int(s[-1, 0]) + 10**10},400", f",{lifted},400", "yesterday,,400",
@@ -97,7 +106,8 @@ def test_bad_rows_are_reported_by_line_and_never_used(recording: Path, tmp_path:
         assert f"{csv}:{n}: left out:" in r.stderr
     used = [d["line"] for d in got["readings_detail"]]
     assert used == [3, 4, *range(11, 11 + len(good) - 2)]
-    assert got["readings_detail"][1]["t_ns"] == t0 and got["readings_detail"][1]["depth_mm"] == 410.0
+    # the utc row put on the sample clock (its text holds microseconds)
+    assert abs(got["readings_detail"][1]["t_ns"] - t0) < 1000 and got["readings_detail"][1]["depth_mm"] == 410.0
 
 
 def test_too_few_readings_and_a_csv_without_its_columns_are_refused(recording: Path, tmp_path: Path) -> None:
@@ -129,3 +139,8 @@ def test_export_maps_the_recording_again_with_the_fitted_compliance(recording: P
         means[c] = float(np.nanmean(np.asarray(col["resistance_kn"], float)))
         assert f"{float(c):.3f} mm/kN" in (tmp_path / c / "provenance.json").read_text()
     assert means["1.5"] > means["0.0"] * 1.05
+    # outside [implement]'s range, or not a number: refused, naming the option
+    for c in ("nan", "25"):
+        r = runner.invoke(app, ["export", str(recording), "--out", str(tmp_path / "bad"), "--tine-compliance", c])
+        assert r.exit_code == 2 and "--tine-compliance" in r.output, r.output
+        assert not (tmp_path / "bad" / "field.gpkg").exists()
