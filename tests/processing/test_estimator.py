@@ -17,13 +17,17 @@ from fieldsim.rig import SimRig
 from processing.controller import ControllerCore, Outputs
 from processing.controller.estimator import DepthEstimator
 from processing.kinematics import alpha_for_depth_deg
-from trials.closedloop import calibrators, to_block
+from trials.closedloop import calibrators, fast_config, to_block
 
 
-def _run(config, faults=(), seed=37, law="tracking"):  # type: ignore[no-untyped-def]
+def _run(config, faults=(), seed=37, law="tracking", fast=True):  # type: ignore[no-untyped-def]
     """A 100 m pass closed through the controller; (truth t_ns, truth depth,
-    per-step estimator inputs and estimates, events)."""
+    per-step estimator inputs and estimates, events). ``fast``: the closed
+    loop's larger blocks (the same loop; the simulated sensors' noise then
+    falls differently, so the figures move by a mm or two)."""
     cfg = replace(config, control=replace(config.control, law=law))
+    if fast:
+        cfg = fast_config(cfg)
     hitch = HitchSpec(mode="tlog", dial=alpha_for_depth_deg(cfg.control.set_depth_mm, cfg.fit))
     spec = SimSpec(seed=seed, field=FieldSpec(passes=1, length_m=100.0), faults=faults, hitch=hitch)
     rig = SimRig(cfg, spec)
@@ -108,7 +112,8 @@ def test_no_false_plausibility_trip_on_a_clean_pass_where_the_100_mm_check_trips
 
 def test_a_lifted_depth_wheel_is_caught_within_half_a_second(preset) -> None:  # type: ignore[no-untyped-def]
     at_s = 40.0
-    _t, _d, _ok, _rows, events = _run(preset, faults=(Fault("depth_wheel_lift", at_s, 2.0),))
+    # the appliance's own block sizes: the catch's latency is what is tested
+    _t, _d, _ok, _rows, events = _run(preset, faults=(Fault("depth_wheel_lift", at_s, 2.0),), fast=False)
     trips = _trips(events)
     assert trips, "the lifted wheel was not caught"
     first = min(e.t_ns for e in trips) / 1e9
@@ -123,7 +128,7 @@ def test_without_a_depth_wheel_the_derived_state_and_its_recording_say_so(preset
     from trials.closedloop import run
 
     for fitted in (True, False):
-        cfg = replace(preset, control=replace(preset.control, law="tracking"))
+        cfg = fast_config(replace(preset, control=replace(preset.control, law="tracking")))
         if not fitted:
             cfg = replace(cfg, sensors={k: v for k, v in cfg.sensors.items() if k != "AID"})
         hitch = HitchSpec(mode="tlog", dial=alpha_for_depth_deg(cfg.control.set_depth_mm, cfg.fit))

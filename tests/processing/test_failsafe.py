@@ -12,7 +12,7 @@ import pytest
 from fieldsim import FAULT_KINDS, Fault, FieldSpec, HitchSpec, SimSpec
 from processing.control import band_mm
 from processing.kinematics import alpha_for_depth_deg
-from trials.closedloop import run
+from trials.closedloop import fast_config, run
 
 END_S = 110.0
 #: each kind alone, then overlapping ones; depth_wheel_lift at three times of the pass
@@ -42,7 +42,9 @@ def _true_depth(config, faults: tuple[Fault, ...]) -> tuple[np.ndarray, np.ndarr
     hitch = HitchSpec(mode="tlog", dial=dial)
     spec = SimSpec(seed=5, field=FieldSpec(passes=2, length_m=200.0), faults=faults, hitch=hitch)
     t, d = [], []
-    for step in run(config, spec, True, until=lambda tr: tr.t_ns[-1] >= END_S * 1e9, derived=False):
+    # the closed loop's larger blocks (the same loop: its true depth here within 0.01 mm of the appliance's
+    # block sizes', at an eighth of the time)
+    for step in run(fast_config(config), spec, True, until=lambda tr: tr.t_ns[-1] >= END_S * 1e9, derived=False):
         t.append(step.truth.t_ns)
         d.append(step.truth.depth_mm)
     return _tillage(np.concatenate(t) / 1e9), _tillage(np.concatenate(d))

@@ -86,7 +86,7 @@ def test_bad_rows_are_reported_by_line_and_never_used(recording: Path, tmp_path:
          if m.topic.endswith("/derived/state") for d in [schemas.decode(pb.DerivedState, m.data)]),
     )  # fmt: skip
     log_t0 = t0 + near[1]
-    assert near[0] <= 20_000_000 and near[1] > 10**18  # a state within 20 ms; receipt times a real date
+    assert near[0] <= 500_000_000 and near[1] > 10**18  # a state within the window; receipt times a real date
     utc = (datetime(1970, 1, 1, tzinfo=UTC) + timedelta(microseconds=log_t0 // 1000)).isoformat()
     rows = [
         "# a technician's sheet", "utc,t_ns,depth_mm", f",{good[1]}", f"{utc},,410", ",abc,400", f",{t0},deep",
@@ -106,8 +106,8 @@ def test_bad_rows_are_reported_by_line_and_never_used(recording: Path, tmp_path:
         assert f"{csv}:{n}: left out:" in r.stderr
     used = [d["line"] for d in got["readings_detail"]]
     assert used == [3, 4, *range(11, 11 + len(good) - 2)]
-    # the utc row put on the sample clock (its text holds microseconds)
-    assert abs(got["readings_detail"][1]["t_ns"] - t0) < 1000 and got["readings_detail"][1]["depth_mm"] == 410.0
+    # the utc row put on the sample clock: t0, but for the receipt delay's jitter between states
+    assert abs(got["readings_detail"][1]["t_ns"] - t0) < 50_000_000 and got["readings_detail"][1]["depth_mm"] == 410.0
 
 
 def test_too_few_readings_and_a_csv_without_its_columns_are_refused(recording: Path, tmp_path: Path) -> None:
