@@ -159,31 +159,31 @@ def not_computed_line(recorder: Recorder) -> str:
     return "; ".join(f"{', '.join(dict.fromkeys(v))}: {why}" for why, v in by_why.items())
 
 
+def _latest_basis(recorder: Recorder, channel: str, parse: Any, otherwise: str) -> str:
+    """The description of the controller's latest ``channel`` event (``parse`` of its text), else of the
+    session's start (the recording metadata under the same name), else ``otherwise``."""
+    for _key, e in reversed(list(recorder.events)):
+        if e.channel == channel:
+            st = parse(e.text)
+            if st is not None:
+                return str(st.describe())
+    st = parse(recorder.metadata.get(channel, ""))
+    return str(st.describe()) if st is not None else otherwise
+
+
 def slip_basis(recorder: Recorder) -> str:
     """Which rolling radius and ground-speed source slip uses: the controller's
     latest ``rolling_radius`` event, else the session's start (its metadata)."""
     if recorder.metadata.get("tractor_profile", "") == "isobus":
         return ("the tractor's 65096 wheel-based speed (its radius corrected at zero slip on the headlands) "
                 "against its 65097 ground-based speed")
-    for _key, e in reversed(list(recorder.events)):
-        if e.channel == "rolling_radius":
-            st = RadiusState.parse(e.text)
-            if st is not None:
-                return st.describe()
-    st = RadiusState.parse(recorder.metadata.get("rolling_radius", ""))
-    return st.describe() if st is not None else "r as configured"
+    return _latest_basis(recorder, "rolling_radius", RadiusState.parse, "r as configured")
 
 
 def compliance_basis(recorder: Recorder) -> str:
     """Which compliance and climb lag the depth estimator uses: the controller's
     latest ``tine_compliance`` event (learnt), else the session's start (its metadata)."""
-    for _key, e in reversed(list(recorder.events)):
-        if e.channel == "tine_compliance":
-            st = Learnt.parse(e.text)
-            if st is not None:
-                return st.describe()
-    st = Learnt.parse(recorder.metadata.get("tine_compliance", ""))
-    return st.describe() if st is not None else "compliance as configured"
+    return _latest_basis(recorder, "tine_compliance", Learnt.parse, "compliance as configured")
 
 
 def render(recorder: Recorder, health: Health, title: str) -> Group:
