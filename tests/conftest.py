@@ -12,6 +12,14 @@ REPO = Path(__file__).resolve().parents[1]
 SHARED = REPO.parent / "shared"
 
 
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Files with a test marked ``slow`` first, each file's tests in their own order: the two workers
+    (``--dist loadfile``) then start the long files and fill in with the short ones, instead of one worker
+    finishing a long file alone at the end."""
+    slow = {item.path for item in items if item.get_closest_marker("slow") is not None}
+    items.sort(key=lambda item: item.path not in slow)
+
+
 @pytest.fixture(scope="session")
 def preset() -> Config:
     return load_preset("mf8480")

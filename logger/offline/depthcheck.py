@@ -128,12 +128,17 @@ def match(recording: Path, checks: Path, window_s: float = 0.5) -> DepthCheckInp
         raise DepthCheckFileError(f"{recording}: no derived state (tlog/<t>/derived/state) in it")
     w = int(window_s * 1e9)
     by_log = np.argsort(log, kind="stable")
+    log_sorted, offset = log[by_log], (log - t)[by_log]
     for line, t_row, depth, is_utc in rows:
         t_ns = t_row
         if is_utc:
-            # onto the sample clock by the offset of the state received nearest that time
-            j = int(by_log[min(int(np.searchsorted(log[by_log], t_row)), log.size - 1)])
-            t_ns = t_row - int(log[j] - t[j])
+            # onto the sample clock by the median receipt offset of the states received within 5 s of that
+            # time (one state's offset carries its own delivery delay)
+            a0, b0 = np.searchsorted(log_sorted, [t_row - 5_000_000_000, t_row + 5_000_000_000])
+            if b0 == a0:  # nothing near: the nearest state's, and the reading then falls outside the recording
+                a0 = min(int(a0), log.size - 1)
+                b0 = a0 + 1
+            t_ns = t_row - int(np.median(offset[int(a0) : int(b0)]))
         # within +- w, both ends included
         a, b = np.searchsorted(t, t_ns - w, side="left"), np.searchsorted(t, t_ns + w, side="right")
         sel = slice(int(a), int(b))

@@ -19,6 +19,9 @@ from processing.controller.estimator import DepthEstimator
 from processing.kinematics import alpha_for_depth_deg
 from trials.closedloop import calibrators, fast_config, to_block
 
+#: a long file: the test command starts it first (tests/conftest.py)
+pytestmark = pytest.mark.slow
+
 
 def _run(config, faults=(), seed=37, law="tracking", fast=True):  # type: ignore[no-untyped-def]
     """A 100 m pass closed through the controller; (truth t_ns, truth depth,

@@ -13,6 +13,9 @@ import pytest
 
 from processing.controller.preview import Preview, PreviewGeometry
 
+#: a long file: the test command starts it first (tests/conftest.py)
+pytestmark = pytest.mark.slow
+
 
 def _ground_mm(x_m: np.ndarray) -> np.ndarray:
     return 40.0 * np.sin(2 * math.pi * x_m / 15.0) + 15.0 * np.sin(2 * math.pi * x_m / 9.0)
@@ -67,7 +70,10 @@ def test_the_controllers_preview_runs_with_the_simulators_field_hidden(tmp_path)
     cfg = replace(cfg, control=replace(cfg.control, law="tracking", preview_gain=1.0))
     hitch = HitchSpec(mode="position", dial=alpha_for_depth_deg(400.0, cfg.fit))
     spec = SimSpec(seed=3, field=FieldSpec(passes=1, length_m=80.0), hitch=hitch)
-    blocks = [b for step in run(cfg, spec, False) for b in step.blocks]
+    blocks, travelled = [], 0.0
+    for step_ in run(cfg, spec, False):
+        blocks += step_.blocks
+        travelled += float(np.sum(step_.truth.speed_m_s)) * 1e-3  # the simulator's own distance (1 kHz truth)
     (tmp_path / "blocks.pkl").write_bytes(pickle.dumps((cfg, blocks)))
     code = f"""
 import sys, pickle
@@ -107,5 +113,4 @@ print(len(got), sum(1 for g in got if g != 0.0), repr(sum(abs(g) for g in got)),
         core.feed(b)
     assert (len(got), float(total), float(distance_m)) == (int(n), sum(abs(g) for g in got), core.preview.distance_m)
     # the distance is the ground speed's: the simulator's own distance travelled over the same time, within 1 %
-    travelled = sum(float(np.sum(step_.truth.speed_m_s)) * 1e-3 for step_ in run(cfg, spec, False))
     assert float(distance_m) == pytest.approx(travelled, rel=0.01)

@@ -20,6 +20,9 @@ from fieldsim import FieldSpec
 from fieldsim.sensors import local_to_wgs84
 from logger.cli import app
 
+#: a long file: the test command starts it first (tests/conftest.py)
+pytestmark = pytest.mark.slow
+
 SEED, PASSES, LENGTH_M = 5, 4, 80.0
 SPACING_M = FieldSpec().spacing_m
 #: the second season's change: 50 % more soil resistance in a 12 m disc in the middle of the field

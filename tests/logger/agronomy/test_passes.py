@@ -24,6 +24,9 @@ from schemas import pb
 from storage import summary_db as db
 from storage.mcap_scan import ScanReport, scan
 
+#: a long file: the test command starts it first (tests/conftest.py)
+pytestmark = pytest.mark.slow
+
 runner = CliRunner()
 
 

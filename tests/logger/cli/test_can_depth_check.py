@@ -106,8 +106,8 @@ def test_bad_rows_are_reported_by_line_and_never_used(recording: Path, tmp_path:
         assert f"{csv}:{n}: left out:" in r.stderr
     used = [d["line"] for d in got["readings_detail"]]
     assert used == [3, 4, *range(11, 11 + len(good) - 2)]
-    # the utc row put on the sample clock: t0, but for the receipt delay's jitter between states
-    assert abs(got["readings_detail"][1]["t_ns"] - t0) < 50_000_000 and got["readings_detail"][1]["depth_mm"] == 410.0
+    # the utc row put on the sample clock: t0, but for the receipt delay (a wall-clock note is good to a second)
+    assert abs(got["readings_detail"][1]["t_ns"] - t0) < 250_000_000 and got["readings_detail"][1]["depth_mm"] == 410.0
 
 
 def test_too_few_readings_and_a_csv_without_its_columns_are_refused(recording: Path, tmp_path: Path) -> None:

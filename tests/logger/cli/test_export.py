@@ -15,6 +15,9 @@ from typer.testing import CliRunner
 
 from logger.cli import app
 
+#: a long file: the test command starts it first (tests/conftest.py)
+pytestmark = pytest.mark.slow
+
 runner = CliRunner()
 
 

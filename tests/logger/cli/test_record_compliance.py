@@ -9,10 +9,14 @@ import json
 import re
 from pathlib import Path
 
+import pytest
 from typer.testing import CliRunner
 
 from logger.cli import app
 from storage import summary_db as db
+
+#: a long file: the test command starts it first (tests/conftest.py)
+pytestmark = pytest.mark.slow
 
 runner = CliRunner()
 

@@ -30,6 +30,9 @@ from schemas import pb
 from storage.mcap_io import read_messages
 from trials.hitchmap import calibrate_on_sim
 
+#: a long file: the test command starts it first (tests/conftest.py)
+pytestmark = pytest.mark.slow
+
 runner = CliRunner()
 MS = 1_000_000
 

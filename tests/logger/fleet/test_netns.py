@@ -29,6 +29,9 @@ from storage.mcap_io import META_ACCOUNTING, META_RECORDING, read_metadata
 from tests.logger.fleet.conftest import PASSWORDS, free_port
 from tests.logger.fleet.hosts import fleet_hosts, namespaces_possible, postgres_on
 
+#: a long file: the test command starts it first (tests/conftest.py)
+pytestmark = pytest.mark.slow
+
 HERE = Path(__file__).parent
 TRACTORS = ["t1", "t2", "t3"]
 CUT = "t2"

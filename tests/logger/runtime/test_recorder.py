@@ -30,6 +30,9 @@ from storage.mcap_io import META_ACCOUNTING, WriterOptions, read_decoded, read_m
 from storage.mcap_scan import describe, recover
 from storage.recording import SplitMcapSink, SplitPolicy
 
+#: a long file: the test command starts it first (tests/conftest.py)
+pytestmark = pytest.mark.slow
+
 T0 = UTC_EPOCH_NS
 
 

@@ -22,6 +22,9 @@ from schemas import pb
 from trials.closedloop import run
 from trials.compare import RunStats
 
+#: a long file: the test command starts it first (tests/conftest.py)
+pytestmark = pytest.mark.slow
+
 
 def _spec(preset, **kw):  # type: ignore[no-untyped-def]
     return SimSpec(

@@ -35,6 +35,9 @@ from urllib.parse import urlsplit
 
 import pytest
 
+#: a long file: the test command starts it first (tests/conftest.py)
+pytestmark = pytest.mark.slow
+
 CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update",
                  "--disable-sync", "--disable-quic", "--no-first-run"]  # fmt: skip
 FIELD = "north-7"
