@@ -508,28 +508,16 @@ def _own_endpoint(bc: Any) -> tuple[str, Any]:
 def _start_hitch(session: Any, tractor: str, config: Path | None, endpoint: str, out: Path, console: Any) -> Any:
     """`tlog node hitch` under the supervisor, its deaths and restarts on ``tlog/<t>/event/supervisor``
     (so the recording shows them) and as log lines; its output in ``OUT/nodes/hitch.log``."""
-    import schemas
-    from logger.cli.supervised import hitch_spec
-    from logger.runtime import bus
+    from logger.cli.supervised import hitch_spec, supervisor_events
     from logger.runtime.clock import UtcClock
-    from logger.runtime.supervisor import Supervisor, SupervisorEvent
-    from schemas import pb
+    from logger.runtime.supervisor import Supervisor
 
     rundir = out / "nodes"
     rundir.mkdir(parents=True, exist_ok=True)
-    events = bus.data_publisher(session, bus.event_key(tractor, "supervisor"))
-    clock = UtcClock()
-    seq = [0]
-    lock = threading.Lock()
-
-    def on_event(ev: SupervisorEvent) -> None:
-        kind = pb.NODE_EXITED if ev.kind == "exited" else pb.NODE_RESTARTED
-        with lock:
-            e = pb.Event(tractor=tractor, seq=seq[0], t_ns=clock.now_ns(), kind=kind, channel=ev.node, text=ev.text())
-            seq[0] += 1
-        with contextlib.suppress(Exception):
-            events.put(schemas.encode(e))
-        console.print(f"supervisor: {ev.text()} (its output: {rundir / 'hitch.log'})", highlight=False)
+    # its publisher lives as long as the session (closed with it)
+    on_event, _events = supervisor_events(
+        session, tractor, UtcClock(), console, f" (its output: {rundir / 'hitch.log'})"
+    )
 
     sup = Supervisor([hitch_spec(config, endpoint, tractor, rundir)], on_event=on_event,
                      status_file=rundir / "status.json")  # fmt: skip

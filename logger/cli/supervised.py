@@ -168,6 +168,32 @@ class _File:
         return p.stat().st_size if p else 0
 
 
+def supervisor_events(
+    session: Any, tractor: str, clock: Any, console: Any, said: str = ""
+) -> tuple[Callable[[Any], None], Any]:
+    """The supervisor's ``on_event``, and its publisher (undeclared by the caller at the end): each
+    node's death or restart as an Event on ``tlog/<t>/event/supervisor`` (so the recording shows it;
+    never raising) and as a log line (``said`` after its text)."""
+    import schemas
+    from logger.runtime import bus
+    from schemas import pb
+
+    events = bus.data_publisher(session, bus.event_key(tractor, "supervisor"))
+    seq = [0]
+    lock = threading.Lock()
+
+    def on_event(ev: Any) -> None:
+        kind = pb.NODE_EXITED if ev.kind == "exited" else pb.NODE_RESTARTED
+        with lock:
+            e = pb.Event(tractor=tractor, seq=seq[0], t_ns=clock.now_ns(), kind=kind, channel=ev.node, text=ev.text())
+            seq[0] += 1
+        with contextlib.suppress(Exception):
+            events.put(schemas.encode(e))
+        console.print(f"supervisor: {ev.text()}{said}", highlight=False)
+
+    return on_event, events
+
+
 def _merge_summaries(path: Path) -> SimpleNamespace:
     """The recorder runs' summaries (one line each; more than one after a restart) as one."""
     from logger.runtime.recorder import KeyCount
@@ -206,7 +232,6 @@ def record_processes(
     ``print_summary`` are `tlog record`'s display loop and summary table)."""
     import typer
 
-    import schemas
     from fieldsim.rig import UTC_EPOCH_NS
     from logger.cli.common import log_console
     from logger.cli.info import print_info
@@ -214,8 +239,7 @@ def record_processes(
     from logger.runtime.clock import ScaledClock, UtcClock
     from logger.runtime.display import bus_view
     from logger.runtime.session import tractor_id
-    from logger.runtime.supervisor import Supervisor, SupervisorEvent
-    from schemas import pb
+    from logger.runtime.supervisor import Supervisor
 
     console = log_console()
     err = log_console(stderr=True)
@@ -236,18 +260,7 @@ def record_processes(
 
         # made and upgraded here once, before the recorder and the controller read it side by side
         start_radius(cfg, db, tractor)
-    events = bus.data_publisher(session, bus.event_key(tractor, "supervisor"))
-    seq = [0]
-    lock = threading.Lock()
-
-    def on_event(ev: SupervisorEvent) -> None:
-        kind = pb.NODE_EXITED if ev.kind == "exited" else pb.NODE_RESTARTED
-        with lock:
-            e = pb.Event(tractor=tractor, seq=seq[0], t_ns=clock.now_ns(), kind=kind, channel=ev.node, text=ev.text())
-            seq[0] += 1
-        with contextlib.suppress(Exception):
-            events.put(schemas.encode(e))
-        console.print(f"supervisor: {ev.text()}", highlight=False)
+    on_event, events = supervisor_events(session, tractor, clock, console)
 
     view = bus_view(session, tractor, clock)
     stop = threading.Event()
